@@ -1,0 +1,43 @@
+# aerofdc — `make run` installs everything and runs the pipeline; `make test` runs the tests.
+SHELL := /bin/bash
+PROFILE ?= cpu
+UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
+RUN := $(UV) run --frozen
+
+.PHONY: help install params run repro test bench ui clean
+
+help: ## list the targets
+	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
+	@echo "  PROFILE=smoke|cpu|paper picks the profile of make run (default cpu)"
+
+$(UV):
+	python3 -m pip install --quiet --user uv || python3 -m pip install --quiet uv
+
+.venv/.installed: pyproject.toml uv.lock | $(UV)
+	$(UV) sync --frozen
+	touch $@
+
+install: .venv/.installed ## install uv and every dependency from uv.lock into .venv
+
+params: install ## regenerate params.yaml from conf/ (the default profile, cpu)
+	$(RUN) python -m aerofdc.config --profile cpu -o params.yaml
+
+# A profile other than cpu reaches DVC through params.yaml for the length of the run only:
+# it is composed from conf/, dvc repro runs, and the default composition is put back, so the
+# committed params.yaml always stays the cpu profile's (dvc.lock records what really ran).
+run: install ## run the whole pipeline (dvc repro) on PROFILE (default cpu)
+	$(RUN) python -m aerofdc.config --profile $(PROFILE) -o params.yaml
+	status=0; $(RUN) dvc repro || status=$$?; \
+	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
+
+test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
+	$(RUN) pytest -q
+
+bench: install ## print simulation and stacking throughput on this machine
+	$(RUN) python benchmarks/bench_data.py
+
+ui: install ## serve the MLflow UI on 127.0.0.1:5000
+	$(RUN) mlflow ui --backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000
+
+clean: ## remove pipeline outputs (data/, reports/ figures are rebuilt by make run)
+	rm -rf data outputs multirun

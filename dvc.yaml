@@ -1,0 +1,49 @@
+# The aerofdc pipeline. Each stage runs its pipelines/ script on params.yaml (the composition
+# of conf/, see README) and declares its script, its src modules and only its own params.
+stages:
+  simulate:
+    cmd: python pipelines/simulate.py --params params.yaml
+    deps:
+      - pipelines/simulate.py
+      - src/aerofdc/simulate.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/signals.py
+    params:
+      - aircraft
+      - flights
+      - simulate
+    outs:
+      - data/flights
+      - reports/flights:
+          cache: false
+
+  inject:
+    cmd: python pipelines/inject.py --params params.yaml
+    deps:
+      - pipelines/inject.py
+      - src/aerofdc/faults.py
+      - src/aerofdc/signals.py
+      - data/flights
+    params:
+      - inject
+    outs:
+      - data/injected
+      - reports/injection.png:
+          cache: false
+
+  stack:
+    cmd: python pipelines/stack.py --params params.yaml
+    deps:
+      - pipelines/stack.py
+      - src/aerofdc/sdi.py
+      - src/aerofdc/signals.py
+      - data/injected
+    params:
+      - sdi
+    outs:
+      - data/sdi
+      - reports/sdi_examples.png:
+          cache: false
+      - reports/sdi_classes.csv:
+          cache: false

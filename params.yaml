@@ -1,0 +1,124 @@
+# Generated from conf/ (profile cpu) by `make params`; edit conf/, not this file.
+aircraft:
+  'Y':
+    description: large 4-engine high-wing cargo airplane
+    model: C130
+    patches:
+    - direct_thrust
+    - drop_io
+    mass_kg: 41000
+    recorder_hz: 20
+  B1:
+    description: large 4-engine low-wing airliner
+    model: B747
+    patches:
+    - drop_io
+    mass_kg: 174000
+    recorder_hz: 20
+  B2:
+    description: 2-engine low-wing airliner
+    model: '737'
+    patches:
+    - drop_io
+    mass_kg: 44600
+    recorder_hz: 30
+  D:
+    description: twin high-wing general aviation
+    model: DHC6
+    patches:
+    - drop_io
+    mass_kg: 3120
+    recorder_hz: 20
+flights:
+  Y_lto:
+    aircraft: 'Y'
+    condition: low altitude, LTO, manual
+    pilot: lto
+    duration_min: 12
+    altitude_m: 300
+    start_agl_m: 80
+    start_gamma_deg: 3
+    speed_mps: 75
+    stick_noise: 0.02
+    turbulence:
+      severity: 3
+      wind_20ft_mps: 7.5
+  B1_cruise:
+    aircraft: B1
+    condition: high altitude, cruise, autopilot
+    pilot: autopilot
+    duration_min: 12
+    altitude_m: 10700
+    speed_mps: 245
+    change_every_s:
+    - 120
+    - 300
+    altitude_step_m: 300
+    vs_max_mps: 8
+    turbulence:
+      severity: 4
+      wind_20ft_mps: 15
+  B1_free:
+    aircraft: B1
+    condition: low altitude, free flight, manual
+    pilot: manual
+    duration_min: 12
+    altitude_m: 2000
+    speed_mps: 150
+    max_bank_deg: 30
+    stick_noise: 0.02
+    turbulence:
+      severity: 3
+      wind_20ft_mps: 10
+  B2_lto:
+    aircraft: B2
+    condition: low altitude, LTO, manual
+    pilot: lto
+    duration_min: 12
+    altitude_m: 450
+    start_agl_m: 80
+    start_gamma_deg: 3
+    speed_mps: 115
+    stick_noise: 0.02
+    turbulence:
+      severity: 3
+      wind_20ft_mps: 7.5
+  D_cruise:
+    aircraft: D
+    condition: high altitude, cruise, autopilot
+    pilot: autopilot
+    duration_min: 12
+    altitude_m: 3500
+    speed_mps: 70
+    change_every_s:
+    - 120
+    - 300
+    altitude_step_m: 300
+    vs_max_mps: 4
+    turbulence:
+      severity: 4
+      wind_20ft_mps: 15
+profile: cpu
+paths:
+  data: data
+  reports: reports
+simulate:
+  seed: 0
+  workers: 2
+  control_hz: 30
+  settle_s: 20
+  envelope:
+    min_agl_m: 3.0
+    alpha_max_deg: 18.0
+    bank_max_deg: 60.0
+    pitch_max_deg: 30.0
+    speed_min_mps: 35.0
+inject:
+  seed: 1
+  block_s: 60
+  min_duration_s: 10
+sdi:
+  window_s: 30
+  stride_s: 2.0
+  min_fault_s: 2.0
+  segment_s: 300

@@ -1,0 +1,244 @@
+"""Configuration: compose conf/ with Hydra, check it against the schema, write params.yaml.
+
+`conf/` is the single source of truth. DVC stages read `params.yaml`, its composition for
+the default profile (`python -m aerofdc.config -o params.yaml`, i.e. `make params`).
+Every config is checked before any work: an unknown key or name, an impossible number or a
+window longer than a flight raises `ConfigError` with one line naming the key.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from aerofdc import jsbsim_models
+from aerofdc.pilots import PILOTS, Gains
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+DEFAULT_PROFILE = "cpu"
+PROFILES = ("smoke", "cpu", "paper")
+SIM_HZ = 120
+
+
+class ConfigError(ValueError):
+    """A config value that cannot work; the message names the key."""
+
+
+@dataclass
+class Turbulence:
+    severity: int = 0  # JSBSim MIL-HDBK-1797 severity, 0 (off) to 7
+    wind_20ft_mps: float = 0.0
+
+
+@dataclass
+class Aircraft:
+    description: str
+    model: str  # a JSBSim model shipped with the jsbsim package
+    mass_kg: float
+    patches: list[str] = field(default_factory=list)
+    recorder_hz: int = 20
+    alpha0_deg: float = 3.0
+    gains: dict[str, float] = field(default_factory=dict)
+    envelope: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Flight:
+    aircraft: str
+    condition: str
+    pilot: str  # one of pilots.PILOTS
+    duration_min: float
+    altitude_m: float  # above ground; cruise/hold altitude, band centre or circuit height
+    speed_mps: float
+    start_agl_m: float | None = None
+    start_gamma_deg: float = 0.0
+    lat_deg: float = 31.2
+    lon_deg: float = 121.5
+    turbulence: Turbulence = field(default_factory=Turbulence)
+    stick_noise: float = 0.0
+    stick_noise_tau_s: float = 0.5
+    pilot_lag_s: float = 1.0
+    max_bank_deg: float = 25.0
+    # autopilot
+    change_every_s: list[float] = field(default_factory=lambda: [120.0, 300.0])
+    altitude_step_m: float = 300.0
+    vs_max_mps: float = 8.0
+    # manual
+    hold_s: list[float] = field(default_factory=lambda: [5.0, 20.0])
+    pitch_amp_deg: float = 4.0
+    altitude_band_m: float = 300.0
+    # landing/take-off cycles
+    downwind_s: float = 60.0
+    climb_mps: float = 6.0
+    glide_deg: float = 3.0
+    go_around_ft: float = 50.0
+
+
+@dataclass
+class Envelope:
+    min_agl_m: float = 3.0
+    alpha_max_deg: float = 18.0
+    bank_max_deg: float = 60.0
+    pitch_max_deg: float = 30.0
+    speed_min_mps: float = 35.0
+
+
+@dataclass
+class Simulate:
+    seed: int = 0
+    workers: int = 2
+    control_hz: int = 30
+    settle_s: float = 20.0
+    envelope: Envelope = field(default_factory=Envelope)
+
+
+@dataclass
+class Inject:
+    seed: int = 1
+    block_s: float = 60.0
+    min_duration_s: float = 10.0
+
+
+@dataclass
+class Sdi:
+    window_s: float = 30.0
+    stride_s: float = 5.0
+    min_fault_s: float = 2.0
+    segment_s: float = 300.0
+
+
+@dataclass
+class Paths:
+    data: str = "data"
+    reports: str = "reports"
+
+
+@dataclass
+class Config:
+    profile: str
+    aircraft: dict[str, Aircraft]
+    flights: dict[str, Flight]
+    paths: Paths = field(default_factory=Paths)
+    simulate: Simulate = field(default_factory=Simulate)
+    inject: Inject = field(default_factory=Inject)
+    sdi: Sdi = field(default_factory=Sdi)
+
+
+def compose(profile: str = DEFAULT_PROFILE, overrides: list[str] | None = None) -> DictConfig:
+    """Compose conf/ for a profile, as Hydra would for `python pipelines/X.py profile=...`."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return hydra_compose("config", overrides=[f"profile={profile}", *(overrides or [])])
+
+
+def params_yaml(profile: str = DEFAULT_PROFILE) -> str:
+    header = (
+        f"# Generated from conf/ (profile {profile}) by `make params`; edit conf/, not this file.\n"
+    )
+    return header + OmegaConf.to_yaml(compose(profile), resolve=True)
+
+
+def _check(ok: bool, key: str, message: str) -> None:
+    if not ok:
+        raise ConfigError(f"{key}: {message}")
+
+
+def validate(raw: DictConfig | dict) -> Config:
+    """Typed, checked config; raises ConfigError with one line naming the key."""
+    raw = OmegaConf.create(OmegaConf.to_container(raw, resolve=True)) if isinstance(raw, DictConfig) else OmegaConf.create(raw)
+    raw.pop("hydra", None)
+    try:
+        typed = OmegaConf.merge(OmegaConf.structured(Config), raw)
+        cfg: Config = OmegaConf.to_object(typed)
+    except OmegaConfBaseException as e:
+        key = getattr(e, "full_key", None) or "config"
+        reason = str(e).splitlines()[0]
+        raise ConfigError(f"{key}: {reason}") from None
+    _check(cfg.profile in PROFILES, "profile", f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}")
+    _check(len(cfg.flights) > 0, "flights", "no flights configured")
+    gain_names = {f.name for f in dataclasses.fields(Gains)}
+    envelope_names = {f.name for f in dataclasses.fields(Envelope)}
+    for name, a in cfg.aircraft.items():
+        k = f"aircraft.{name}"
+        _check((jsbsim_models.installed_root() / "aircraft" / a.model / f"{a.model}.xml").is_file(),
+               f"{k}.model", f"no JSBSim model {a.model!r} in the installed jsbsim package")
+        for p in a.patches:
+            _check(p in jsbsim_models.PATCHES, f"{k}.patches", f"unknown patch {p!r}; known: {', '.join(jsbsim_models.PATCHES)}")
+        _check(a.mass_kg > 0, f"{k}.mass_kg", f"must be > 0, got {a.mass_kg}")
+        _check(0 < a.recorder_hz <= SIM_HZ and SIM_HZ % a.recorder_hz == 0, f"{k}.recorder_hz",
+               f"must divide JSBSim's {SIM_HZ} Hz, got {a.recorder_hz}")
+        for g in a.gains:
+            _check(g in gain_names, f"{k}.gains.{g}", f"unknown gain; known: {', '.join(sorted(gain_names))}")
+        for e in a.envelope:
+            _check(e in envelope_names, f"{k}.envelope.{e}", f"unknown limit; known: {', '.join(sorted(envelope_names))}")
+    s = cfg.simulate
+    _check(s.workers >= 1, "simulate.workers", f"must be >= 1, got {s.workers}")
+    _check(0 < s.control_hz <= SIM_HZ and SIM_HZ % s.control_hz == 0, "simulate.control_hz",
+           f"must divide JSBSim's {SIM_HZ} Hz, got {s.control_hz}")
+    _check(s.settle_s >= 0, "simulate.settle_s", f"must be >= 0, got {s.settle_s}")
+    sdi, inj = cfg.sdi, cfg.inject
+    _check(sdi.window_s > 0, "sdi.window_s", f"must be > 0, got {sdi.window_s}")
+    _check(sdi.stride_s > 0, "sdi.stride_s", f"must be > 0, got {sdi.stride_s}")
+    _check(0 <= sdi.min_fault_s <= sdi.window_s, "sdi.min_fault_s", f"must lie in [0, sdi.window_s={sdi.window_s}], got {sdi.min_fault_s}")
+    _check(sdi.segment_s >= sdi.window_s, "sdi.segment_s", f"must be >= sdi.window_s={sdi.window_s}, got {sdi.segment_s}")
+    _check(0 < inj.min_duration_s < inj.block_s, "inject.min_duration_s",
+           f"must lie in (0, inject.block_s={inj.block_s}), got {inj.min_duration_s}")
+    for name, f in cfg.flights.items():
+        k = f"flights.{name}"
+        _check(f.aircraft in cfg.aircraft, f"{k}.aircraft", f"unknown aircraft {f.aircraft!r}; known: {', '.join(cfg.aircraft)}")
+        _check(f.pilot in PILOTS, f"{k}.pilot", f"unknown pilot {f.pilot!r}; known: {', '.join(PILOTS)}")
+        _check(f.duration_min > 0, f"{k}.duration_min", f"must be > 0, got {f.duration_min}")
+        _check(f.speed_mps > 0, f"{k}.speed_mps", f"must be > 0, got {f.speed_mps}")
+        _check(0 <= f.turbulence.severity <= 7, f"{k}.turbulence.severity", f"must lie in 0..7, got {f.turbulence.severity}")
+        seconds = f.duration_min * 60
+        _check(sdi.window_s <= seconds, "sdi.window_s",
+               f"{sdi.window_s} s is longer than flight {name} ({seconds:.0f} s)")
+        _check(inj.block_s <= seconds, "inject.block_s",
+               f"{inj.block_s} s is longer than flight {name} ({seconds:.0f} s)")
+    return cfg
+
+
+def as_dict(obj: Any) -> Any:
+    """A dataclass config section as plain dicts and lists (for pickling to workers)."""
+    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+
+
+def load_params(path: str | Path) -> Config:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such params file (run `make params`)")
+    return validate(OmegaConf.load(path))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Write the composition of conf/ (params.yaml).")
+    parser.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
+    parser.add_argument("-o", "--output", help="file to write (default: stdout)")
+    args = parser.parse_args(argv)
+    text = params_yaml(args.profile)
+    try:
+        validate(OmegaConf.create(text))
+    except ConfigError as e:
+        print(f"error: conf/ (profile {args.profile}): {e}", file=sys.stderr)
+        return 2
+    if args.output:
+        out = Path(args.output)
+        tmp = out.with_suffix(out.suffix + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(out)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

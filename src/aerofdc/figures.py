@@ -1,0 +1,152 @@
+"""Figures of the reproduction. Drawn with matplotlib's Agg canvas (no display needed)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from aerofdc import signals
+from aerofdc.faults import CLASS_NAMES, N_CLASSES
+
+
+def _example_index(labels: np.ndarray, cls: int, meta: pd.DataFrame | None) -> int | None:
+    """Deterministic example window of class `cls`, or None if the class is absent.
+
+    Without meta: the first window of the class. With meta: among windows not fully covered
+    by a drift/loss (those look clean after row normalisation), the first with the largest
+    fault overlap, so the fault is as visible as it gets.
+    """
+    idx = np.flatnonzero(labels == cls)
+    if idx.size == 0:
+        return None
+    if meta is None:
+        return int(idx[0])
+    sel = meta.iloc[idx]
+    if "fully_covered" in sel and not sel["fully_covered"].all():
+        idx = idx[~sel["fully_covered"].to_numpy(dtype=bool)]
+        sel = meta.iloc[idx]
+    if "fault_overlap_s" in sel:
+        return int(idx[np.argmax(sel["fault_overlap_s"].to_numpy())])  # argmax: first of ties
+    return int(idx[0])
+
+
+def _save_atomic(fig: Figure, path: Path) -> None:
+    # write beside the target and rename, so a crash never leaves a half-written PNG
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=150)
+        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; a figure is for everyone to read
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def plot_sdi_examples(
+    sdi: np.ndarray,
+    labels: np.ndarray,
+    path: str | os.PathLike,
+    meta: pd.DataFrame | None = None,
+) -> Path:
+    """One example SDI per class 0..9 in a 2 x 5 grayscale grid (cf. paper Fig. 4), as PNG.
+
+    `sdi` is [N, 15, 31] in [0, 1], `labels` [N] class indices; `meta` (optional, the
+    `sdi.stack_flight` meta aligned with `sdi`) lets the example be the most visible fault.
+    A class without windows gets an empty panel saying so. Returns the written path.
+    """
+    sdi = np.asarray(sdi)
+    labels = np.asarray(labels)
+    if sdi.ndim != 3 or len(sdi) != len(labels):
+        raise ValueError(f"sdi must be [N, 15, C] aligned with labels, got {sdi.shape}, "
+                         f"{labels.shape}")
+    if meta is not None and len(meta) != len(labels):
+        raise ValueError("meta must have one row per SDI")
+
+    fig = Figure(figsize=(15, 7), layout="constrained")
+    axes = fig.subplots(2, 5, squeeze=False)
+    for cls in range(N_CLASSES):
+        ax = axes.flat[cls]
+        ax.set_title(f"{cls}: {CLASS_NAMES[cls]}", fontsize=10)
+        i = _example_index(labels, cls, meta)
+        if i is None:
+            ax.text(0.5, 0.5, "no window\nof this class", ha="center", va="center",
+                    transform=ax.transAxes)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            continue
+        ax.imshow(sdi[i], cmap="gray", vmin=0.0, vmax=1.0, aspect="auto",
+                  interpolation="nearest")
+        ax.set_xticks([0, sdi.shape[2] - 1])
+        ax.set_xticklabels(["t-30 s", "t"], fontsize=7)
+        if cls % 5 == 0:  # row names only on the grid's left column
+            ax.set_yticks(range(signals.N_SIGNALS))
+            ax.set_yticklabels(signals.NAMES, fontsize=7)
+        else:
+            ax.set_yticks([])
+    fig.suptitle("One sensor data image per fault class (cf. paper Fig. 4)")
+    out = Path(path)
+    _save_atomic(fig, out)
+    return out
+
+
+def plot_flight_trace(table: pd.DataFrame, title: str, path: str | os.PathLike) -> Path:
+    """Altitude, airspeed, attitude and alpha/beta over time, so a reader sees how a flight
+    flew. `table` is a simulate-stage flight table (true_ columns, h_agl_m)."""
+    t = table[signals.TIME_COLUMN].to_numpy() / 60.0
+    true = {s.name: table[signals.true_column(s.column)].to_numpy() for s in signals.SIGNALS}
+    fig = Figure(figsize=(9, 8), layout="constrained")
+    axes = fig.subplots(4, 1, sharex=True)
+    axes[0].plot(t, table["h_agl_m"].to_numpy(), color="k")
+    axes[0].set_ylabel("height above\nground [m]")
+    axes[1].plot(t, true["V"], color="k")
+    axes[1].set_ylabel("V [m/s]")
+    for name, colour in (("theta", "C0"), ("phi", "C1")):
+        axes[2].plot(t, true[name], color=colour, label=name)
+    heading = axes[2].twinx()
+    heading.plot(t, true["psi"], color="C2", lw=0.8, label="psi")
+    heading.set_ylabel("psi [deg]", color="C2")
+    axes[2].set_ylabel("attitude [deg]")
+    axes[2].legend(loc="upper left", fontsize=8)
+    for name, colour in (("alpha", "C3"), ("beta", "C4")):
+        axes[3].plot(t, true[name], color=colour, lw=0.8, label=name)
+    axes[3].set_ylabel("[deg]")
+    axes[3].legend(loc="upper left", fontsize=8)
+    axes[3].set_xlabel("time [min]")
+    fig.suptitle(title)
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path
+
+
+def plot_injection(clean: pd.DataFrame, faulty: pd.DataFrame, faults: pd.DataFrame, path: str | os.PathLike,
+                   minutes: float = 10.0) -> Path:
+    """Clean (black) and fault-injected (red) V, alpha, beta, q and Gz over the first minutes of
+    a flight, with the fault cases shaded (cf. paper Fig. 2)."""
+    t = clean[signals.TIME_COLUMN].to_numpy()
+    keep = t <= t[0] + minutes * 60
+    names = ("V", "alpha", "beta", "q", "Gz")
+    fig = Figure(figsize=(10, 9), layout="constrained")
+    axes = fig.subplots(len(names), 1, sharex=True)
+    for ax, name in zip(axes, names):
+        s = signals.SIGNALS[signals.row(name)]
+        ax.plot(t[keep], faulty[s.column].to_numpy()[keep], color="red", lw=0.7)
+        ax.plot(t[keep], clean[s.column].to_numpy()[keep], color="black", lw=0.7)
+        ax.set_ylabel(f"{name} [{s.unit}]")
+        for f in faults.itertuples():
+            if f.start_s <= t[keep][-1]:
+                ax.axvspan(f.start_s, f.end_s, color="C0", alpha=0.12)
+    for f in faults.itertuples():
+        if f.start_s <= t[keep][-1]:
+            axes[0].text(f.start_s, 1.02, f"case {f.case}", transform=axes[0].get_xaxis_transform(), fontsize=7)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle("Fault injection: clean (black) and measured with faults (red); cf. paper Fig. 2")
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path

@@ -1,0 +1,67 @@
+"""conf/ is the single source of truth: params.yaml is its composition, and bad values fail
+in one line naming the key."""
+
+from __future__ import annotations
+
+import pytest
+from conftest import ROOT, run_pipeline_script
+
+from aerofdc.config import PROFILES, ConfigError, compose, params_yaml, validate
+
+
+def test_committed_params_yaml_is_the_default_composition():
+    committed = (ROOT / "params.yaml").read_text()
+    assert committed == params_yaml("cpu"), "params.yaml drifted from conf/: run `make params`"
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_every_profile_composes_and_validates(profile):
+    cfg = validate(compose(profile))
+    assert cfg.profile == profile
+    assert set(cfg.flights) == {"Y_lto", "B1_cruise", "B1_free", "B2_lto", "D_cruise"}
+
+
+def test_paper_profile_keeps_table_1_durations():
+    cfg = validate(compose("paper"))
+    assert {n: f.duration_min for n, f in cfg.flights.items()} == {
+        "Y_lto": 295, "B1_cruise": 151, "B1_free": 327, "B2_lto": 67, "D_cruise": 162}
+    assert cfg.aircraft["B2"].recorder_hz == 30 and cfg.aircraft["B1"].recorder_hz == 20
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("flights.B1_cruise.pilot=robot", "flights.B1_cruise.pilot"),
+        ("flights.Y_lto.aircraft=Z", "flights.Y_lto.aircraft"),
+        ("aircraft.D.model=NoSuchPlane", "aircraft.D.model"),
+        ("aircraft.Y.recorder_hz=7", "aircraft.Y.recorder_hz"),
+        ("sdi.stride_s=-1", "sdi.stride_s"),
+        ("sdi.stride_s=fast", "sdi.stride_s"),
+        ("inject.min_duration_s=90", "inject.min_duration_s"),
+        ("flights.D_cruise.turbulence.severity=9", "flights.D_cruise.turbulence.severity"),
+    ],
+)
+def test_bad_values_name_their_key(override, key):
+    with pytest.raises(ConfigError, match=f"^{key}: "):
+        validate(compose("smoke", [override]))
+
+
+def test_window_longer_than_a_flight_is_refused():
+    with pytest.raises(ConfigError, match="sdi.window_s: .*longer than flight B1_cruise"):
+        validate(compose("smoke", ["sdi.window_s=200", "sdi.segment_s=300"]))
+
+
+def test_unknown_key_in_params_file_is_refused(tmp_path):
+    text = params_yaml("smoke").replace("sdi:\n", "sdi:\n  strid_s: 1.0\n")
+    with pytest.raises(ConfigError, match=r"^sdi\.strid_s: "):
+        from omegaconf import OmegaConf
+
+        validate(OmegaConf.create(text))
+
+
+def test_stage_reports_a_bad_value_in_one_line_and_exits_2(tmp_path):
+    done = run_pipeline_script("stack", "sdi.min_fault_s=45", cwd=tmp_path)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert lines == [lines[-1]] and lines[0].startswith("stack: error: sdi.min_fault_s: "), done.stderr
+    assert not (tmp_path / "data").exists()

@@ -1,0 +1,77 @@
+"""End to end on the smoke profile: the SDI store, reproducibility, and DVC's caching."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from conftest import ROOT, run_pipeline_script
+
+from aerofdc.config import params_yaml
+from aerofdc.faults import N_CLASSES
+
+
+def _hashes(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_sdi_store_has_the_documented_format(smoke_run):
+    store = smoke_run / "data" / "sdi"
+    sdi, labels = np.load(store / "sdi.npy"), np.load(store / "labels.npy")
+    meta = pd.read_parquet(store / "meta.parquet")
+    assert sdi.dtype == np.float32 and sdi.shape[1:] == (15, 31)
+    assert labels.dtype == np.int64 and len(labels) == len(sdi) == len(meta)
+    assert sdi.min() >= 0 and sdi.max() <= 1
+    assert np.array_equal(meta.case.to_numpy(), labels)
+    assert set(np.unique(labels)) == set(range(N_CLASSES)), "every class on the smoke profile"
+    for column in ("aircraft", "flight", "segment", "straddles", "t_end", "fault_col_start",
+                   "fault_col_end", "fully_covered"):
+        assert column in meta
+    assert set(meta.aircraft) == {"Y", "B1", "B2", "D"}
+
+
+def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_path):
+    for stage in ("simulate", "inject", "stack"):
+        done = run_pipeline_script(stage, "simulate.workers=1", "paths.data=data", "paths.reports=reports",
+                                   cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+    one, two = _hashes(tmp_path / "data"), _hashes(smoke_run / "data")
+    assert len(one) > 10 and one == two
+
+
+def _dvc(work: Path, *args: str) -> str:
+    # stages call `python`: the one running the tests, as under `uv run`
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=work, capture_output=True, text=True,
+                          timeout=600, env=env, check=False)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
+    work = tmp_path / "repo"
+    work.mkdir()
+    for item in ("dvc.yaml", "conf", "src", "pipelines", ".dvc/config", ".dvcignore"):
+        target = work / item
+        target.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if (ROOT / item).is_dir() else shutil.copy)(ROOT / item, target)
+    (work / "params.yaml").write_text(params_yaml("smoke"))
+    subprocess.run(["git", "init", "-q"], cwd=work, check=True)
+
+    first = _dvc(work, "repro")
+    assert all(f"Running stage '{s}'" in first for s in ("simulate", "inject", "stack"))
+    again = _dvc(work, "repro")
+    assert "Running stage" not in again and "up to date" in again
+
+    params = work / "params.yaml"
+    params.write_text(params.read_text().replace("  stride_s: 5.0", "  stride_s: 10.0"))
+    changed = _dvc(work, "repro")
+    assert "Running stage 'stack'" in changed
+    assert "Running stage 'simulate'" not in changed and "Running stage 'inject'" not in changed
