@@ -9,6 +9,10 @@ stages:
       - src/aerofdc/pilots.py
       - src/aerofdc/jsbsim_models.py
       - src/aerofdc/signals.py
+      - src/aerofdc/figures.py
+      - src/aerofdc/io.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
     params:
       - aircraft
       - flights
@@ -23,7 +27,12 @@ stages:
     deps:
       - pipelines/inject.py
       - src/aerofdc/faults.py
+      - src/aerofdc/simulate.py  # flight_seed
       - src/aerofdc/signals.py
+      - src/aerofdc/figures.py
+      - src/aerofdc/io.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
       - data/flights
     params:
       - inject
@@ -37,7 +46,12 @@ stages:
     deps:
       - pipelines/stack.py
       - src/aerofdc/sdi.py
+      - src/aerofdc/faults.py  # class names
       - src/aerofdc/signals.py
+      - src/aerofdc/figures.py
+      - src/aerofdc/io.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
       - data/injected
     params:
       - sdi

@@ -110,7 +110,7 @@ def plot_flight_trace(table: pd.DataFrame, title: str, path: str | os.PathLike) 
     for name, colour in (("theta", "C0"), ("phi", "C1")):
         axes[2].plot(t, true[name], color=colour, label=name)
     heading = axes[2].twinx()
-    heading.plot(t, true["psi"], color="C2", lw=0.8, label="psi")
+    heading.plot(t, true["psi"], ".", color="C2", ms=1, label="psi")  # dots: no line at 360->0
     heading.set_ylabel("psi [deg]", color="C2")
     axes[2].set_ylabel("attitude [deg]")
     axes[2].legend(loc="upper left", fontsize=8)
