@@ -61,3 +61,26 @@ stages:
           cache: false
       - reports/sdi_classes.csv:
           cache: false
+
+  augment:
+    foreach: ${augment.methods}
+    do:
+      cmd: python pipelines/augment.py --params params.yaml 'augment.methods=[${item}]'
+      deps:
+        - pipelines/augment.py
+        - src/aerofdc/augment.py
+        - src/aerofdc/faults.py  # class names, fault sensors
+        - src/aerofdc/signals.py
+        - src/aerofdc/figures.py
+        - src/aerofdc/io.py
+        - src/aerofdc/config.py
+        - src/aerofdc/stage.py
+        - data/sdi
+      params:
+        - augment.image_size
+      outs:
+        - data/augment/${item}.npy
+        - reports/augment/${item}.png:
+            cache: false
+        - reports/augment/${item}.json:
+            cache: false

@@ -122,3 +122,13 @@ sdi:
   stride_s: 2.0
   min_fault_s: 2.0
   segment_s: 300
+augment:
+  methods:
+  - all_tile
+  - all_repeat
+  - all_flip
+  - lr_flip_tile
+  - lr_flip_repeat
+  - ud_flip_tile
+  - ud_flip_repeat
+  image_size: 64

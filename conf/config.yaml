@@ -35,6 +35,11 @@ sdi:
   min_fault_s: 2.0    # label rule: a fault counts when present this long in the window
   segment_s: 300      # flight blocks for leak-free folds
 
+augment:
+  # the seven inflation methods of the paper's Section 4.1 (see src/aerofdc/augment.py)
+  methods: [all_tile, all_repeat, all_flip, lr_flip_tile, lr_flip_repeat, ud_flip_tile, ud_flip_repeat]
+  image_size: 224     # VGG16's input; smaller sizes keep the paper's rule (whole copies, padding)
+
 hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}

@@ -38,7 +38,7 @@ def test_sdi_store_has_the_documented_format(smoke_run):
 
 
 def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_path):
-    for stage in ("simulate", "inject", "stack"):
+    for stage in ("simulate", "inject", "stack", "augment"):
         done = run_pipeline_script(stage, "simulate.workers=1", "paths.data=data", "paths.reports=reports",
                                    cwd=tmp_path)
         assert done.returncode == 0, done.stderr
@@ -66,7 +66,7 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     subprocess.run(["git", "init", "-q"], cwd=work, check=True)
 
     first = _dvc(work, "repro")
-    assert all(f"Running stage '{s}'" in first for s in ("simulate", "inject", "stack"))
+    assert all(f"Running stage '{s}'" in first for s in ("simulate", "inject", "stack", "augment@all_tile"))
     again = _dvc(work, "repro")
     assert "Running stage" not in again and "up to date" in again
 

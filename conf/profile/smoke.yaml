@@ -9,3 +9,5 @@ flights:
   D_cruise: {duration_min: 2}
 sdi:
   stride_s: 5.0
+augment:
+  image_size: 32

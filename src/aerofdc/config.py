@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from aerofdc import jsbsim_models
+from aerofdc.augment import M_ROWS, METHODS, N_COLS
 from aerofdc.pilots import PILOTS, Gains
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
@@ -115,6 +116,12 @@ class Sdi:
 
 
 @dataclass
+class Augment:
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    image_size: int = 224  # the paper's VGG16 input
+
+
+@dataclass
 class Paths:
     data: str = "data"
     reports: str = "reports"
@@ -129,6 +136,7 @@ class Config:
     simulate: Simulate = field(default_factory=Simulate)
     inject: Inject = field(default_factory=Inject)
     sdi: Sdi = field(default_factory=Sdi)
+    augment: Augment = field(default_factory=Augment)
 
 
 def compose(profile: str = DEFAULT_PROFILE, overrides: list[str] | None = None) -> DictConfig:
@@ -192,6 +200,12 @@ def validate(raw: DictConfig | dict) -> Config:
     _check(sdi.segment_s >= sdi.window_s, "sdi.segment_s", f"must be >= sdi.window_s={sdi.window_s}, got {sdi.segment_s}")
     _check(0 < inj.min_duration_s < inj.block_s, "inject.min_duration_s",
            f"must lie in (0, inject.block_s={inj.block_s}), got {inj.min_duration_s}")
+    aug = cfg.augment
+    _check(len(aug.methods) > 0, "augment.methods", "no augmentation method configured")
+    for m in aug.methods:
+        _check(m in METHODS, "augment.methods", f"unknown method {m!r}; known: {', '.join(METHODS)}")
+    _check(aug.image_size >= max(M_ROWS, N_COLS), "augment.image_size",
+           f"must be >= {max(M_ROWS, N_COLS)} (the SDI is {M_ROWS}x{N_COLS}), got {aug.image_size}")
     for name, f in cfg.flights.items():
         k = f"flights.{name}"
         _check(f.aircraft in cfg.aircraft, f"{k}.aircraft", f"unknown aircraft {f.aircraft!r}; known: {', '.join(cfg.aircraft)}")
@@ -212,11 +226,17 @@ def as_dict(obj: Any) -> Any:
     return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
 
 
-def load_params(path: str | Path) -> Config:
+def load_params(path: str | Path, overrides: list[str] | None = None) -> Config:
+    """params.yaml, with optional dotted `key=value` overrides on top."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such params file (run `make params`)")
-    return validate(OmegaConf.load(path))
+    raw = OmegaConf.load(path)
+    for item in overrides or []:
+        key, sep, _ = item.partition("=")
+        if not sep or OmegaConf.select(raw, key, default=None) is None:
+            raise ConfigError(f"{key}: not a key of {path} (override {item!r})")
+    return validate(OmegaConf.merge(raw, OmegaConf.from_dotlist(list(overrides or []))))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -150,3 +150,24 @@ def plot_injection(clean: pd.DataFrame, faulty: pd.DataFrame, faults: pd.DataFra
     path = Path(path)
     _save_atomic(fig, path)
     return path
+
+
+def plot_inflation(sdi: np.ndarray, image: np.ndarray, fault: np.ndarray, inflated_fault: np.ndarray,
+                   title: str, path: str | os.PathLike) -> Path:
+    """An SDI [15, 31] and its inflated image [S, S], the fault region outlined in red on both
+    (`fault` [15, 31] and `inflated_fault` [S, S] boolean masks); cf. paper Fig. 7."""
+    fig = Figure(figsize=(11, 4.6), layout="constrained")
+    left, right = fig.subplots(1, 2, width_ratios=[1.4, 1])
+    left.imshow(sdi, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    left.set_yticks(range(signals.N_SIGNALS), signals.NAMES, fontsize=7)
+    left.set_xlabel("column (t_end - 30 s ... t_end)")
+    left.set_title("SDI 15x31")
+    right.imshow(image, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    right.set_title(f"inflated {image.shape[0]}x{image.shape[1]}")
+    for ax, mask in ((left, fault), (right, inflated_fault)):
+        if mask.any():
+            ax.contour(mask.astype(float), levels=[0.5], colors="red", linewidths=1.0)
+    fig.suptitle(title)
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path

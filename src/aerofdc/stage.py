@@ -1,7 +1,8 @@
 """Entry point shared by every pipelines/ script.
 
-Under DVC a stage runs as `python pipelines/NAME.py --params params.yaml` and reads the
-composed config that DVC tracks. Without `--params` the same script is a Hydra app over
+Under DVC a stage runs as `python pipelines/NAME.py --params params.yaml [key=value ...]`
+and reads the composed config that DVC tracks (a DVC `foreach` stage narrows it with
+dotted overrides, e.g. `augment.methods=[all_tile]`). Without `--params` the same script is a Hydra app over
 conf/ (`python pipelines/NAME.py profile=smoke sdi.stride_s=1`, `-m` for sweeps).
 Either way the config is validated first, and a bad value or input file ends the run with
 one line on stderr and exit status 2.
@@ -30,9 +31,9 @@ def _guarded(name: str, fn: Callable[[Config], None], load: Callable[[], Config]
 def run_stage(name: str, fn: Callable[[Config], None]) -> None:
     argv = sys.argv[1:]
     if argv[:1] == ["--params"]:
-        if len(argv) != 2:
-            sys.exit(f"{name}: error: usage: --params PARAMS.yaml")
-        _guarded(name, fn, lambda: load_params(argv[1]))
+        if len(argv) < 2:
+            sys.exit(f"{name}: error: usage: --params PARAMS.yaml [key=value ...]")
+        _guarded(name, fn, lambda: load_params(argv[1], overrides=argv[2:]))
         return
     import hydra
     from omegaconf import DictConfig

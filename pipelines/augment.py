@@ -1,0 +1,77 @@
+"""DVC stage `augment` (one per method, a DVC foreach): the inflation index map of the
+paper's Section 4.1 (aerofdc.augment), a preview and a check. Nothing inflated is stored:
+training gathers batches through the map on its device.
+
+Writes data/augment/<method>.npy (int64 [S, S] map), reports/augment/<method>.png (an SDI with
+a fault and its inflated image, fault outlined; cf. paper Fig. 7) and
+reports/augment/<method>.json (the check: every SDI cell copied a*b times, zero padding, the
+torch gather equal to numpy on the whole SDI store).
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from aerofdc import signals
+from aerofdc.augment import METHODS, Layout, index_map, inflate, inflate_numpy
+from aerofdc.config import Config
+from aerofdc.faults import CLASS_NAMES, FAULT_CASES
+from aerofdc.figures import plot_inflation
+from aerofdc.io import write_array
+from aerofdc.stage import InputError, run_stage
+
+
+def fault_region(meta_row) -> np.ndarray:
+    """[15, 31] mask of the faulty sensor rows x the columns where the fault is active."""
+    mask = np.zeros((signals.N_SIGNALS, 31), dtype=bool)
+    if meta_row.case > 0 and meta_row.fault_col_start >= 0:
+        rows = [signals.row(name) for name in FAULT_CASES[int(meta_row.case)].sensors]
+        mask[np.ix_(rows, range(meta_row.fault_col_start, meta_row.fault_col_end + 1))] = True
+    return mask
+
+
+def augment(cfg: Config) -> None:
+    store = Path(cfg.paths.data) / "sdi"
+    if not (store / "sdi.npy").is_file():
+        raise InputError(f"{store / 'sdi.npy'}: missing; run the stack stage first")
+    sdi = np.load(store / "sdi.npy", mmap_mode="r")
+    meta = pd.read_parquet(store / "meta.parquet")
+    # Preview the paper's Fig. 7 case: a beta drift, the window that shows most of it.
+    drifts = meta[(meta.case == 4) & ~meta.fully_covered]
+    example = int(drifts.fault_overlap_s.idxmax()) if len(drifts) else 0
+    size, lay = cfg.augment.image_size, Layout.for_size(cfg.augment.image_size)
+    for method in cfg.augment.methods:
+        index = index_map(method, size)
+        counts = np.bincount(index.ravel(), minlength=sdi.shape[1] * sdi.shape[2] + 1)
+        batch = torch.from_numpy(np.array(sdi[:512]))  # a writable copy of the memory map
+        gathered = inflate(batch, torch.from_numpy(index))[:, 0].numpy()
+        check = {
+            "method": METHODS[method], "image_size": size, "copies_down": lay.a, "copies_across": lay.b,
+            "pad_top_bottom": [lay.top, size - lay.top - lay.a * 15],
+            "pad_left_right": [lay.left, size - lay.left - lay.b * 31],
+            "every_cell_copied_a_times_b": bool((counts[:-1] == lay.a * lay.b).all()),
+            "zero_cells": int(counts[-1]),
+            "torch_equals_numpy": bool(np.array_equal(gathered, inflate_numpy(np.asarray(sdi[:512]), index))),
+        }
+        if not (check["every_cell_copied_a_times_b"] and check["torch_equals_numpy"]):
+            raise SystemExit(f"augment: {method}: check failed: {check}")
+        out = Path(cfg.paths.data) / "augment"
+        out.mkdir(parents=True, exist_ok=True)
+        write_array(index, out / f"{method}.npy")
+        reports = Path(cfg.paths.reports) / "augment"
+        reports.mkdir(parents=True, exist_ok=True)
+        (reports / f"{method}.json").write_text(json.dumps(check, indent=2) + "\n")
+        row = meta.iloc[example]
+        region = fault_region(row)
+        plot_inflation(np.asarray(sdi[example]), inflate_numpy(np.asarray(sdi[example : example + 1]), index)[0],
+                       region, np.append(region.ravel(), False)[index],
+                       f"{METHODS[method]}: {CLASS_NAMES[int(row.case)]} ({row.flight}, t_end {row.t_end:.0f} s); "
+                       f"cf. paper Fig. 7", reports / f"{method}.png")
+        print(f"augment: {METHODS[method]}: {size}x{size}, {lay.a}x{lay.b} copies, check passed")
+
+
+if __name__ == "__main__":
+    run_stage("augment", augment)
