@@ -1,7 +1,8 @@
 # aerofdc — `make run` installs everything and runs the pipeline; `make test` runs the tests.
 SHELL := /bin/bash
 PROFILE ?= cpu
-UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
+# uv from PATH, or installed from PyPI into .tools/ on a fresh machine
+UV ?= $(shell command -v uv 2>/dev/null || echo .tools/bin/uv)
 RUN := $(UV) run --frozen
 
 .PHONY: help install params run repro test bench ui clean
@@ -10,8 +11,8 @@ help: ## list the targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
 	@echo "  PROFILE=smoke|cpu|paper picks the profile of make run (default cpu)"
 
-$(UV):
-	python3 -m pip install --quiet --user uv || python3 -m pip install --quiet uv
+.tools/bin/uv:
+	python3 -m pip install --quiet --target .tools uv
 
 .venv/.installed: pyproject.toml uv.lock | $(UV)
 	$(UV) sync --frozen
