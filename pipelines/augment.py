@@ -43,26 +43,25 @@ def augment(cfg: Config) -> None:
     drifts = meta[(meta.case == 4) & ~meta.fully_covered]
     example = int(drifts.fault_overlap_s.idxmax()) if len(drifts) else 0
     size, lay = cfg.augment.image_size, Layout.for_size(cfg.augment.image_size)
+    sample = np.array(sdi[:512])  # a writable copy of the memory map, checked by every method
+    out, reports = Path(cfg.paths.data) / "augment", Path(cfg.paths.reports) / "augment"
+    out.mkdir(parents=True, exist_ok=True)
+    reports.mkdir(parents=True, exist_ok=True)
     for method in cfg.augment.methods:
         index = index_map(method, size)
         counts = np.bincount(index.ravel(), minlength=sdi.shape[1] * sdi.shape[2] + 1)
-        batch = torch.from_numpy(np.array(sdi[:512]))  # a writable copy of the memory map
-        gathered = inflate(batch, torch.from_numpy(index))[:, 0].numpy()
+        gathered = inflate(torch.from_numpy(sample), torch.from_numpy(index))[:, 0].numpy()
         check = {
             "method": METHODS[method], "image_size": size, "copies_down": lay.a, "copies_across": lay.b,
             "pad_top_bottom": [lay.top, size - lay.top - lay.a * 15],
             "pad_left_right": [lay.left, size - lay.left - lay.b * 31],
             "every_cell_copied_a_times_b": bool((counts[:-1] == lay.a * lay.b).all()),
             "zero_cells": int(counts[-1]),
-            "torch_equals_numpy": bool(np.array_equal(gathered, inflate_numpy(np.asarray(sdi[:512]), index))),
+            "torch_equals_numpy": bool(np.array_equal(gathered, inflate_numpy(sample, index))),
         }
         if not (check["every_cell_copied_a_times_b"] and check["torch_equals_numpy"]):
             raise SystemExit(f"augment: {method}: check failed: {check}")
-        out = Path(cfg.paths.data) / "augment"
-        out.mkdir(parents=True, exist_ok=True)
         write_array(index, out / f"{method}.npy")
-        reports = Path(cfg.paths.reports) / "augment"
-        reports.mkdir(parents=True, exist_ok=True)
         (reports / f"{method}.json").write_text(json.dumps(check, indent=2) + "\n")
         row = meta.iloc[example]
         region = fault_region(row)

@@ -225,12 +225,12 @@ def measure(true: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return measured
 
 
-def _fly_task(task: tuple) -> FlightResult | FlightDiverged:
+def _fly_task(task: tuple) -> tuple[str, FlightResult | FlightDiverged]:
     name, flight, aircraft, sim, seed = task
     try:
-        return fly(name, flight, aircraft, sim, seed)
+        return name, fly(name, flight, aircraft, sim, seed)
     except FlightDiverged as diverged:
-        return FlightDiverged(str(diverged))  # without the trace: keep the pickle small
+        return name, FlightDiverged(str(diverged))  # without the trace: keep the pickle small
 
 
 def fly_all(cfg) -> Iterator[FlightResult | FlightDiverged]:
@@ -253,15 +253,10 @@ def fly_all(cfg) -> Iterator[FlightResult | FlightDiverged]:
             pool = multiprocessing.get_context("spawn").Pool(workers)
             results = pool.imap_unordered(_fly_task, tasks)
         try:
-            for result in results:
-                bar.update(round(cfg.flights[_name(result, tasks)].duration_min * 60))
+            for name, result in results:
+                bar.update(round(cfg.flights[name].duration_min * 60))
                 yield result
         finally:
             if pool is not None:
                 pool.terminate()
 
-
-def _name(result, tasks) -> str:
-    if isinstance(result, FlightResult):
-        return result.name
-    return next(t[0] for t in tasks if str(result).startswith(f"flight {t[0]}"))
