@@ -84,3 +84,77 @@ stages:
             cache: false
         - reports/augment/${item}.json:
             cache: false
+
+  folds:
+    cmd: python pipelines/folds.py --params params.yaml
+    deps:
+      - pipelines/folds.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/io.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
+      - data/sdi
+    params:
+      - cv.n_folds
+      - cv.seed
+      - cv.val_fraction
+    outs:
+      - data/folds
+      - reports/folds.csv:
+          cache: false
+
+  finetune:
+    matrix:
+      method: ${augment.methods}
+      fold: ${cv.folds}
+    cmd: python pipelines/finetune.py --params params.yaml 'augment.methods=[${item.method}]' cv.fold=${item.fold}
+    deps:
+      - pipelines/finetune.py
+      - src/aerofdc/finetune.py
+      - src/aerofdc/train.py
+      - src/aerofdc/data.py
+      - src/aerofdc/model.py
+      - src/aerofdc/modelfile.py
+      - src/aerofdc/augment.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/tracking.py
+      - src/aerofdc/faults.py  # class names
+      - src/aerofdc/figures.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
+      - data/sdi
+      - data/folds
+      - data/augment/${item.method}.npy
+    params:
+      - augment.image_size
+      - model
+      - train
+      - cv.splitter
+    outs:
+      # persist: an interrupted fold resumes from its last.ckpt (if its config still matches)
+      - models/finetune/${item.method}/fold${item.fold}:
+          persist: true
+
+  compare:
+    cmd: python pipelines/compare.py --params params.yaml
+    deps:
+      - pipelines/compare.py
+      - src/aerofdc/compare.py
+      - src/aerofdc/figures.py
+      - src/aerofdc/tracking.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
+      - models/finetune
+    params:
+      - augment.methods
+      - cv.folds
+      - cv.splitter
+    outs:
+      - reports/augment_comparison.csv:
+          cache: false
+      - reports/augment_comparison.md:
+          cache: false
+      - reports/augment_pick.json:
+          cache: false
+      - reports/finetune_curves.png:
+          cache: false

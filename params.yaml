@@ -34,7 +34,7 @@ flights:
     aircraft: 'Y'
     condition: low altitude, LTO, manual
     pilot: lto
-    duration_min: 12
+    duration_min: 48
     altitude_m: 300
     start_agl_m: 80
     start_gamma_deg: 3
@@ -47,7 +47,7 @@ flights:
     aircraft: B1
     condition: high altitude, cruise, autopilot
     pilot: autopilot
-    duration_min: 12
+    duration_min: 48
     altitude_m: 10700
     speed_mps: 245
     change_every_s:
@@ -62,7 +62,7 @@ flights:
     aircraft: B1
     condition: low altitude, free flight, manual
     pilot: manual
-    duration_min: 12
+    duration_min: 48
     altitude_m: 2000
     speed_mps: 150
     max_bank_deg: 30
@@ -74,7 +74,7 @@ flights:
     aircraft: B2
     condition: low altitude, LTO, manual
     pilot: lto
-    duration_min: 12
+    duration_min: 48
     altitude_m: 450
     start_agl_m: 80
     start_gamma_deg: 3
@@ -87,7 +87,7 @@ flights:
     aircraft: D
     condition: high altitude, cruise, autopilot
     pilot: autopilot
-    duration_min: 12
+    duration_min: 48
     altitude_m: 3500
     speed_mps: 70
     change_every_s:
@@ -98,6 +98,12 @@ flights:
     turbulence:
       severity: 4
       wind_20ft_mps: 15
+augment:
+  methods:
+  - all_tile
+  - all_repeat
+  - all_flip
+  image_size: 32
 profile: cpu
 paths:
   data: data
@@ -119,16 +125,36 @@ inject:
   min_duration_s: 10
 sdi:
   window_s: 30
-  stride_s: 2.0
+  stride_s: 4.0
   min_fault_s: 2.0
   segment_s: 300
-augment:
-  methods:
-  - all_tile
-  - all_repeat
-  - all_flip
-  - lr_flip_tile
-  - lr_flip_repeat
-  - ud_flip_tile
-  - ud_flip_repeat
-  image_size: 64
+model:
+  width: 0.125
+  weights: random
+  mean: 0.449
+  std: 0.226
+train:
+  optimizer: adam
+  lr: 0.0003
+  momentum: 0.9
+  weight_decay: 0.0
+  batch_size: 32
+  epochs: 20
+  seed: 0
+  accelerator: auto
+  precision: 32-true
+  channels_last: false
+  threads: 0
+  eval_batch_size: 500
+cv:
+  splitter: random
+  n_folds: 5
+  folds:
+  - 0
+  - 1
+  fold: null
+  seed: 0
+  val_fraction: 0.1
+tracking:
+  uri: sqlite:///mlflow.db
+  experiment: aerofdc

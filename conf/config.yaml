@@ -3,6 +3,7 @@
 defaults:
   - aircraft: [Y, B1, B2, D]
   - flights: [Y_lto, B1_cruise, B1_free, B2_lto, D_cruise]
+  - augment: all      # augment.methods; augment=NAME picks one (conf/augment/)
   - _self_
   - profile: cpu
 
@@ -36,9 +37,39 @@ sdi:
   segment_s: 300      # flight blocks for leak-free folds
 
 augment:
-  # the seven inflation methods of the paper's Section 4.1 (see src/aerofdc/augment.py)
-  methods: [all_tile, all_repeat, all_flip, lr_flip_tile, lr_flip_repeat, ud_flip_tile, ud_flip_repeat]
   image_size: 224     # VGG16's input; smaller sizes keep the paper's rule (whole copies, padding)
+
+model:
+  width: 1.0          # channel multiplier; 1.0 is the paper's VGG16 (134,300,362 parameters)
+  weights: imagenet   # imagenet | random | auto (ImageNet if the file can be had, else random)
+  mean: 0.449         # input normalisation: ImageNet's RGB mean and std averaged (grey level)
+  std: 0.226
+
+train:                # the paper's recipe (Section 4.2)
+  optimizer: sgd      # sgd | adam
+  lr: 1.0e-4          # constant
+  momentum: 0.9
+  weight_decay: 0.0
+  batch_size: 100
+  epochs: 50          # no early stopping; the last epoch's net is the one kept
+  seed: 0
+  accelerator: auto   # Lightning picks a GPU when there is one
+  precision: 32-true  # Lightning precision, or auto: bf16-mixed on a GPU with bf16 units, else fp32
+  channels_last: false
+  threads: 0          # torch CPU threads; 0 = one per core
+  eval_batch_size: 500
+
+cv:
+  splitter: random    # random (the paper's: shuffled windows) | grouped (whole flight segments)
+  n_folds: 5
+  folds: [0, 1, 2, 3, 4]  # the folds finetune trains (a DVC matrix over augment.methods x cv.folds)
+  fold: null          # set to train one fold only (DVC matrix entries; Hydra sweeps cv.fold=0,1)
+  seed: 0
+  val_fraction: 0.1   # of each fold's training part: the validation split for model selection
+
+tracking:
+  uri: sqlite:///mlflow.db  # MLFLOW_TRACKING_URI in the environment overrides it
+  experiment: aerofdc
 
 hydra:
   run:

@@ -20,9 +20,11 @@ def run_pipeline_script(stage: str, *overrides: str, cwd: Path) -> subprocess.Co
 
 @pytest.fixture(scope="session")
 def smoke_run(tmp_path_factory) -> Path:
-    """data/ and reports/ of simulate -> inject -> stack -> augment on the smoke profile."""
+    """data/ and reports/ of simulate -> inject -> stack -> augment -> folds on the smoke profile."""
     work = tmp_path_factory.mktemp("smoke")
-    for stage in ("simulate", "inject", "stack", "augment"):
-        done = run_pipeline_script(stage, "simulate.workers=2", "paths.data=data", "paths.reports=reports", cwd=work)
+    for stage in ("simulate", "inject", "stack", "augment", "folds"):
+        extra = ["augment=all"] if stage == "augment" else []  # every map, though smoke trains two
+        done = run_pipeline_script(stage, "simulate.workers=2", "paths.data=data", "paths.reports=reports", *extra,
+                                   cwd=work)
         assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
     return work

@@ -39,11 +39,36 @@ def test_paper_profile_keeps_table_1_durations():
         ("sdi.stride_s=fast", "sdi.stride_s"),
         ("inject.min_duration_s=90", "inject.min_duration_s"),
         ("flights.D_cruise.turbulence.severity=9", "flights.D_cruise.turbulence.severity"),
+        ("model.weights=imagenet", "model.weights"),  # smoke's width 1/16 cannot take them
+        ("model.width=1.5", "model.width"),
+        ("train.optimizer=rmsprop", "train.optimizer"),
+        ("train.epochs=0", "train.epochs"),
+        ("cv.splitter=stratified", "cv.splitter"),
+        ("cv.fold=5", "cv.fold"),
+        ("cv.folds=[0,7]", "cv.folds"),
+        ("cv.val_fraction=1.0", "cv.val_fraction"),
     ],
 )
 def test_bad_values_name_their_key(override, key):
     with pytest.raises(ConfigError, match=f"^{key}: "):
         validate(compose("smoke", [override]))
+
+
+def test_augment_group_picks_one_method_and_cv_fold_narrows_the_folds():
+    cfg = validate(compose("cpu", ["augment=lr_flip_tile", "cv.fold=3"]))
+    assert cfg.augment.methods == ["lr_flip_tile"] and cfg.folds_to_run() == [3]
+    assert validate(compose("cpu")).folds_to_run() == [0, 1]
+
+
+def test_dvc_matrix_overrides_apply_to_a_params_file(tmp_path):
+    from aerofdc.config import load_params
+
+    path = tmp_path / "params.yaml"
+    path.write_text(params_yaml("smoke"))
+    cfg = load_params(path, ["augment.methods=[all_flip]", "cv.fold=1"])
+    assert cfg.augment.methods == ["all_flip"] and cfg.folds_to_run() == [1]
+    with pytest.raises(ConfigError, match="^cv.fould: not a key"):
+        load_params(path, ["cv.fould=1"])
 
 
 def test_window_longer_than_a_flight_is_refused():

@@ -38,8 +38,9 @@ def test_sdi_store_has_the_documented_format(smoke_run):
 
 
 def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_path):
-    for stage in ("simulate", "inject", "stack", "augment"):
-        done = run_pipeline_script(stage, "simulate.workers=1", "paths.data=data", "paths.reports=reports",
+    for stage in ("simulate", "inject", "stack", "augment", "folds"):
+        extra = ["augment=all"] if stage == "augment" else []
+        done = run_pipeline_script(stage, "simulate.workers=1", "paths.data=data", "paths.reports=reports", *extra,
                                    cwd=tmp_path)
         assert done.returncode == 0, done.stderr
     one, two = _hashes(tmp_path / "data"), _hashes(smoke_run / "data")
@@ -66,12 +67,13 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     subprocess.run(["git", "init", "-q"], cwd=work, check=True)
 
     first = _dvc(work, "repro")
-    assert all(f"Running stage '{s}'" in first for s in ("simulate", "inject", "stack", "augment@all_tile"))
+    stages = ("simulate", "inject", "stack", "augment@all_tile", "folds", "finetune@all_repeat-1", "compare")
+    assert all(f"Running stage '{s}'" in first for s in stages), first
     again = _dvc(work, "repro")
     assert "Running stage" not in again and "up to date" in again
 
     params = work / "params.yaml"
     params.write_text(params.read_text().replace("  stride_s: 5.0", "  stride_s: 10.0"))
     changed = _dvc(work, "repro")
-    assert "Running stage 'stack'" in changed
+    assert "Running stage 'stack'" in changed and "Running stage 'compare'" in changed
     assert "Running stage 'simulate'" not in changed and "Running stage 'inject'" not in changed

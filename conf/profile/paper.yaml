@@ -3,3 +3,6 @@
 profile: paper
 sdi:
   stride_s: 0.54
+train:
+  precision: auto       # bf16-mixed on a GPU with bf16 units, fp32 elsewhere (bf16 is 10-130x slower on these CPUs)
+  channels_last: true

@@ -1,5 +1,8 @@
 # @package _global_
 # Seconds: what the tests and CI run end to end. Each flight long enough for one circuit.
+# Two augmentation methods x two folds, a VGG16 at 1/16 width on 32x32 images, 3 epochs.
+defaults:
+  - override /augment: pair
 profile: smoke
 flights:
   Y_lto: {duration_min: 6}
@@ -11,3 +14,13 @@ sdi:
   stride_s: 5.0
 augment:
   image_size: 32
+model:
+  width: 0.0625
+  weights: random     # no machine here can download ImageNet weights; width < 1 cannot take them
+train:
+  optimizer: adam
+  lr: 1.0e-3
+  batch_size: 32
+  epochs: 3
+cv:
+  folds: [0, 1]

@@ -115,3 +115,11 @@ def inflate_numpy(sdi: np.ndarray, index: np.ndarray) -> np.ndarray:
     """The same gather in numpy, for figures and checks: [B, 15, 31] -> [B, S, S]."""
     flat = np.concatenate([sdi.reshape(len(sdi), -1), np.zeros((len(sdi), 1), sdi.dtype)], axis=1)
     return flat[:, index]
+
+
+def to_images(sdi, index, mean: float, std: float):
+    """Network input from a batch of SDIs [B, 15, 31]: the gather, then the net's normalisation.
+
+    Zero padding becomes (0 - mean) / std, exactly as a black border of a normalised photo.
+    Training, evaluation and `detect` all call this, so the three see the same images."""
+    return (inflate(sdi, index) - mean) / std

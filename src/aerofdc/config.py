@@ -26,6 +26,7 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
 SIM_HZ = 120
+OPTIMIZERS = ("sgd", "adam")
 
 
 class ConfigError(ValueError):
@@ -122,8 +123,51 @@ class Augment:
 
 
 @dataclass
+class Model:
+    width: float = 1.0  # channel multiplier of every layer; 1.0 is the paper's VGG16
+    weights: str = "imagenet"  # imagenet | random | auto (ImageNet, else random, recorded)
+    # The net's input normalisation: ImageNet's RGB mean and std averaged, the grey-level
+    # equivalent of what its pretrained weights expect.
+    mean: float = 0.449
+    std: float = 0.226
+
+
+@dataclass
+class Train:
+    optimizer: str = "sgd"  # sgd | adam
+    lr: float = 1e-4
+    momentum: float = 0.9  # SGD only
+    weight_decay: float = 0.0
+    batch_size: int = 100
+    epochs: int = 50
+    seed: int = 0
+    accelerator: str = "auto"  # Lightning's choice: a GPU when there is one
+    precision: str = "32-true"  # Lightning precision, e.g. bf16-mixed on a GPU
+    channels_last: bool = False
+    threads: int = 0  # torch CPU threads; 0 = one per core
+    eval_batch_size: int = 500
+
+
+@dataclass
+class Cv:
+    splitter: str = "random"  # random (the paper's) | grouped (whole flight segments)
+    n_folds: int = 5
+    folds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])  # the folds trained
+    fold: int | None = None  # one fold only (a DVC matrix entry or a Hydra sweep)
+    seed: int = 0
+    val_fraction: float = 0.1  # of each fold's training part, for model selection
+
+
+@dataclass
+class Tracking:
+    uri: str = "sqlite:///mlflow.db"  # MLFLOW_TRACKING_URI in the environment wins
+    experiment: str = "aerofdc"
+
+
+@dataclass
 class Paths:
     data: str = "data"
+    models: str = "models"
     reports: str = "reports"
 
 
@@ -137,6 +181,13 @@ class Config:
     inject: Inject = field(default_factory=Inject)
     sdi: Sdi = field(default_factory=Sdi)
     augment: Augment = field(default_factory=Augment)
+    model: Model = field(default_factory=Model)
+    train: Train = field(default_factory=Train)
+    cv: Cv = field(default_factory=Cv)
+    tracking: Tracking = field(default_factory=Tracking)
+
+    def folds_to_run(self) -> list[int]:
+        return self.cv.folds if self.cv.fold is None else [self.cv.fold]
 
 
 def compose(profile: str = DEFAULT_PROFILE, overrides: list[str] | None = None) -> DictConfig:
@@ -206,6 +257,7 @@ def validate(raw: DictConfig | dict) -> Config:
         _check(m in METHODS, "augment.methods", f"unknown method {m!r}; known: {', '.join(METHODS)}")
     _check(aug.image_size >= max(M_ROWS, N_COLS), "augment.image_size",
            f"must be >= {max(M_ROWS, N_COLS)} (the SDI is {M_ROWS}x{N_COLS}), got {aug.image_size}")
+    _validate_training(cfg)
     for name, f in cfg.flights.items():
         k = f"flights.{name}"
         _check(f.aircraft in cfg.aircraft, f"{k}.aircraft", f"unknown aircraft {f.aircraft!r}; known: {', '.join(cfg.aircraft)}")
@@ -221,6 +273,30 @@ def validate(raw: DictConfig | dict) -> Config:
     return cfg
 
 
+def _validate_training(cfg: Config) -> None:
+    from aerofdc.folds import SPLITTERS
+    from aerofdc.model import WEIGHT_SOURCES
+
+    m, t, cv = cfg.model, cfg.train, cfg.cv
+    _check(0 < m.width <= 1, "model.width", f"must lie in (0, 1], got {m.width}")
+    _check(m.weights in WEIGHT_SOURCES, "model.weights", f"unknown {m.weights!r}; known: {', '.join(WEIGHT_SOURCES)}")
+    _check(m.weights == "random" or m.width == 1, "model.weights",
+           f"ImageNet weights fit only model.width 1.0, got {m.width}; use model.weights: random")
+    _check(m.std > 0, "model.std", f"must be > 0, got {m.std}")
+    _check(t.optimizer in OPTIMIZERS, "train.optimizer", f"unknown {t.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+    _check(t.lr > 0, "train.lr", f"must be > 0, got {t.lr}")
+    for key in ("batch_size", "epochs", "eval_batch_size"):
+        _check(getattr(t, key) >= 1, f"train.{key}", f"must be >= 1, got {getattr(t, key)}")
+    _check(t.threads >= 0, "train.threads", f"must be >= 0, got {t.threads}")
+    _check(cv.splitter in SPLITTERS, "cv.splitter", f"unknown {cv.splitter!r}; known: {', '.join(SPLITTERS)}")
+    _check(cv.n_folds >= 2, "cv.n_folds", f"must be >= 2, got {cv.n_folds}")
+    for k in cfg.folds_to_run():
+        _check(0 <= k < cv.n_folds, "cv.fold" if cv.fold is not None else "cv.folds",
+               f"fold {k} outside 0..{cv.n_folds - 1}")
+    _check(len(cfg.folds_to_run()) > 0, "cv.folds", "no fold configured")
+    _check(0 < cv.val_fraction < 1, "cv.val_fraction", f"must lie in (0, 1), got {cv.val_fraction}")
+
+
 def as_dict(obj: Any) -> Any:
     """A dataclass config section as plain dicts and lists (for pickling to workers)."""
     return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
@@ -232,9 +308,10 @@ def load_params(path: str | Path, overrides: list[str] | None = None) -> Config:
     if not path.is_file():
         raise ConfigError(f"{path}: no such params file (run `make params`)")
     raw = OmegaConf.load(path)
+    absent = object()
     for item in overrides or []:
         key, sep, _ = item.partition("=")
-        if not sep or OmegaConf.select(raw, key, default=None) is None:
+        if not sep or OmegaConf.select(raw, key, default=absent) is absent:
             raise ConfigError(f"{key}: not a key of {path} (override {item!r})")
     return validate(OmegaConf.merge(raw, OmegaConf.from_dotlist(list(overrides or []))))
 

@@ -171,3 +171,41 @@ def plot_inflation(sdi: np.ndarray, image: np.ndarray, fault: np.ndarray, inflat
     path = Path(path)
     _save_atomic(fig, path)
     return path
+
+
+def plot_training_curves(history: pd.DataFrame, title: str, path: str | os.PathLike) -> Path:
+    """Loss and accuracy per epoch for train, val and test (one fold's history.csv)."""
+    fig = Figure(figsize=(10, 3.8), layout="constrained")
+    loss_ax, acc_ax = fig.subplots(1, 2)
+    for split, style in (("train", "-"), ("val", "--"), ("test", ":")):
+        loss_ax.plot(history.epoch, history[f"{split}_loss"], style, label=split)
+        acc_ax.plot(history.epoch, history[f"{split}_acc"], style, label=f"{split} accuracy")
+    acc_ax.plot(history.epoch, history.test_f1, "-.", label="test macro-F1")
+    loss_ax.set(xlabel="epoch", ylabel="cross-entropy", title="loss")
+    acc_ax.set(xlabel="epoch", ylim=(0, 1), title="accuracy")
+    for ax in (loss_ax, acc_ax):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path
+
+
+def plot_method_curves(histories: dict[tuple[str, int], pd.DataFrame], path: str | os.PathLike) -> Path:
+    """Validation and test accuracy per epoch, one line per method (mean over its folds)."""
+    fig = Figure(figsize=(10, 3.8), layout="constrained")
+    val_ax, test_ax = fig.subplots(1, 2, sharey=True)
+    for method in dict.fromkeys(m for m, _ in histories):
+        runs = [h.set_index("epoch") for (m, _), h in histories.items() if m == method]
+        mean = pd.concat(runs).groupby(level=0).mean()
+        val_ax.plot(mean.index, mean.val_acc, label=method)
+        test_ax.plot(mean.index, mean.test_acc, label=method)
+    val_ax.set(xlabel="epoch", ylabel="accuracy (mean over folds)", title="validation", ylim=(0, 1))
+    test_ax.set(xlabel="epoch", title="test")
+    for ax in (val_ax, test_ax):
+        ax.grid(alpha=0.3)
+    test_ax.legend(fontsize=8)
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path

@@ -24,6 +24,7 @@ log = logging.getLogger(__name__)
 
 WEIGHT_SOURCES = ("imagenet", "random", "auto")
 HIDDEN = 4096  # VGG16's two hidden Linear widths
+N_CONVS = 13
 _HEAD = "classifier.6."  # state-dict prefix of the last Linear, here and in torchvision
 _DOWNLOAD_TIMEOUT_S = 30.0  # per socket operation: a blackholed network fails instead of hanging
 
@@ -50,26 +51,36 @@ def _init_like_torchvision(model: nn.Module) -> None:
 def build_vgg16_fdc(num_classes: int = 10, width: float = 1.0) -> nn.Module:
     """VGG16-FDC: torchvision's VGG16 layout with a 1-channel first conv and a `num_classes` head.
 
-    Built from torchvision's own config "D" and `make_layers` (13 convs, 5 max-pools), then
-    adaptive avg-pool to 7 x 7 and Linear-ReLU-Dropout-Linear-ReLU-Dropout-Linear, with the
-    same state-dict names as `torchvision.models.vgg16` so its ImageNet weights load by name.
     At width 1.0 it has 134,300,362 parameters. `width` multiplies every conv's out channels and
     both hidden Linear widths (rounded, at least 1), so CPU profiles train the same architecture.
+    """
+    convs = [_scale(v, width) for v in cfgs["D"] if v != "M"]
+    return build_from_widths(convs, [_scale(HIDDEN, width)] * 2, num_classes)
+
+
+def build_from_widths(convs: list[int], hidden: list[int], num_classes: int = 10) -> nn.Module:
+    """VGG16-FDC with the given 13 conv and 2 hidden Linear widths (a pruned net is one such).
+
+    Built from torchvision's config "D" and `make_layers` (13 convs, 5 max-pools), then
+    adaptive avg-pool to 7 x 7 and Linear-ReLU-Dropout-Linear-ReLU-Dropout-Linear, with the
+    same state-dict names as `torchvision.models.vgg16` so its ImageNet weights load by name.
     The classifier is built here rather than by `torchvision.models.VGG`, whose hard-wired
     25088 x 4096 Linear would cost ~0.4 GB and ~2 s on every small build.
     """
-    cfg = [v if v == "M" else _scale(v, width) for v in cfgs["D"]]
+    if len(convs) != N_CONVS or len(hidden) != 2:
+        raise ValueError(f"VGG16-FDC has {N_CONVS} conv and 2 hidden widths, got {len(convs)} and {len(hidden)}")
+    widths = iter(convs)
+    cfg = [v if v == "M" else next(widths) for v in cfgs["D"]]
     features = make_layers(cfg)
     features[0] = nn.Conv2d(1, cfg[0], kernel_size=3, padding=1)  # grey-level SDI, not RGB
-    last_conv, hidden = cfg[-2], _scale(HIDDEN, width)
     classifier = nn.Sequential(
-        nn.Linear(last_conv * 7 * 7, hidden),
+        nn.Linear(convs[-1] * 7 * 7, hidden[0]),
         nn.ReLU(inplace=True),
         nn.Dropout(),
-        nn.Linear(hidden, hidden),
+        nn.Linear(hidden[0], hidden[1]),
         nn.ReLU(inplace=True),
         nn.Dropout(),
-        nn.Linear(hidden, num_classes),
+        nn.Linear(hidden[1], num_classes),
     )
     model = nn.Sequential(OrderedDict(
         features=features,
@@ -79,6 +90,13 @@ def build_vgg16_fdc(num_classes: int = 10, width: float = 1.0) -> nn.Module:
     ))
     _init_like_torchvision(model)
     return model
+
+
+def widths_of(model: nn.Module) -> tuple[list[int], list[int]]:
+    """The 13 conv and 2 hidden Linear widths of a VGG16-FDC (pruned or not)."""
+    convs = [m.out_channels for m in model.features if isinstance(m, nn.Conv2d)]
+    linears = [m for m in model.classifier if isinstance(m, nn.Linear)]
+    return convs, [m.out_features for m in linears[:-1]]
 
 
 def count_parameters(model: nn.Module) -> int:

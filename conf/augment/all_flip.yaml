@@ -1,0 +1,2 @@
+# One inflation method: python pipelines/finetune.py augment=all_flip
+methods: [all_flip]

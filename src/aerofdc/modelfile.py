@@ -1,0 +1,52 @@
+"""Model files: a VGG16-FDC (pruned or not) as its widths, its metadata and a plain state dict.
+
+A pruned VGG16-FDC is fully described by its 13 conv and 2 hidden widths, so a file holds
+those, the metadata later stages and `detect` need (augmentation method, image size, class
+names, normalisation, ...) and the state dict: it loads with `torch.load(weights_only=True)`
+into a rebuilt net, without Lightning or the pruning code.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from aerofdc.model import build_from_widths, widths_of
+
+FORMAT = "aerofdc.vgg16_fdc/1"
+
+
+def save_model_file(path: str | Path, model: nn.Module, metadata: dict[str, Any]) -> None:
+    """Write `model` and `metadata` (plain str/int/float/bool/list/dict values) atomically."""
+    convs, hidden = widths_of(model)
+    payload = {
+        "format": FORMAT,
+        "conv_widths": convs,
+        "hidden_widths": hidden,
+        "num_classes": model.classifier[-1].out_features,
+        "metadata": metadata,
+        "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+
+
+def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
+    """The rebuilt net (eval mode, CPU) and its metadata; ValueError names a file that is not one."""
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError) as err:
+        raise ValueError(f"{path}: not a readable model file ({err})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{path}: not an aerofdc model file (format {FORMAT!r} expected)")
+    model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"])
+    model.load_state_dict(payload["state_dict"])
+    return model.eval(), payload["metadata"]

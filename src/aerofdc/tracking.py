@@ -1,0 +1,62 @@
+"""MLflow tracking: one experiment, a parent run per stage invocation, nested runs below it.
+
+The tracking URI defaults to a SQLite file in the project (`sqlite:///mlflow.db`): MLflow's
+file store raises on MLflow >= 3.13. `MLFLOW_TRACKING_URI` in the environment wins over the
+config, so a shared tracking server (PostgreSQL backend) needs no config change.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import subprocess
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import mlflow
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def git_commit() -> str:
+    try:
+        done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=False)
+    except OSError:
+        return "unknown"
+    return done.stdout.strip() or "unknown"
+
+
+def setup(uri: str, experiment: str) -> None:
+    mlflow.set_tracking_uri(os.environ.get("MLFLOW_TRACKING_URI") or uri)
+    # Alembic logs every schema migration of a fresh SQLite store at INFO: noise in stage logs.
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    mlflow.set_experiment(experiment)
+
+
+def flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{"train": {"lr": 1e-4}} -> {"train.lr": 1e-4}, for mlflow.log_params."""
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        if isinstance(value, dict):
+            out.update(flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+@contextlib.contextmanager
+def stage_run(stage: str, params: dict[str, Any], tags: dict[str, str] | None = None) -> Iterator[mlflow.ActiveRun]:
+    """The parent run of one stage invocation, tagged with the stage and the git commit."""
+    with mlflow.start_run(run_name=stage, tags={"stage": stage, "git_commit": git_commit(), **(tags or {})}) as run:
+        mlflow.log_params(flatten(params))
+        yield run
+
+
+@contextlib.contextmanager
+def child_run(name: str, tags: dict[str, str]) -> Iterator[mlflow.ActiveRun]:
+    parent = mlflow.active_run()
+    stage = parent.data.tags.get("stage", "") if parent else ""
+    with mlflow.start_run(run_name=name, nested=True, tags={"stage": stage, "git_commit": git_commit(), **tags}) as run:
+        yield run

@@ -1,0 +1,128 @@
+"""Fine-tuning VGG16-FDC on one cross-validation fold with PyTorch Lightning.
+
+`FdcModule` is the paper's recipe (SGD, momentum 0.9, constant lr, cross-entropy, no early
+stopping) with the optimiser as config. After every training epoch it scores the validation
+and the test part (the paper's protocol: the test part is scored at the end of every epoch)
+and appends one row to its history, which travels inside the checkpoint: a resumed fold
+keeps every epoch it already trained.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from torch import nn
+from torchmetrics import MeanMetric, MetricCollection
+from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
+
+from aerofdc.config import OPTIMIZERS
+from aerofdc.data import TEST, VAL
+
+SPLITS = ("train", "val", "test")
+
+
+class FdcModule(L.LightningModule):
+    def __init__(self, net: nn.Module, *, num_classes: int, optimizer: str, lr: float, momentum: float,
+                 weight_decay: float, channels_last: bool = False):
+        super().__init__()
+        self.net = net
+        self.optimizer, self.lr, self.momentum, self.weight_decay = optimizer, lr, momentum, weight_decay
+        self.channels_last = channels_last
+        # ModuleDict keys must not shadow nn.Module attributes ("train" is a method)
+        self.metrics = nn.ModuleDict({f"{split}_split": MetricCollection({
+            "acc": MulticlassAccuracy(num_classes, average="micro"),
+            "f1": MulticlassF1Score(num_classes, average="macro"),
+        }) for split in SPLITS})
+        self.losses = nn.ModuleDict({f"{split}_split": MeanMetric() for split in SPLITS})
+        self.history: list[dict[str, float]] = []
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if self.channels_last:
+            images = images.contiguous(memory_format=torch.channels_last)
+        return self.net(images)
+
+    def _score(self, split: str, batch) -> torch.Tensor:
+        images, labels = batch
+        logits = self(images)
+        loss = nn.functional.cross_entropy(logits, labels)
+        self.losses[f"{split}_split"].update(loss.detach(), weight=len(labels))
+        self.metrics[f"{split}_split"].update(logits.detach(), labels)
+        return loss
+
+    def training_step(self, batch, batch_idx: int) -> torch.Tensor:
+        loss = self._score("train", batch)
+        self.log("loss", loss.detach(), prog_bar=True, on_step=True, on_epoch=False)
+        return loss
+
+    def validation_step(self, batch, batch_idx: int, dataloader_idx: int = 0) -> None:
+        self._score({VAL: "val", TEST: "test"}[dataloader_idx], batch)
+
+    def on_validation_epoch_end(self) -> None:
+        # Runs after the epoch's last training batch, so the train metrics cover the whole epoch.
+        if self.trainer.sanity_checking:
+            return
+        row: dict[str, float] = {"epoch": self.current_epoch + 1}
+        for split in SPLITS:
+            loss, metrics = self.losses[f"{split}_split"], self.metrics[f"{split}_split"]
+            row[f"{split}_loss"] = float(loss.compute())
+            for name, value in metrics.compute().items():
+                row[f"{split}_{name}"] = float(value)
+            loss.reset()
+            metrics.reset()
+        self.history.append(row)
+        self.log_dict({k: row[k] for k in ("val_acc", "test_acc")}, prog_bar=True)
+
+    def configure_optimizers(self):
+        params = self.net.parameters()
+        if self.optimizer == "sgd":
+            return torch.optim.SGD(params, lr=self.lr, momentum=self.momentum, weight_decay=self.weight_decay)
+        if self.optimizer == "adam":
+            return torch.optim.Adam(params, lr=self.lr, weight_decay=self.weight_decay)
+        raise ValueError(f"train.optimizer: unknown {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["aerofdc_history"] = list(self.history)
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self.history = list(checkpoint.get("aerofdc_history", []))
+
+
+class EpochEnd(L.Callback):
+    """After each epoch: save `last.ckpt` atomically (write, then rename, so a kill mid-write
+    leaves the previous checkpoint intact; Lightning's ModelCheckpoint writes in place), then
+    hand the epoch's history row to `on_row` (history.csv, MLflow)."""
+
+    def __init__(self, checkpoint: Path, on_row, extra: dict[str, Any]):
+        self.checkpoint, self.on_row, self.extra = Path(checkpoint), on_row, extra
+
+    def on_train_epoch_end(self, trainer: L.Trainer, module: FdcModule) -> None:
+        tmp = self.checkpoint.with_name(self.checkpoint.name + ".tmp")
+        trainer.save_checkpoint(tmp, weights_only=False)  # full state: optimiser, loops, history
+        os.replace(tmp, self.checkpoint)
+        self.on_row(module.history)
+
+    def state_dict(self) -> dict[str, Any]:
+        return dict(self.extra)  # e.g. the config fingerprint, checked before resuming
+
+
+def read_checkpoint_extra(path: Path) -> dict[str, Any] | None:
+    """The EpochEnd state saved in a checkpoint, or None when the file is unreadable."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError):  # torn or foreign file
+        return None
+    for key, state in ckpt.get("callbacks", {}).items():
+        if key.startswith("EpochEnd"):
+            return state
+    return None
+
+
+def table4_accuracy(history: list[dict[str, float]], last: int = 5) -> float:
+    """The paper's fold number: mean test accuracy of the last min(`last`, epochs) epochs."""
+    tail = history[-min(last, len(history)):]
+    return sum(row["test_acc"] for row in tail) / len(tail)

@@ -1,0 +1,124 @@
+"""Fine-tuning on the smoke profile: loss falls, history and model files, resume, MLflow."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mlflow
+import pandas as pd
+import pytest
+import torch
+from conftest import ROOT, run_pipeline_script
+
+from aerofdc.faults import N_CLASSES
+from aerofdc.modelfile import load_model_file
+
+FOLD = Path("models/finetune/all_tile/fold0")
+
+
+def finetune(work: Path, *overrides: str) -> subprocess.CompletedProcess:
+    return run_pipeline_script("finetune", "augment=all_tile", "cv.fold=0", *overrides, cwd=work)
+
+
+@pytest.fixture(scope="module")
+def trained(smoke_run, tmp_path_factory) -> Path:
+    """A copy of the smoke data with all_tile fold 0 trained for 4 epochs."""
+    work = tmp_path_factory.mktemp("finetune")
+    shutil.copytree(smoke_run / "data", work / "data")
+    done = finetune(work, "train.epochs=4")
+    assert done.returncode == 0, done.stdout + done.stderr
+    return work
+
+
+def test_training_loss_falls_and_history_has_every_epoch(trained):
+    history = pd.read_csv(trained / FOLD / "history.csv")
+    assert list(history.epoch) == [1, 2, 3, 4]
+    assert history.train_loss.iloc[-1] < history.train_loss.iloc[0]
+    for split in ("train", "val", "test"):
+        assert history[f"{split}_acc"].between(0, 1).all() and history[f"{split}_f1"].between(0, 1).all()
+
+
+def test_summary_holds_the_papers_fold_number(trained):
+    summary = json.loads((trained / FOLD / "summary.json").read_text())
+    history = pd.read_csv(trained / FOLD / "history.csv")
+    assert summary["table4_test_acc"] == pytest.approx(history.test_acc.tail(4).mean())
+    assert summary["weights"] == "random" and summary["splitter"] == "random"
+    assert 0 < summary["test_majority_rate"] < 1
+    assert (trained / FOLD / "curves.png").stat().st_size > 10_000
+
+
+def test_model_file_loads_weights_only_into_a_rebuilt_net(trained):
+    model, meta = load_model_file(trained / FOLD / "model.pt")
+    assert meta["augment_method"] == "all_tile" and meta["image_size"] == 32 and len(meta["class_names"]) == N_CLASSES
+    with torch.no_grad():
+        assert model(torch.zeros(2, 1, 32, 32)).shape == (2, N_CLASSES)
+
+
+def test_mlflow_holds_a_parent_and_a_nested_run_with_tags(trained):
+    mlflow.set_tracking_uri(f"sqlite:///{trained / 'mlflow.db'}")
+    runs = mlflow.search_runs(experiment_names=["aerofdc"], filter_string="tags.method = 'all_tile'")
+    assert len(runs) == 1
+    child = runs.iloc[0]
+    assert child["tags.fold"] == "0" and child["tags.weights"] == "random" and child["tags.stage"] == "finetune"
+    assert child["metrics.last_test_acc"] >= 0 and len(child["tags.git_commit"]) > 0
+    parent = mlflow.get_run(child["tags.mlflow.parentRunId"])
+    assert parent.data.tags["stage"] == "finetune"
+    history = mlflow.MlflowClient().get_metric_history(child.run_id, "val_acc")
+    assert [m.step for m in history] == [1, 2, 3, 4]
+
+
+def test_a_killed_fold_resumes_with_its_history(trained, tmp_path):
+    shutil.copytree(trained / "data", tmp_path / "data")
+    args = [sys.executable, str(ROOT / "pipelines" / "finetune.py"), "profile=smoke", f"hydra.run.dir={tmp_path}/hydra",
+            "augment=all_tile", "cv.fold=0", "train.epochs=6"]
+    history_file = tmp_path / FOLD / "history.csv"
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        if history_file.is_file() and len(pd.read_csv(history_file)) >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = pd.read_csv(history_file)
+    assert 2 <= len(before) < 6, "killed mid-training"
+    done = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "resuming from" in done.stdout
+    after = pd.read_csv(history_file)
+    assert list(after.epoch) == [1, 2, 3, 4, 5, 6]
+    # the checkpoint is written before history.csv, so it holds at least the epochs the file shows
+    pd.testing.assert_frame_equal(after.iloc[: len(before)], before)
+
+
+def test_a_changed_config_starts_the_fold_afresh(trained, tmp_path):
+    shutil.copytree(trained / "data", tmp_path / "data")
+    shutil.copytree(trained / "models", tmp_path / "models")
+    done = finetune(tmp_path, "train.epochs=4", "train.lr=0.002")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "starts afresh" in done.stdout and "resuming" not in done.stdout
+    old = pd.read_csv(trained / FOLD / "history.csv")
+    new = pd.read_csv(tmp_path / FOLD / "history.csv")
+    assert len(new) == 4 and not new.train_loss.equals(old.train_loss)
+
+
+def test_same_config_again_resumes_the_finished_fold_without_training(trained, tmp_path):
+    shutil.copytree(trained / "data", tmp_path / "data")
+    shutil.copytree(trained / "models", tmp_path / "models")
+    done = finetune(tmp_path, "train.epochs=4")
+    assert done.returncode == 0 and "resuming from" in done.stdout
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / FOLD / "history.csv"), pd.read_csv(trained / FOLD / "history.csv"))
+
+
+def test_missing_folds_file_is_one_clear_error(trained, tmp_path):
+    shutil.copytree(trained / "data", tmp_path / "data")
+    (tmp_path / "data" / "folds" / "folds.parquet").unlink()
+    done = finetune(tmp_path)
+    assert done.returncode == 2
+    assert "folds.parquet: missing" in done.stderr and "Traceback" not in done.stderr
