@@ -158,3 +158,95 @@ stages:
           cache: false
       - reports/finetune_curves.png:
           cache: false
+
+  prune:
+    foreach: ${prune.criteria}
+    do:
+      cmd: python pipelines/prune.py --params params.yaml 'prune.criteria=[${item}]'
+      deps:
+        - pipelines/prune.py
+        - src/aerofdc/prune_folds.py
+        - src/aerofdc/prune.py
+        - src/aerofdc/latency.py
+        - src/aerofdc/train.py
+        - src/aerofdc/data.py
+        - src/aerofdc/model.py
+        - src/aerofdc/modelfile.py
+        - src/aerofdc/augment.py
+        - src/aerofdc/folds.py
+        - src/aerofdc/finetune.py  # fold_dir, resolve_precision
+        - src/aerofdc/tracking.py
+        - src/aerofdc/figures.py
+        - src/aerofdc/io.py
+        - src/aerofdc/config.py
+        - src/aerofdc/stage.py
+        - reports/augment_pick.json
+        - models/finetune
+        - data/sdi
+        - data/folds
+        - data/augment
+      params:
+        - prune.ratio
+        - prune.taylor_batches
+        - prune.epochs
+        - tune
+        - train
+        - cv.folds
+        - cv.splitter
+        - augment.image_size
+        - model.mean
+        - model.std
+      outs:
+        - models/pruned/${item}
+        - reports/prune/${item}_tuning.csv:
+            cache: false
+        - reports/prune/${item}_tuning.png:
+            cache: false
+
+  evaluate:
+    cmd: python pipelines/evaluate.py --params params.yaml
+    deps:
+      - pipelines/evaluate.py
+      - src/aerofdc/evaluate_folds.py
+      - src/aerofdc/evaluate.py
+      - src/aerofdc/registry.py
+      - src/aerofdc/latency.py
+      - src/aerofdc/modelfile.py
+      - src/aerofdc/model.py
+      - src/aerofdc/augment.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/data.py
+      - src/aerofdc/prune_folds.py  # parent_file, picked_method
+      - src/aerofdc/tracking.py
+      - src/aerofdc/figures.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
+      - reports/augment_pick.json
+      - models/finetune
+      - models/pruned
+      - data/sdi
+      - data/folds
+    params:
+      - evaluate
+      - prune.criteria
+      - cv.folds
+      - cv.splitter
+      - augment.image_size
+    outs:
+      - reports/pruning.csv:
+          cache: false
+      - reports/pruning.md:
+          cache: false
+      - reports/pruning_folds.csv:
+          cache: false
+      - reports/per_class.csv:
+          cache: false
+      - reports/best_model.json:
+          cache: false
+      - reports/confusion:
+          cache: false
+      - reports/feature_maps.png:
+          cache: false
+    metrics:
+      - reports/metrics.json:
+          cache: false

@@ -104,6 +104,15 @@ augment:
   - all_repeat
   - all_flip
   image_size: 32
+prune:
+  criteria:
+  - random
+  - l1
+  - l2
+  - taylor
+  ratio: null
+  taylor_batches: 10
+  epochs: 5
 profile: cpu
 paths:
   data: data
@@ -155,6 +164,24 @@ cv:
   fold: null
   seed: 0
   val_fraction: 0.1
+tune:
+  trials: 8
+  epochs: 2
+  ratio_min: 0.8
+  ratio_max: 0.97
+  param_budget_fraction: 0.01033
+  objective: accuracy
+  storage: sqlite:///optuna.db
+  seed: 0
+evaluate:
+  latency_runs: 30
+  latency_warmup: 10
+  latency_sizes:
+  - 224
+  onnx: true
+  threads: 0
+  registered_model: aerofdc-vgg16-fdc
+  alias: best
 tracking:
   uri: sqlite:///mlflow.db
   experiment: aerofdc

@@ -4,6 +4,7 @@ defaults:
   - aircraft: [Y, B1, B2, D]
   - flights: [Y_lto, B1_cruise, B1_free, B2_lto, D_cruise]
   - augment: all      # augment.methods; augment=NAME picks one (conf/augment/)
+  - prune: all        # prune.criteria; prune=NAME picks one (conf/prune/)
   - _self_
   - profile: cpu
 
@@ -66,6 +67,30 @@ cv:
   fold: null          # set to train one fold only (DVC matrix entries; Hydra sweeps cv.fold=0,1)
   seed: 0
   val_fraction: 0.1   # of each fold's training part: the validation split for model selection
+
+prune:                # Section 4.3: prune the fine-tuned net, then fine-tune it again
+  ratio: null         # share of channels removed from every conv and hidden Linear; null: tuned
+  taylor_batches: 10  # training batches the Taylor scores (Eq. 17) average over
+  epochs: 10          # fine-tuning after pruning, on the same fold's training part
+
+tune:                 # Optuna: the pruning ratio, once per criterion, on fold 0's train/val split
+  trials: 20
+  epochs: 2           # fine-tuning per trial before it is scored on validation data
+  ratio_min: 0.80
+  ratio_max: 0.97
+  param_budget_fraction: 0.01033  # the paper's 1,387,333 of 134,300,362 parameters
+  objective: accuracy # accuracy: best validation accuracy within the budget; pareto: vs latency
+  storage: sqlite:///optuna.db    # kept outside DVC's outputs; a PostgreSQL URL shares a study
+  seed: 0
+
+evaluate:
+  latency_runs: 50    # batch-1 forward passes per measurement, after latency_warmup; median kept
+  latency_warmup: 10
+  latency_sizes: [224]  # latency also at these input sizes, besides the trained one
+  onnx: true          # also the pruned net in onnxruntime (CPU)
+  threads: 0          # torch CPU threads for latency; 0 = one per core (stated in the report)
+  registered_model: aerofdc-vgg16-fdc  # MLflow registry name of the best pruned net
+  alias: best
 
 tracking:
   uri: sqlite:///mlflow.db  # MLFLOW_TRACKING_URI in the environment overrides it

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -28,3 +29,24 @@ def smoke_run(tmp_path_factory) -> Path:
                                    cwd=work)
         assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
     return work
+
+
+@pytest.fixture(scope="session")
+def smoke_trained(smoke_run, tmp_path_factory) -> Path:
+    """A copy of `smoke_run` after finetune (both smoke methods, folds 0-1) and compare."""
+    work = tmp_path_factory.mktemp("trained")
+    shutil.copytree(smoke_run / "data", work / "data")
+    for stage in ("finetune", "compare"):
+        done = run_pipeline_script(stage, cwd=work)
+        assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
+    return work
+
+
+def copy_run(source: Path, target: Path) -> Path:
+    """Copy a run's data/, models/, reports/ and MLflow store into `target`."""
+    for name in ("data", "models", "reports"):
+        if (source / name).exists():
+            shutil.copytree(source / name, target / name)
+    if (source / "mlflow.db").exists():
+        shutil.copy(source / "mlflow.db", target / "mlflow.db")
+    return target

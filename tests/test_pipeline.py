@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from conftest import ROOT, run_pipeline_script
+from omegaconf import OmegaConf
 
 from aerofdc.config import params_yaml
 from aerofdc.faults import N_CLASSES
@@ -67,13 +68,19 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     subprocess.run(["git", "init", "-q"], cwd=work, check=True)
 
     first = _dvc(work, "repro")
-    stages = ("simulate", "inject", "stack", "augment@all_tile", "folds", "finetune@all_repeat-1", "compare")
+    stages = ("simulate", "inject", "stack", "augment@all_tile", "folds", "finetune@all_repeat-1", "compare",
+              "prune@taylor", "evaluate")
     assert all(f"Running stage '{s}'" in first for s in stages), first
     again = _dvc(work, "repro")
     assert "Running stage" not in again and "up to date" in again
+    assert "best_criterion" in _dvc(work, "metrics", "show", "--json")
 
+    # A pruning setting reruns prune and evaluate, never the stages before them.
     params = work / "params.yaml"
-    params.write_text(params.read_text().replace("  stride_s: 5.0", "  stride_s: 10.0"))
+    composed = OmegaConf.load(params)
+    composed.prune.epochs += 1
+    params.write_text(OmegaConf.to_yaml(composed))
     changed = _dvc(work, "repro")
-    assert "Running stage 'stack'" in changed and "Running stage 'compare'" in changed
-    assert "Running stage 'simulate'" not in changed and "Running stage 'inject'" not in changed
+    assert "Running stage 'prune@l1'" in changed and "Running stage 'evaluate'" in changed
+    for stage in ("simulate", "stack", "folds", "finetune@all_tile-0", "compare"):
+        assert f"Running stage '{stage}'" not in changed

@@ -37,3 +37,9 @@ train:
   epochs: 20
 cv:
   folds: [0, 1]
+prune:
+  epochs: 5           # fine-tuning after pruning (a 1%-size net trains in about a second per epoch)
+tune:
+  trials: 8           # per criterion (paper profile: 20)
+evaluate:
+  latency_runs: 30

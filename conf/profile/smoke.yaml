@@ -24,3 +24,13 @@ train:
   epochs: 3
 cv:
   folds: [0, 1]
+prune:
+  taylor_batches: 2
+  epochs: 1
+tune:
+  trials: 2
+  epochs: 1
+evaluate:
+  latency_runs: 3
+  latency_warmup: 1
+  latency_sizes: [64]

@@ -27,6 +27,8 @@ DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
 SIM_HZ = 120
 OPTIMIZERS = ("sgd", "adam")
+CRITERIA = ("random", "l1", "l2", "taylor")  # pruning criteria (aerofdc.prune)
+TUNE_OBJECTIVES = ("accuracy", "pareto")
 
 
 class ConfigError(ValueError):
@@ -159,6 +161,38 @@ class Cv:
 
 
 @dataclass
+class Prune:
+    criteria: list[str] = field(default_factory=lambda: ["random", "l1", "l2", "taylor"])
+    ratio: float | None = None  # share of channels removed per layer; null: tuned by Optuna
+    taylor_batches: int = 10  # training batches the Taylor scores average over
+    epochs: int = 10  # fine-tuning after pruning, on the same fold's training part
+
+
+@dataclass
+class Tune:
+    trials: int = 20  # complete Optuna trials per criterion (a rerun adds only the missing ones)
+    epochs: int = 2  # fine-tuning per trial before it is scored on fold 0's validation part
+    ratio_min: float = 0.80
+    ratio_max: float = 0.97
+    # parameter budget as a share of the unpruned net: the paper's 1,387,333 of 134,300,362
+    param_budget_fraction: float = 0.01033
+    objective: str = "accuracy"  # accuracy (under the budget) | pareto (accuracy vs latency)
+    storage: str = "sqlite:///optuna.db"  # a PostgreSQL URL shares one study among workers
+    seed: int = 0
+
+
+@dataclass
+class Evaluate:
+    latency_runs: int = 50  # timed forward passes per measurement (batch 1); the median is kept
+    latency_warmup: int = 10
+    latency_sizes: list[int] = field(default_factory=lambda: [224])  # besides the trained size
+    onnx: bool = True  # also time the pruned net exported to ONNX in onnxruntime
+    threads: int = 0  # torch CPU threads for latency; 0 = one per core
+    registered_model: str = "aerofdc-vgg16-fdc"
+    alias: str = "best"
+
+
+@dataclass
 class Tracking:
     uri: str = "sqlite:///mlflow.db"  # MLFLOW_TRACKING_URI in the environment wins
     experiment: str = "aerofdc"
@@ -184,6 +218,9 @@ class Config:
     model: Model = field(default_factory=Model)
     train: Train = field(default_factory=Train)
     cv: Cv = field(default_factory=Cv)
+    prune: Prune = field(default_factory=Prune)
+    tune: Tune = field(default_factory=Tune)
+    evaluate: Evaluate = field(default_factory=Evaluate)
     tracking: Tracking = field(default_factory=Tracking)
 
     def folds_to_run(self) -> list[int]:
@@ -295,6 +332,26 @@ def _validate_training(cfg: Config) -> None:
                f"fold {k} outside 0..{cv.n_folds - 1}")
     _check(len(cfg.folds_to_run()) > 0, "cv.folds", "no fold configured")
     _check(0 < cv.val_fraction < 1, "cv.val_fraction", f"must lie in (0, 1), got {cv.val_fraction}")
+    p, tu = cfg.prune, cfg.tune
+    _check(len(p.criteria) > 0, "prune.criteria", "no pruning criterion configured")
+    for c in p.criteria:
+        _check(c in CRITERIA, "prune.criteria", f"unknown criterion {c!r}; known: {', '.join(CRITERIA)}")
+    _check(p.ratio is None or 0 <= p.ratio < 1, "prune.ratio", f"must lie in [0, 1) or be null, got {p.ratio}")
+    for key in ("taylor_batches", "epochs"):
+        _check(getattr(p, key) >= 1, f"prune.{key}", f"must be >= 1, got {getattr(p, key)}")
+    _check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
+    _check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")
+    _check(0 <= tu.ratio_min < tu.ratio_max < 1, "tune.ratio_min",
+           f"need 0 <= tune.ratio_min < tune.ratio_max < 1, got {tu.ratio_min}, {tu.ratio_max}")
+    _check(0 < tu.param_budget_fraction <= 1, "tune.param_budget_fraction",
+           f"must lie in (0, 1], got {tu.param_budget_fraction}")
+    ev = cfg.evaluate
+    _check(ev.latency_runs >= 1, "evaluate.latency_runs", f"must be >= 1, got {ev.latency_runs}")
+    _check(ev.latency_warmup >= 0, "evaluate.latency_warmup", f"must be >= 0, got {ev.latency_warmup}")
+    for size in ev.latency_sizes:
+        _check(size >= 32, "evaluate.latency_sizes", f"sizes must be >= 32 (VGG16 halves it 5 times), got {size}")
+    _check(tu.objective in TUNE_OBJECTIVES, "tune.objective",
+           f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}")
 
 
 def as_dict(obj: Any) -> Any:

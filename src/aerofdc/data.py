@@ -70,7 +70,8 @@ def read_folds(path: Path, n_windows: int) -> pd.DataFrame:
 
 class SdiDataModule(L.LightningDataModule):
     def __init__(self, store: Path, folds_file: Path, index_map_file: Path, *, image_size: int, splitter: str,
-                 fold: int, batch_size: int, eval_batch_size: int, mean: float, std: float, seed: int):
+                 fold: int, batch_size: int, eval_batch_size: int, mean: float, std: float, seed: int,
+                 score_test: bool = True):
         super().__init__()
         self.sdi, self.labels = read_store(Path(store))
         table = read_folds(Path(folds_file), len(self.labels))
@@ -81,6 +82,7 @@ class SdiDataModule(L.LightningDataModule):
         self.index = torch.from_numpy(read_index_map(Path(index_map_file), image_size))
         self.batch_size, self.eval_batch_size = batch_size, eval_batch_size
         self.mean, self.std, self.seed = mean, std, seed
+        self.score_test = score_test  # False for tuning: validation only
 
     def _loader(self, role: str, batch_size: int, shuffle: bool) -> DataLoader:
         # 0 workers: the store is small and in the page cache, and on a 2-core CPU a worker
@@ -93,7 +95,14 @@ class SdiDataModule(L.LightningDataModule):
         return self._loader("train", self.batch_size, shuffle=True)
 
     def val_dataloader(self) -> list[DataLoader]:
-        return [self._loader("val", self.eval_batch_size, False), self._loader("test", self.eval_batch_size, False)]
+        loaders = [self._loader("val", self.eval_batch_size, False)]
+        if self.score_test:
+            loaders.append(self._loader("test", self.eval_batch_size, False))
+        return loaders
+
+    def images(self, batch):
+        """A (SDIs, labels) batch from a loader as network input, on the SDIs' device."""
+        return self.on_after_batch_transfer(batch, 0)
 
     def on_after_batch_transfer(self, batch, dataloader_idx: int):
         sdi, labels = batch

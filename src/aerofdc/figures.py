@@ -209,3 +209,79 @@ def plot_method_curves(histories: dict[tuple[str, int], pd.DataFrame], path: str
     path = Path(path)
     _save_atomic(fig, path)
     return path
+
+
+def plot_tuning(trials: pd.DataFrame, budget: int, title: str, path: str | os.PathLike) -> Path:
+    """Optuna trials: validation accuracy against the pruning ratio and the parameter count,
+    the budget as a line, the chosen trial marked (and latency, for a Pareto study)."""
+    pareto = "latency_ms" in trials
+    fig = Figure(figsize=(12 if pareto else 9, 3.8), layout="constrained")
+    if trials.empty:
+        fig.text(0.5, 0.5, title, ha="center", va="center")
+        _save_atomic(fig, Path(path))
+        return Path(path)
+    axes = fig.subplots(1, 3 if pareto else 2)
+    chosen = trials[trials.chosen]
+    axes[0].scatter(trials.ratio, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray"))
+    axes[0].scatter(chosen.ratio, chosen.val_acc, s=120, facecolors="none", edgecolors="red", label="chosen")
+    axes[0].set(xlabel="pruning ratio", ylabel="validation accuracy")
+    axes[1].scatter(trials.parameters, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray"))
+    axes[1].axvline(budget, color="red", ls="--", label=f"budget {budget:,}")
+    axes[1].set(xlabel="parameters", xscale="log")
+    if pareto:
+        axes[2].scatter(trials.latency_ms, trials.val_acc)
+        axes[2].scatter(chosen.latency_ms, chosen.val_acc, s=120, facecolors="none", edgecolors="red")
+        axes[2].set(xlabel="latency [ms], batch 1", title="accuracy vs latency")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    fig.suptitle(title)
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path
+
+
+def plot_confusion(matrix: np.ndarray, title: str, path: str | os.PathLike) -> Path:
+    """A confusion matrix (rows: true class, columns: predicted), counts in the cells."""
+    fig = Figure(figsize=(7.5, 6.5), layout="constrained")
+    ax = fig.subplots()
+    image = ax.imshow(matrix, cmap="Blues")
+    names = [f"{i}: {n}" for i, n in enumerate(CLASS_NAMES)]
+    ax.set_xticks(range(N_CLASSES), names, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(N_CLASSES), names, fontsize=7)
+    ax.set(xlabel="predicted", ylabel="true", title=title)
+    for (i, j), count in np.ndenumerate(matrix):
+        if count:
+            ax.text(j, i, str(count), ha="center", va="center", fontsize=7,
+                    color="white" if count > matrix.max() / 2 else "black")
+    fig.colorbar(image, ax=ax, shrink=0.8)
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path
+
+
+def plot_feature_maps(image: np.ndarray, before: np.ndarray, after: np.ndarray, title: str,
+                      path: str | os.PathLike) -> Path:
+    """The input image and the first conv layer's feature maps (after ReLU) before and after
+    pruning, one small panel per channel (cf. the paper's first-layer figure: many stay dark)."""
+    cols = 16
+    rows_b, rows_a = -(-len(before) // cols), -(-len(after) // cols)
+    fig = Figure(figsize=(14, 1.0 * (rows_b + rows_a) + 2.5), layout="constrained")
+    grid = fig.add_gridspec(rows_b + rows_a + 2, cols)
+    ax = fig.add_subplot(grid[0:2, 0:2])
+    ax.imshow(image, cmap="gray", interpolation="nearest")
+    ax.set_title("input", fontsize=8)
+    ax.axis("off")
+    vmax = max(float(before.max()), float(after.max()), 1e-9)
+    for offset, maps, label in ((2, before, "before"), (2 + rows_b, after, "after")):
+        for k, fmap in enumerate(maps):
+            a = fig.add_subplot(grid[offset + k // cols, k % cols])
+            a.imshow(fmap, cmap="magma", vmin=0, vmax=vmax, interpolation="nearest")
+            a.axis("off")
+            if k == 0:
+                a.set_title(f"{label} pruning: {len(maps)} maps", fontsize=8, loc="left")
+    fig.suptitle(title)
+    path = Path(path)
+    _save_atomic(fig, path)
+    return path

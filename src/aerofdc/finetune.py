@@ -34,7 +34,7 @@ from aerofdc.figures import plot_training_curves
 from aerofdc.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.modelfile import save_model_file
 from aerofdc.stage import InputError
-from aerofdc.train import EpochEnd, FdcModule, read_checkpoint_extra, table4_accuracy
+from aerofdc.train import EpochEnd, FdcModule, make_trainer, read_checkpoint_extra, table4_accuracy
 
 log = logging.getLogger(__name__)
 
@@ -134,13 +134,9 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
             logged = len(history)
             _write_text(out / "history.csv", pd.DataFrame(history).to_csv(index=False))
 
-        trainer = L.Trainer(
-            max_epochs=t.epochs, accelerator=t.accelerator, devices=1,
-            precision=resolve_precision(t.precision, t.accelerator),
-            logger=False, enable_checkpointing=False, enable_model_summary=False, num_sanity_val_steps=0,
-            callbacks=[EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})],
-            default_root_dir=out,
-        )
+        trainer = make_trainer(t.epochs, t.accelerator, resolve_precision(t.precision, t.accelerator),
+                               [EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})],
+                               root=out)
         if resumed:
             print(f"finetune: {method} fold {fold}: resuming from {checkpoint}")
         started = time.perf_counter()

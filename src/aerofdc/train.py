@@ -9,8 +9,10 @@ keeps every epoch it already trained.
 
 from __future__ import annotations
 
+import logging
 import os
 import pickle
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,11 @@ from aerofdc.config import OPTIMIZERS
 from aerofdc.data import TEST, VAL
 
 SPLITS = ("train", "val", "test")
+
+# Lightning's start-up banner (accelerators, a cloud-logger tip) and a torch-internal
+# deprecation repeat in every fold's log; our own lines say what ran.
+logging.getLogger("lightning.pytorch.utilities.rank_zero").setLevel(logging.WARNING)
+warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
 
 
 class FdcModule(L.LightningModule):
@@ -69,13 +76,15 @@ class FdcModule(L.LightningModule):
         row: dict[str, float] = {"epoch": self.current_epoch + 1}
         for split in SPLITS:
             loss, metrics = self.losses[f"{split}_split"], self.metrics[f"{split}_split"]
+            if loss.update_count == 0:  # e.g. no test loader: tuning never sees test data
+                continue
             row[f"{split}_loss"] = float(loss.compute())
             for name, value in metrics.compute().items():
                 row[f"{split}_{name}"] = float(value)
             loss.reset()
             metrics.reset()
         self.history.append(row)
-        self.log_dict({k: row[k] for k in ("val_acc", "test_acc")}, prog_bar=True)
+        self.log_dict({k: row[k] for k in ("val_acc", "test_acc") if k in row}, prog_bar=True)
 
     def configure_optimizers(self):
         params = self.net.parameters()
@@ -126,3 +135,14 @@ def table4_accuracy(history: list[dict[str, float]], last: int = 5) -> float:
     """The paper's fold number: mean test accuracy of the last min(`last`, epochs) epochs."""
     tail = history[-min(last, len(history)):]
     return sum(row["test_acc"] for row in tail) / len(tail)
+
+
+def make_trainer(epochs: int, accelerator: str, precision: str, callbacks=(), progress: bool = True,
+                 root: Path | None = None) -> L.Trainer:
+    """A Trainer as every stage uses it: no logger (MLflow is written by the stages), no
+    Lightning checkpoints (EpochEnd writes them), no sanity validation (it would add a history row)."""
+    return L.Trainer(
+        max_epochs=epochs, accelerator=accelerator, devices=1, precision=precision, logger=False,
+        enable_checkpointing=False, enable_model_summary=False, num_sanity_val_steps=0,
+        enable_progress_bar=progress, callbacks=list(callbacks), default_root_dir=root,
+    )

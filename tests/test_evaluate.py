@@ -1,0 +1,81 @@
+"""Evaluation: Table 5's arithmetic, scores, and the evaluate stage on the smoke profile."""
+
+import json
+
+import mlflow
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import copy_run, run_pipeline_script
+
+from aerofdc.evaluate import scores, table5, table5_markdown
+
+
+def rows(criterion, before_acc, after_acc):
+    common = {"criterion": criterion, "size_mib": 0, "size_mb": 0}
+    out = []
+    for fold in (0, 1):
+        out.append({**common, "fold": fold, "stage": "before", "parameters": 1000, "size_mib": 4.0, "size_mb": 4.2,
+                    "latency_ms": 10.0, "accuracy": before_acc[fold]})
+        out.append({**common, "fold": fold, "stage": "after", "parameters": 10, "size_mib": 0.05, "size_mb": 0.052,
+                    "latency_ms": 2.5, "accuracy": after_acc[fold]})
+    return out
+
+
+def test_table5_gives_relative_changes_and_accuracy_in_points():
+    t = table5(pd.DataFrame(rows("taylor", [0.90, 0.80], [0.92, 0.84])))
+    by = t.set_index("quantity")
+    assert by.loc["parameters", "change"] == pytest.approx(-0.99)
+    assert by.loc["latency_ms", "change"] == pytest.approx(-0.75)
+    assert by.loc["accuracy_pct", "before"] == pytest.approx(85) and by.loc["accuracy_pct", "after"] == pytest.approx(88)
+    assert by.loc["accuracy_pct", "change"] == pytest.approx(3.0)  # points, as the paper's 1.53%
+    text = table5_markdown(t, "header")
+    assert "## taylor" in text and "+3.00 points" in text and "-99.00 %" in text
+
+
+def test_scores_per_class_and_confusion():
+    labels = np.array([0, 0, 1, 1, 2, 9])
+    predicted = np.array([0, 1, 1, 1, 2, 0])
+    s = scores(labels, predicted)
+    assert s["accuracy"] == pytest.approx(4 / 6)
+    assert s["confusion"].shape == (10, 10) and s["confusion"].sum() == 6 and s["confusion"][9, 0] == 1
+    assert s["per_class"].set_index("class").loc[1, "precision"] == pytest.approx(2 / 3)
+
+
+@pytest.fixture(scope="module")
+def evaluated(smoke_trained, tmp_path_factory):
+    work = copy_run(smoke_trained, tmp_path_factory.mktemp("evaluate"))
+    for stage, extra in (("prune", ["prune.ratio=0.8"]), ("evaluate", [])):
+        done = run_pipeline_script(stage, *extra, cwd=work)
+        assert done.returncode == 0, done.stdout + done.stderr
+    return work
+
+
+def test_table5_has_a_block_per_criterion(evaluated):
+    t = pd.read_csv(evaluated / "reports" / "pruning.csv")
+    assert list(dict.fromkeys(t.criterion)) == ["random", "l1", "l2", "taylor"]
+    assert set(t.quantity) == {"parameters", "size_mib", "size_mb", "latency_ms", "accuracy_pct"}
+    params = t[t.quantity == "parameters"]
+    assert (params.after < params.before).all() and (params.change < -0.9).all()
+    folds = pd.read_csv(evaluated / "reports" / "pruning_folds.csv")
+    assert {"latency_ms", "latency_ms_64", "onnx_latency_ms", "macs", "bytes", "threads"} <= set(folds.columns)
+    assert (folds[folds.stage == "after"].macs.to_numpy() < folds[folds.stage == "before"].macs.to_numpy()).all()
+
+
+def test_metrics_and_figures_are_written(evaluated):
+    reports = evaluated / "reports"
+    metrics = json.loads((reports / "metrics.json").read_text())
+    assert metrics["best_criterion"] in ("random", "l1", "l2", "taylor") and "unpruned" in metrics
+    for name in ("unpruned", "random", "l1", "l2", "taylor"):
+        assert (reports / "confusion" / f"{name}.png").stat().st_size > 10_000
+    assert (reports / "feature_maps.png").stat().st_size > 10_000
+
+
+def test_best_pruned_net_is_registered_and_predicts(evaluated):
+    best = json.loads((evaluated / "reports" / "best_model.json").read_text())
+    mlflow.set_tracking_uri(f"sqlite:///{evaluated / 'mlflow.db'}")
+    model = mlflow.pyfunc.load_model(best["uri"])
+    sdi = np.load(evaluated / "data" / "sdi" / "sdi.npy")[:5]
+    probabilities = np.asarray(model.predict(sdi))
+    assert probabilities.shape == (5, 10) and np.allclose(probabilities.sum(1), 1, atol=1e-5)
+    assert best["parent"].endswith("/model.pt") and best["pruned"].endswith(f"{best['criterion']}/fold0.pt")

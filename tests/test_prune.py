@@ -1,0 +1,81 @@
+"""Pruning: the paper's Taylor criterion (Eq. 17) against an explicit computation, and the
+structured pruning of VGG16-FDC by every criterion."""
+
+import pytest
+import torch
+from torch import nn
+
+from aerofdc.model import build_vgg16_fdc, count_parameters, widths_of
+from aerofdc.prune import CRITERIA, ActivationTaylorImportance, importance_for, prune
+
+
+def eq17_by_retained_gradients(model, batches):
+    """|1/M sum_m dC/dz_m z_m| per output channel of every conv and hidden Linear, averaged over
+    samples: a forward pass written out layer by layer, keeping each layer's output's gradient."""
+    layers = [m for m in model.modules() if isinstance(m, (nn.Conv2d, nn.Linear))][:-1]
+    sums, count = {m: 0 for m in layers}, 0
+    model.eval()
+    for images, labels in batches:
+        outputs, x = {}, images
+        for module in list(model.features) + [model.avgpool, model.flatten] + list(model.classifier):
+            x = nn.functional.relu(x) if isinstance(module, nn.ReLU) else module(x)
+            if module in sums:
+                x.retain_grad()
+                outputs[module] = x
+        nn.functional.cross_entropy(x, labels).backward()
+        for module, z in outputs.items():
+            product = z.grad * z
+            sums[module] = sums[module] + (product.flatten(2).mean(2) if z.dim() == 4 else product).abs().sum(0)
+        count += len(labels)
+        model.zero_grad()
+    return {m: s / count for m, s in sums.items()}
+
+
+def test_taylor_scores_are_the_papers_eq17():
+    torch.manual_seed(0)
+    model = build_vgg16_fdc(width=0.0625)
+    batches = [(torch.randn(6, 1, 32, 32), torch.randint(0, 10, (6,))) for _ in range(3)]
+    importance = ActivationTaylorImportance()
+    importance.accumulate(model, batches)
+    expected = eq17_by_retained_gradients(model, batches)
+    assert len(expected) == 13 + 2
+    for module, scores in expected.items():
+        torch.testing.assert_close(importance.scores(module), scores, rtol=1e-4, atol=1e-9)
+    assert all(m.inplace for m in model.modules() if isinstance(m, nn.ReLU)), "in-place ReLUs restored"
+
+
+def test_taylor_needs_scores_before_pruning():
+    model = build_vgg16_fdc(width=0.0625)
+    with pytest.raises(RuntimeError, match="accumulate"):
+        prune(model, ActivationTaylorImportance(), 0.5, torch.randn(1, 1, 32, 32))
+
+
+@pytest.mark.parametrize("criterion", CRITERIA)
+def test_every_criterion_prunes_every_layer_but_the_head(criterion):
+    torch.manual_seed(1)
+    model = build_vgg16_fdc(width=0.25)
+    importance = importance_for(criterion)
+    x, y = torch.randn(4, 1, 32, 32), torch.randint(0, 10, (4,))
+    if criterion == "taylor":
+        importance.accumulate(model, [(x, y)])
+    before = count_parameters(model)
+    prune(model, importance, 0.5, x[:1])
+    convs, hidden = widths_of(model)
+    assert convs == [8, 8, 16, 16, 32, 32, 32, 64, 64, 64, 64, 64, 64] and hidden == [512, 512]
+    assert model.classifier[-1].out_features == 10
+    assert count_parameters(model) < 0.3 * before
+    assert model(x).shape == (4, 10)
+
+
+def test_l1_keeps_the_filters_of_largest_l1_norm():
+    torch.manual_seed(2)
+    model = build_vgg16_fdc(width=0.125)
+    first = model.features[0]
+    norms = first.weight.detach().abs().sum(dim=(1, 2, 3))
+    with torch.no_grad():
+        first.weight[:4] *= 10  # make filters 0..3 the strongest
+    kept = first.weight.detach()[:4].clone()
+    prune(model, importance_for("l1"), 0.5, torch.randn(1, 1, 32, 32))
+    assert norms.numel() == 8 and model.features[0].out_channels == 4
+    torch.testing.assert_close(model.features[0].weight.detach(), kept)
+

@@ -1,0 +1,67 @@
+"""The prune stage on the smoke profile: model files, the kept Optuna study, MLflow runs."""
+
+import json
+
+import mlflow
+import optuna
+import pandas as pd
+import pytest
+import torch
+from conftest import copy_run, run_pipeline_script
+
+from aerofdc.model import count_parameters
+from aerofdc.modelfile import load_model_file
+
+
+def _stage(work, stage, *overrides):
+    done = run_pipeline_script(stage, *overrides, cwd=work)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done
+
+
+@pytest.fixture(scope="module")
+def pruned(smoke_trained, tmp_path_factory):
+    """The fine-tuned smoke run, pruned by taylor (tuned) and l1 (fixed ratio)."""
+    work = copy_run(smoke_trained, tmp_path_factory.mktemp("prune"))
+    _stage(work, "prune", "prune=taylor")
+    _stage(work, "prune", "prune=l1", "prune.ratio=0.5")
+    return work
+
+
+def test_pruned_files_load_weights_only_with_their_metadata(pruned):
+    pick = json.loads((pruned / "reports" / "augment_pick.json").read_text())["method"]
+    summary = json.loads((pruned / "models" / "pruned" / "taylor" / "summary.json").read_text())
+    assert summary["ratio_source"] == "optuna" and [f["fold"] for f in summary["folds"]] == [0, 1]
+    for fold in (0, 1):
+        model, meta = load_model_file(pruned / "models" / "pruned" / "taylor" / f"fold{fold}.pt")
+        assert meta["criterion"] == "taylor" and meta["augment_method"] == pick and meta["fold"] == fold
+        assert meta["parent"].endswith(f"finetune/{pick}/fold{fold}/model.pt")
+        assert count_parameters(model) <= summary["param_budget"]
+        assert model(torch.zeros(1, 1, 32, 32)).shape == (1, 10)
+
+
+def test_optuna_study_is_kept_and_a_rerun_adds_no_trials(pruned):
+    storage = f"sqlite:///{pruned / 'optuna.db'}"
+    (study,) = [s for s in optuna.get_all_study_summaries(storage) if s.study_name.startswith("prune-taylor-")]
+    assert study.n_trials == 2
+    trials = pd.read_csv(pruned / "reports" / "prune" / "taylor_tuning.csv")
+    assert len(trials) == 2 and trials.chosen.sum() == 1 and trials.within_budget[trials.chosen].all()
+    done = _stage(pruned, "prune", "prune=taylor")
+    assert "trial" not in done.stdout.split("ratio")[0]  # no new trial lines before the ratio line
+    (again,) = [s for s in optuna.get_all_study_summaries(storage) if s.study_name == study.study_name]
+    assert again.n_trials == 2
+
+
+def test_a_fixed_ratio_skips_tuning(pruned):
+    summary = json.loads((pruned / "models" / "pruned" / "l1" / "summary.json").read_text())
+    assert summary["ratio"] == 0.5 and summary["ratio_source"] == "config"
+    assert pd.read_csv(pruned / "reports" / "prune" / "l1_tuning.csv").empty
+
+
+def test_trials_and_folds_are_nested_mlflow_runs(pruned):
+    mlflow.set_tracking_uri(f"sqlite:///{pruned / 'mlflow.db'}")
+    runs = mlflow.search_runs(experiment_names=["aerofdc"], filter_string="tags.stage = 'prune'")
+    names = set(runs["tags.mlflow.runName"])
+    assert {"taylor/trial0", "taylor/trial1", "taylor/fold0", "taylor/fold1", "l1/fold0"} <= names
+    children = runs[runs["tags.mlflow.runName"] == "taylor/fold0"]
+    assert children["tags.mlflow.parentRunId"].notna().all()
