@@ -25,6 +25,7 @@ def pruned(smoke_trained, tmp_path_factory):
     work = copy_run(smoke_trained, tmp_path_factory.mktemp("prune"))
     _stage(work, "prune", "prune=taylor")
     _stage(work, "prune", "prune=l1", "prune.ratio=0.5")
+    _stage(work, "prune", "prune=random", "tune.objective=pareto")
     return work
 
 
@@ -65,3 +66,10 @@ def test_trials_and_folds_are_nested_mlflow_runs(pruned):
     assert {"taylor/trial0", "taylor/trial1", "taylor/fold0", "taylor/fold1", "l1/fold0"} <= names
     children = runs[runs["tags.mlflow.runName"] == "taylor/fold0"]
     assert children["tags.mlflow.parentRunId"].notna().all()
+
+
+def test_pareto_mode_records_latency_and_picks_from_the_front(pruned):
+    trials = pd.read_csv(pruned / "reports" / "prune" / "random_tuning.csv")
+    assert "latency_ms" in trials and (trials.latency_ms > 0).all()
+    assert trials.chosen.sum() == 1 and trials.within_budget[trials.chosen].all()
+    assert (pruned / "reports" / "prune" / "random_tuning.png").stat().st_size > 10_000
