@@ -34,9 +34,10 @@ run: install ## run the whole pipeline (dvc repro) on PROFILE (default cpu)
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
 	$(RUN) pytest -q
 
-bench: install ## print simulation, stacking, gather and training throughput on this machine
+bench: install ## print simulation, stacking, gather, training and pruned-latency numbers on this machine
 	$(RUN) python benchmarks/bench_data.py
 	$(RUN) python benchmarks/bench_train.py
+	$(RUN) python benchmarks/bench_prune.py
 
 ui: install ## serve the MLflow UI on 127.0.0.1:5000
 	$(RUN) mlflow ui --backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -12,11 +13,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def stage_env() -> dict[str, str]:
+    """The environment for stage subprocesses: `mlflow.set_tracking_uri` in a test exports
+    MLFLOW_TRACKING_URI, which would send every later stage's runs to that test's store."""
+    return {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "MLFLOW_REGISTRY_URI")}
+
+
 def run_pipeline_script(stage: str, *overrides: str, cwd: Path) -> subprocess.CompletedProcess:
     """Run pipelines/<stage>.py as a Hydra app (profile smoke unless overridden) in `cwd`."""
     args = [sys.executable, str(ROOT / "pipelines" / f"{stage}.py"), "profile=smoke",
             f"hydra.run.dir={cwd}/hydra", *overrides]
-    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600, check=False)
+    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600, check=False, env=stage_env())
 
 
 @pytest.fixture(scope="session")
@@ -50,3 +57,13 @@ def copy_run(source: Path, target: Path) -> Path:
     if (source / "mlflow.db").exists():
         shutil.copy(source / "mlflow.db", target / "mlflow.db")
     return target
+
+
+def mlflow_runs(work: Path, filter_string: str = "") -> list:
+    """Runs of experiment aerofdc in `work`/mlflow.db, read by a client of that store alone
+    (not mlflow's process-wide tracking URI, which other tests move)."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{work / 'mlflow.db'}")
+    experiment = client.get_experiment_by_name("aerofdc")
+    return client.search_runs([experiment.experiment_id], filter_string=filter_string) if experiment else []

@@ -1,6 +1,7 @@
 """Evaluation: Table 5's arithmetic, scores, and the evaluate stage on the smoke profile."""
 
 import json
+import os
 
 import mlflow
 import numpy as np
@@ -73,8 +74,15 @@ def test_metrics_and_figures_are_written(evaluated):
 
 def test_best_pruned_net_is_registered_and_predicts(evaluated):
     best = json.loads((evaluated / "reports" / "best_model.json").read_text())
-    mlflow.set_tracking_uri(f"sqlite:///{evaluated / 'mlflow.db'}")
-    model = mlflow.pyfunc.load_model(best["uri"])
+    uri = f"sqlite:///{evaluated / 'mlflow.db'}"
+    saved = dict(os.environ)
+    try:
+        mlflow.set_tracking_uri(uri)
+        mlflow.set_registry_uri(uri)
+        model = mlflow.pyfunc.load_model(best["uri"])
+    finally:  # set_tracking_uri exports MLFLOW_TRACKING_URI: leave the environment as it was
+        os.environ.clear()
+        os.environ.update(saved)
     sdi = np.load(evaluated / "data" / "sdi" / "sdi.npy")[:5]
     probabilities = np.asarray(model.predict(sdi))
     assert probabilities.shape == (5, 10) and np.allclose(probabilities.sum(1), 1, atol=1e-5)

@@ -10,11 +10,10 @@ import sys
 import time
 from pathlib import Path
 
-import mlflow
 import pandas as pd
 import pytest
 import torch
-from conftest import ROOT, run_pipeline_script
+from conftest import ROOT, mlflow_runs, run_pipeline_script, stage_env
 
 from aerofdc.faults import N_CLASSES
 from aerofdc.modelfile import load_model_file
@@ -61,15 +60,17 @@ def test_model_file_loads_weights_only_into_a_rebuilt_net(trained):
 
 
 def test_mlflow_holds_a_parent_and_a_nested_run_with_tags(trained):
-    mlflow.set_tracking_uri(f"sqlite:///{trained / 'mlflow.db'}")
-    runs = mlflow.search_runs(experiment_names=["aerofdc"], filter_string="tags.method = 'all_tile'")
+    from mlflow.tracking import MlflowClient
+
+    runs = mlflow_runs(trained, "tags.method = 'all_tile'")
     assert len(runs) == 1
-    child = runs.iloc[0]
-    assert child["tags.fold"] == "0" and child["tags.weights"] == "random" and child["tags.stage"] == "finetune"
-    assert child["metrics.last_test_acc"] >= 0 and len(child["tags.git_commit"]) > 0
-    parent = mlflow.get_run(child["tags.mlflow.parentRunId"])
-    assert parent.data.tags["stage"] == "finetune"
-    history = mlflow.MlflowClient().get_metric_history(child.run_id, "val_acc")
+    child = runs[0]
+    tags = child.data.tags
+    assert tags["fold"] == "0" and tags["weights"] == "random" and tags["stage"] == "finetune"
+    assert child.data.metrics["last_test_acc"] >= 0 and len(tags["git_commit"]) > 0
+    client = MlflowClient(tracking_uri=f"sqlite:///{trained / 'mlflow.db'}")
+    assert client.get_run(tags["mlflow.parentRunId"]).data.tags["stage"] == "finetune"
+    history = client.get_metric_history(child.info.run_id, "val_acc")
     assert [m.step for m in history] == [1, 2, 3, 4]
 
 
@@ -78,7 +79,7 @@ def test_a_killed_fold_resumes_with_its_history(trained, tmp_path):
     args = [sys.executable, str(ROOT / "pipelines" / "finetune.py"), "profile=smoke", f"hydra.run.dir={tmp_path}/hydra",
             "augment=all_tile", "cv.fold=0", "train.epochs=6"]
     history_file = tmp_path / FOLD / "history.csv"
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=stage_env())
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         if history_file.is_file() and len(pd.read_csv(history_file)) >= 2:
@@ -88,7 +89,7 @@ def test_a_killed_fold_resumes_with_its_history(trained, tmp_path):
     proc.wait()
     before = pd.read_csv(history_file)
     assert 2 <= len(before) < 6, "killed mid-training"
-    done = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300, check=False)
+    done = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300, check=False, env=stage_env())
     assert done.returncode == 0, done.stdout + done.stderr
     assert "resuming from" in done.stdout
     after = pd.read_csv(history_file)

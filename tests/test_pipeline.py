@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from conftest import ROOT, run_pipeline_script
+from conftest import ROOT, run_pipeline_script, stage_env
 from omegaconf import OmegaConf
 
 from aerofdc.config import params_yaml
@@ -50,7 +50,7 @@ def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_
 
 def _dvc(work: Path, *args: str) -> str:
     # stages call `python`: the one running the tests, as under `uv run`
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    env = {**stage_env(), "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=work, capture_output=True, text=True,
                           timeout=600, env=env, check=False)
     assert done.returncode == 0, done.stdout + done.stderr

@@ -79,3 +79,42 @@ def test_l1_keeps_the_filters_of_largest_l1_norm():
     assert norms.numel() == 8 and model.features[0].out_channels == 4
     torch.testing.assert_close(model.features[0].weight.detach(), kept)
 
+
+
+def test_zero_gradients_are_an_error():
+    model = build_vgg16_fdc(width=0.0625)
+    for p in model.parameters():
+        nn.init.zeros_(p)  # every activation and gradient is zero
+    with pytest.raises(RuntimeError, match="zero"):
+        ActivationTaylorImportance().accumulate(model, [(torch.randn(2, 1, 32, 32), torch.tensor([0, 1]))])
+
+
+def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_path):
+    from aerofdc.modelfile import load_model_file, save_model_file
+
+    torch.manual_seed(3)
+    model = build_vgg16_fdc(width=0.125)
+    prune(model, importance_for("l2"), 0.7, torch.zeros(1, 1, 32, 32))
+    save_model_file(tmp_path / "m.pt", model, {"criterion": "l2"})
+    raw = torch.load(tmp_path / "m.pt", weights_only=True)
+    assert raw["conv_widths"] == widths_of(model)[0]
+    loaded, meta = load_model_file(tmp_path / "m.pt")
+    x = torch.randn(3, 1, 32, 32)
+    with torch.no_grad():
+        assert torch.equal(loaded(x), model.eval()(x))
+    assert meta == {"criterion": "l2"}
+
+
+def test_onnx_export_matches_torch(tmp_path):
+    import onnxruntime as ort
+
+    torch.manual_seed(4)
+    model = build_vgg16_fdc(width=0.125)
+    prune(model, importance_for("l1"), 0.9, torch.zeros(1, 1, 32, 32))
+    model.eval()
+    x = torch.randn(1, 1, 32, 32)
+    torch.onnx.export(model, (x,), tmp_path / "m.onnx", dynamo=True, verbose=False)
+    session = ort.InferenceSession(str(tmp_path / "m.onnx"), providers=["CPUExecutionProvider"])
+    (out,) = session.run(None, {session.get_inputs()[0].name: x.numpy()})
+    with torch.no_grad():
+        torch.testing.assert_close(torch.from_numpy(out), model(x), rtol=1e-4, atol=1e-4)

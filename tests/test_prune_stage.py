@@ -2,12 +2,11 @@
 
 import json
 
-import mlflow
 import optuna
 import pandas as pd
 import pytest
 import torch
-from conftest import copy_run, run_pipeline_script
+from conftest import copy_run, mlflow_runs, run_pipeline_script
 
 from aerofdc.model import count_parameters
 from aerofdc.modelfile import load_model_file
@@ -60,12 +59,11 @@ def test_a_fixed_ratio_skips_tuning(pruned):
 
 
 def test_trials_and_folds_are_nested_mlflow_runs(pruned):
-    mlflow.set_tracking_uri(f"sqlite:///{pruned / 'mlflow.db'}")
-    runs = mlflow.search_runs(experiment_names=["aerofdc"], filter_string="tags.stage = 'prune'")
-    names = set(runs["tags.mlflow.runName"])
+    runs = mlflow_runs(pruned, "tags.stage = 'prune'")
+    names = {r.data.tags.get("mlflow.runName") for r in runs}
     assert {"taylor/trial0", "taylor/trial1", "taylor/fold0", "taylor/fold1", "l1/fold0"} <= names
-    children = runs[runs["tags.mlflow.runName"] == "taylor/fold0"]
-    assert children["tags.mlflow.parentRunId"].notna().all()
+    children = [r for r in runs if r.data.tags.get("mlflow.runName") == "taylor/fold0"]
+    assert children and all(r.data.tags.get("mlflow.parentRunId") for r in children)
 
 
 def test_pareto_mode_records_latency_and_picks_from_the_front(pruned):
@@ -73,3 +71,14 @@ def test_pareto_mode_records_latency_and_picks_from_the_front(pruned):
     assert "latency_ms" in trials and (trials.latency_ms > 0).all()
     assert trials.chosen.sum() == 1 and trials.within_budget[trials.chosen].all()
     assert (pruned / "reports" / "prune" / "random_tuning.png").stat().st_size > 10_000
+
+
+def test_more_trials_resume_the_same_study_from_its_storage(pruned):
+    # A killed study keeps every finished trial in its RDB storage; a rerun adds only the missing ones.
+    storage = f"sqlite:///{pruned / 'optuna.db'}"
+    before = {s.study_name: s.n_trials for s in optuna.get_all_study_summaries(storage)}
+    done = _stage(pruned, "prune", "prune=taylor", "tune.trials=3")
+    after = {s.study_name: s.n_trials for s in optuna.get_all_study_summaries(storage)}
+    (name,) = [n for n in after if n.startswith("prune-taylor-")]
+    assert before[name] == 2 and after[name] == 3 and set(after) == set(before)
+    assert done.stdout.count("prune: taylor trial") == 1

@@ -79,6 +79,9 @@ class ActivationTaylorImportance(tp.importance.Importance):
                 h.remove()
             model.zero_grad(set_to_none=True)
             model.train(was_training)
+        if self.sums and all(not bool(s.any()) for s in self.sums.values()):
+            raise RuntimeError("ActivationTaylorImportance: every Taylor score is zero (zero gradients: a dead "
+                               "net or a zero loss); it cannot rank channels")
 
     def scores(self, module: nn.Module) -> torch.Tensor:
         if module not in self.sums:

@@ -83,6 +83,7 @@ def _study_name(cfg: Config, criterion: str, parent: Path) -> str:
     settings = {"tune": as_dict(cfg.tune), "prune": {"taylor_batches": cfg.prune.taylor_batches},
                 "train": as_dict(cfg.train), "parent": hashlib.sha256(parent.read_bytes()).hexdigest()}
     settings["tune"].pop("storage")
+    settings["tune"].pop("trials")  # more trials extend the same study
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
     return f"prune-{criterion}-{digest}"
 

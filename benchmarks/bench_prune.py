@@ -1,0 +1,61 @@
+"""Benchmark of pruning on this machine (run: `make bench`).
+
+For the paper's full-width VGG16-FDC at 224x224 and the cpu profile's 1/8-width net at 32x32:
+prune by each criterion at a uniform ratio (default 0.898, which leaves about the paper's
+1.39 M parameters at full width) and print parameters, file size and batch-1 latency before and
+after, the pair timed alternately in this process (median of rounds of median-of-runs), on the
+CPU and on a GPU when there is one. Weights are random: latency does not depend on them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import torch
+
+from aerofdc.evaluate import paired_latency
+from aerofdc.model import build_vgg16_fdc, count_parameters
+from aerofdc.modelfile import save_model_file
+from aerofdc.prune import CRITERIA, importance_for, prune
+
+
+def file_mib(model: torch.nn.Module, folder: Path) -> float:
+    path = folder / "m.pt"
+    save_model_file(path, model, {})
+    return path.stat().st_size / 2**20
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ratio", type=float, default=0.898)
+    parser.add_argument("--runs", type=int, default=10, help="timed runs per round (3 rounds)")
+    args = parser.parse_args()
+    devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+    print(f"pruning latency: batch 1, median of 3 rounds x {args.runs} runs after 3 warm-up, "
+          f"{torch.get_num_threads()} CPU threads, ratio {args.ratio}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, width, size in (("paper", 1.0, 224), ("cpu", 0.125, 32)):
+            before = build_vgg16_fdc(width=width).eval()
+            x = torch.randn(4, 1, size, size)
+            mib = file_mib(before, Path(tmp))
+            print(f"{label}: width {width}, {size}x{size}: unpruned {count_parameters(before):,} parameters, "
+                  f"{mib:.1f} MiB")
+            for criterion in CRITERIA:
+                after = build_vgg16_fdc(width=width)
+                after.load_state_dict(before.state_dict())
+                importance = importance_for(criterion)
+                if criterion == "taylor":
+                    importance.accumulate(after, [(x, torch.randint(0, 10, (4,)))])
+                prune(after, importance, args.ratio, x[:1])
+                after.eval()
+                for device in devices:
+                    b, a = paired_latency(before, after, size, args.runs, 3, device=device)
+                    print(f"  {criterion:6s} {device:4s} {count_parameters(after):>10,} parameters "
+                          f"{file_mib(after, Path(tmp)):7.2f} MiB  {b:8.2f} -> {a:6.2f} ms  ({b / a:5.1f}x faster)")
+                    before.cpu(), after.cpu()
+
+
+if __name__ == "__main__":
+    main()
