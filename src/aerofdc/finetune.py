@@ -51,6 +51,16 @@ def resolve_precision(precision: str, accelerator: str) -> str:
     return "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
 
 
+def datamodule_for(cfg: Config, method: str, fold: int, score_test: bool = True) -> SdiDataModule:
+    """The SDI store as one method x fold of `cfg.cv.splitter` (test part scored unless tuning)."""
+    data, t = Path(cfg.paths.data), cfg.train
+    return SdiDataModule(
+        data / "sdi", data / "folds" / "folds.parquet", data / "augment" / f"{method}.npy",
+        image_size=cfg.augment.image_size, splitter=cfg.cv.splitter, fold=fold, batch_size=t.batch_size,
+        eval_batch_size=t.eval_batch_size, mean=cfg.model.mean, std=cfg.model.std, seed=t.seed + fold,
+        score_test=score_test)
+
+
 def fold_dir(cfg: Config, method: str, fold: int) -> Path:
     return Path(cfg.paths.models) / "finetune" / method / f"fold{fold}"
 
@@ -109,12 +119,8 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
     for path in input_files(cfg, method):
         if not path.is_file():
             raise InputError(f"{path}: missing; run the stages before finetune (dvc repro)")
-    data = Path(cfg.paths.data)
     splitter, t = cfg.cv.splitter, cfg.train
-    datamodule = SdiDataModule(
-        data / "sdi", data / "folds" / "folds.parquet", data / "augment" / f"{method}.npy",
-        image_size=cfg.augment.image_size, splitter=splitter, fold=fold, batch_size=t.batch_size,
-        eval_batch_size=t.eval_batch_size, mean=cfg.model.mean, std=cfg.model.std, seed=t.seed + fold)
+    datamodule = datamodule_for(cfg, method, fold)
     expected = fingerprint(cfg, method, fold)
     resumed = _resumable(checkpoint, expected)
     L.seed_everything(t.seed + fold, verbose=False)

@@ -24,7 +24,7 @@ from aerofdc import tracking
 from aerofdc.config import Config, as_dict
 from aerofdc.data import SdiDataModule
 from aerofdc.figures import plot_tuning
-from aerofdc.finetune import fold_dir, resolve_precision
+from aerofdc.finetune import datamodule_for, fold_dir, resolve_precision
 from aerofdc.io import atomic_dir
 from aerofdc.latency import latency_ms
 from aerofdc.model import count_parameters
@@ -46,15 +46,6 @@ def parent_file(cfg: Config, method: str, fold: int) -> Path:
     if not path.is_file():
         raise InputError(f"{path}: missing; run finetune for {method} fold {fold} first")
     return path
-
-
-def _datamodule(cfg: Config, method: str, fold: int, score_test: bool) -> SdiDataModule:
-    data, t = Path(cfg.paths.data), cfg.train
-    return SdiDataModule(
-        data / "sdi", data / "folds" / "folds.parquet", data / "augment" / f"{method}.npy",
-        image_size=cfg.augment.image_size, splitter=cfg.cv.splitter, fold=fold, batch_size=t.batch_size,
-        eval_batch_size=t.eval_batch_size, mean=cfg.model.mean, std=cfg.model.std, seed=t.seed + fold,
-        score_test=score_test)
 
 
 def prune_and_finetune(cfg: Config, criterion: str, ratio: float, parent: Path, datamodule: SdiDataModule,
@@ -92,7 +83,7 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
     """The Optuna-tuned ratio for `criterion` (fold 0's train/val split) and the trials table."""
     tu = cfg.tune
     parent = parent_file(cfg, method, 0)
-    datamodule = _datamodule(cfg, method, 0, score_test=False)  # tuning never sees test data
+    datamodule = datamodule_for(cfg, method, 0, score_test=False)  # tuning never sees test data
     pareto = tu.objective == "pareto"
     sampler = optuna.samplers.TPESampler(
         seed=tu.seed, constraints_func=lambda trial: [trial.user_attrs["parameters"] - budget])
@@ -174,7 +165,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
             parent = parent_file(cfg, method, fold)
             with tracking.child_run(f"{criterion}/fold{fold}", {"criterion": criterion, "fold": str(fold),
                                                                 "method": method, "splitter": cfg.cv.splitter}):
-                datamodule = _datamodule(cfg, method, fold, score_test=True)
+                datamodule = datamodule_for(cfg, method, fold)
                 net, history = prune_and_finetune(cfg, criterion, ratio, parent, datamodule, cfg.prune.epochs,
                                                   cfg.train.seed + fold)
                 _, meta = load_model_file(parent)
