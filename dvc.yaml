@@ -250,3 +250,38 @@ stages:
     metrics:
       - reports/metrics.json:
           cache: false
+  gradcam:
+    cmd: python pipelines/gradcam.py --params params.yaml
+    deps:
+      - pipelines/gradcam.py
+      - src/aerofdc/gradcam.py
+      - src/aerofdc/gradcam_report.py
+      - src/aerofdc/modelfile.py
+      - src/aerofdc/model.py
+      - src/aerofdc/augment.py
+      - src/aerofdc/sdi.py  # fault_region
+      - src/aerofdc/folds.py
+      - src/aerofdc/data.py
+      - src/aerofdc/tracking.py
+      - src/aerofdc/figures.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
+      - reports/best_model.json
+      - models/finetune
+      - models/pruned
+      - data/sdi
+      - data/folds
+    params:
+      - gradcam
+    outs:
+      - reports/gradcam:
+          cache: false
+      - reports/gradcam_scores.csv:
+          cache: false
+      - reports/gradcam_scores.md:
+          cache: false
+      - reports/gradcam_sensors.csv:
+          cache: false
+    metrics:
+      - reports/gradcam_metrics.json:
+          cache: false

@@ -182,6 +182,17 @@ evaluate:
   threads: 0
   registered_model: aerofdc-vgg16-fdc
   alias: best
+gradcam:
+  layers:
+  - 1
+  - 2
+  - 6
+  - 10
+  - 13
+  method: gradcam
+  windows_per_class: 20
+  target: label
+  seed: 0
 tracking:
   uri: sqlite:///mlflow.db
   experiment: aerofdc

@@ -92,6 +92,13 @@ evaluate:
   registered_model: aerofdc-vgg16-fdc  # MLflow registry name of the best pruned net
   alias: best
 
+gradcam:              # Grad-CAM of the best pruned net and its unpruned parent (paper Section 5)
+  layers: [1, 2, 6, 10, 13]  # 1-based conv layers (their counterparts in the pruned net)
+  method: gradcam     # gradcam | gradcam++ (pytorch_grad_cam.GradCAMPlusPlus)
+  windows_per_class: 20  # fold-0 test windows explained and scored per fault class
+  target: label       # the class explained: label (the true fault) | predicted
+  seed: 0
+
 tracking:
   uri: sqlite:///mlflow.db  # MLFLOW_TRACKING_URI in the environment overrides it
   experiment: aerofdc

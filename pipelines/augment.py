@@ -15,22 +15,13 @@ import numpy as np
 import pandas as pd
 import torch
 
-from aerofdc import signals
 from aerofdc.augment import METHODS, Layout, index_map, inflate, inflate_numpy
 from aerofdc.config import Config
-from aerofdc.faults import CLASS_NAMES, FAULT_CASES
+from aerofdc.faults import CLASS_NAMES
 from aerofdc.figures import plot_inflation
 from aerofdc.io import write_array
+from aerofdc.sdi import fault_region
 from aerofdc.stage import InputError, run_stage
-
-
-def fault_region(meta_row) -> np.ndarray:
-    """[15, 31] mask of the faulty sensor rows x the columns where the fault is active."""
-    mask = np.zeros((signals.N_SIGNALS, 31), dtype=bool)
-    if meta_row.case > 0 and meta_row.fault_col_start >= 0:
-        rows = [signals.row(name) for name in FAULT_CASES[int(meta_row.case)].sensors]
-        mask[np.ix_(rows, range(meta_row.fault_col_start, meta_row.fault_col_end + 1))] = True
-    return mask
 
 
 def augment(cfg: Config) -> None:

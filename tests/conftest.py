@@ -49,6 +49,16 @@ def smoke_trained(smoke_run, tmp_path_factory) -> Path:
     return work
 
 
+@pytest.fixture(scope="session")
+def evaluated(smoke_trained, tmp_path_factory) -> Path:
+    """A copy of `smoke_trained` after prune (a fixed ratio, all four criteria) and evaluate."""
+    work = copy_run(smoke_trained, tmp_path_factory.mktemp("evaluate"))
+    for stage, extra in (("prune", ["prune.ratio=0.8"]), ("evaluate", [])):
+        done = run_pipeline_script(stage, *extra, cwd=work)
+        assert done.returncode == 0, done.stdout + done.stderr
+    return work
+
+
 def copy_run(source: Path, target: Path) -> Path:
     """Copy a run's data/, models/, reports/ and MLflow store into `target`."""
     for name in ("data", "models", "reports"):

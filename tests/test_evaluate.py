@@ -7,7 +7,6 @@ import mlflow
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import copy_run, run_pipeline_script
 
 from aerofdc.evaluate import scores, table5, table5_markdown
 
@@ -41,15 +40,6 @@ def test_scores_per_class_and_confusion():
     assert s["accuracy"] == pytest.approx(4 / 6)
     assert s["confusion"].shape == (10, 10) and s["confusion"].sum() == 6 and s["confusion"][9, 0] == 1
     assert s["per_class"].set_index("class").loc[1, "precision"] == pytest.approx(2 / 3)
-
-
-@pytest.fixture(scope="module")
-def evaluated(smoke_trained, tmp_path_factory):
-    work = copy_run(smoke_trained, tmp_path_factory.mktemp("evaluate"))
-    for stage, extra in (("prune", ["prune.ratio=0.8"]), ("evaluate", [])):
-        done = run_pipeline_script(stage, *extra, cwd=work)
-        assert done.returncode == 0, done.stdout + done.stderr
-    return work
 
 
 def test_table5_has_a_block_per_criterion(evaluated):

@@ -69,11 +69,12 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
 
     first = _dvc(work, "repro")
     stages = ("simulate", "inject", "stack", "augment@all_tile", "folds", "finetune@all_repeat-1", "compare",
-              "prune@taylor", "evaluate")
+              "prune@taylor", "evaluate", "gradcam")
     assert all(f"Running stage '{s}'" in first for s in stages), first
     again = _dvc(work, "repro")
     assert "Running stage" not in again and "up to date" in again
-    assert "best_criterion" in _dvc(work, "metrics", "show", "--json")
+    shown = _dvc(work, "metrics", "show", "--json")
+    assert "best_criterion" in shown and "relevance_mass" in shown
 
     # A pruning setting reruns prune and evaluate, never the stages before them.
     params = work / "params.yaml"
@@ -82,5 +83,13 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     params.write_text(OmegaConf.to_yaml(composed))
     changed = _dvc(work, "repro")
     assert "Running stage 'prune@l1'" in changed and "Running stage 'evaluate'" in changed
+    assert "Running stage 'gradcam'" in changed
     for stage in ("simulate", "stack", "folds", "finetune@all_tile-0", "compare"):
         assert f"Running stage '{stage}'" not in changed
+
+    # A Grad-CAM setting reruns gradcam alone.
+    composed.gradcam.windows_per_class = 1
+    params.write_text(OmegaConf.to_yaml(composed))
+    explained = _dvc(work, "repro")
+    assert "Running stage 'gradcam'" in explained
+    assert "Running stage 'evaluate'" not in explained and "Running stage 'prune@l1'" not in explained

@@ -6,3 +6,5 @@ sdi:
 train:
   precision: auto       # bf16-mixed on a GPU with bf16 units, fp32 elsewhere (bf16 is 10-130x slower on these CPUs)
   channels_last: true
+gradcam:
+  windows_per_class: 50

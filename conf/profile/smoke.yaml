@@ -34,3 +34,5 @@ evaluate:
   latency_runs: 3
   latency_warmup: 1
   latency_sizes: [64]
+gradcam:
+  windows_per_class: 3

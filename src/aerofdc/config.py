@@ -29,6 +29,8 @@ SIM_HZ = 120
 OPTIMIZERS = ("sgd", "adam")
 CRITERIA = ("random", "l1", "l2", "taylor")  # pruning criteria (aerofdc.prune)
 TUNE_OBJECTIVES = ("accuracy", "pareto")
+CAM_METHODS = ("gradcam", "gradcam++")  # pytorch_grad_cam.GradCAM, GradCAMPlusPlus
+CAM_TARGETS = ("label", "predicted")
 
 
 class ConfigError(ValueError):
@@ -193,6 +195,15 @@ class Evaluate:
 
 
 @dataclass
+class Gradcam:
+    layers: list[int] = field(default_factory=lambda: [1, 2, 6, 10, 13])  # 1-based conv positions (paper Fig. 8)
+    method: str = "gradcam"  # gradcam | gradcam++
+    windows_per_class: int = 20  # fold-0 test windows explained per fault class
+    target: str = "label"  # label (explain the true class) | predicted
+    seed: int = 0  # which windows of each class are drawn
+
+
+@dataclass
 class Tracking:
     uri: str = "sqlite:///mlflow.db"  # MLFLOW_TRACKING_URI in the environment wins
     experiment: str = "aerofdc"
@@ -221,6 +232,7 @@ class Config:
     prune: Prune = field(default_factory=Prune)
     tune: Tune = field(default_factory=Tune)
     evaluate: Evaluate = field(default_factory=Evaluate)
+    gradcam: Gradcam = field(default_factory=Gradcam)
     tracking: Tracking = field(default_factory=Tracking)
 
     def folds_to_run(self) -> list[int]:
@@ -352,6 +364,13 @@ def _validate_training(cfg: Config) -> None:
         _check(size >= 32, "evaluate.latency_sizes", f"sizes must be >= 32 (VGG16 halves it 5 times), got {size}")
     _check(tu.objective in TUNE_OBJECTIVES, "tune.objective",
            f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}")
+    gc = cfg.gradcam
+    _check(gc.method in CAM_METHODS, "gradcam.method", f"unknown {gc.method!r}; known: {', '.join(CAM_METHODS)}")
+    _check(gc.target in CAM_TARGETS, "gradcam.target", f"unknown {gc.target!r}; known: {', '.join(CAM_TARGETS)}")
+    _check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
+    for layer in gc.layers:
+        _check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
+    _check(gc.windows_per_class >= 1, "gradcam.windows_per_class", f"must be >= 1, got {gc.windows_per_class}")
 
 
 def as_dict(obj: Any) -> Any:

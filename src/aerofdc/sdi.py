@@ -38,6 +38,18 @@ META_COLUMNS = (
 )
 
 
+def fault_region(meta_row) -> np.ndarray:
+    """[15, 31] mask of one window's fault: the faulty sensor rows x the columns where it is active.
+
+    `meta_row` is a row of the stack stage's meta table; a fault-free window has an empty mask.
+    """
+    mask = np.zeros((signals.N_SIGNALS, N_COLUMNS), dtype=bool)
+    if meta_row.case > 0 and meta_row.fault_col_start >= 0:
+        rows = [signals.row(name) for name in FAULT_CASES[int(meta_row.case)].sensors]
+        mask[np.ix_(rows, range(int(meta_row.fault_col_start), int(meta_row.fault_col_end) + 1))] = True
+    return mask
+
+
 def window_ends(t_start: float, t_stop: float, window_s: float, stride_s: float) -> np.ndarray:
     """Window end times t_start + window_s + i * stride_s up to t_stop inclusive (s, float64).
 
