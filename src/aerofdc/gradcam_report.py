@@ -157,11 +157,13 @@ def markdown(summary: pd.DataFrame, header: str, last: int) -> str:
 
 
 def metrics(summary: pd.DataFrame, last: int) -> dict[str, Any]:
+    """DVC metrics of the last layer; a score with no map to average is null (JSON has no NaN)."""
     out: dict[str, Any] = {"layer": last}
     for r in summary[(summary["class"] == ALL) & (summary.layer == last)].itertuples():
-        out[r.net] = {"relevance_mass": r.relevance_mass, "pointing": r.pointing, "uniform": r.uniform,
-                      "sensor_mass": r.sensor_mass, "windows": int(r.windows), "empty_maps": int(r.empty_maps),
-                      "output_spread": r.output_spread}
+        scores = {"relevance_mass": r.relevance_mass, "pointing": r.pointing, "uniform": r.uniform,
+                  "sensor_mass": r.sensor_mass, "output_spread": r.output_spread}
+        out[r.net] = {**{k: float(v) if np.isfinite(v) else None for k, v in scores.items()},
+                      "windows": int(r.windows), "empty_maps": int(r.empty_maps)}
     return out
 
 
@@ -215,13 +217,12 @@ def run(cfg: Config) -> None:
         sensor_shares(grids, y, layers).to_csv(reports / "gradcam_sensors.csv", index=False,
                                                         float_format="%.4f")
         m = metrics(summary, last)
-        (reports / "gradcam_metrics.json").write_text(json.dumps(m, indent=2) + "\n")
+        (reports / "gradcam_metrics.json").write_text(json.dumps(m, indent=2, allow_nan=False) + "\n")
         mlflow.log_metrics({f"{net}.{k}": float(v) for net, d in m.items() if isinstance(d, dict)
-                            for k, v in d.items()})
+                            for k, v in d.items() if v is not None})
         for name in ("gradcam_scores.csv", "gradcam_scores.md", "gradcam_sensors.csv", "gradcam_metrics.json"):
             mlflow.log_artifact(str(reports / name))
         mlflow.log_artifacts(str(out), "gradcam")
-    for net in nets:
-        d = m[net]
-        print(f"gradcam: {net}, layer {last}: relevance mass {d['relevance_mass']:.3f} (uniform {d['uniform']:.3f}), "
-              f"pointing {d['pointing']:.3f}, {d['empty_maps']} empty maps of {d['windows']}")
+    for r in summary[(summary["class"] == ALL) & (summary.layer == last)].itertuples():
+        print(f"gradcam: {r.net}, layer {last}: relevance mass {r.relevance_mass:.3f} (uniform {r.uniform:.3f}), "
+              f"pointing {r.pointing:.3f}, {r.empty_maps} empty maps of {r.windows}")

@@ -27,6 +27,18 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     tmp.rename(path)
 
 
+@contextlib.contextmanager
+def atomic_file(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside `path`; on success it replaces `path`, on error it goes."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        yield tmp
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def write_table(df: pd.DataFrame, path: Path) -> None:
     # No index, fixed engine: the same frame gives the same bytes on every run.
     df.to_parquet(path, index=False, engine="pyarrow", compression="zstd")

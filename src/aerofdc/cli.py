@@ -1,0 +1,150 @@
+"""The `aerofdc` command: detect faults on a flight log, write simulated logs, score a log.
+
+    aerofdc detect LOG [--model MODEL] [--map MAP.yaml] [--out PRED.csv] [--allow-gaps]
+    aerofdc simulate-log --flight B1_cruise --out LOG.csv [--labels LABELS.csv] [--seed 1]
+    aerofdc evaluate-log LOG LABELS [--model MODEL] [--out MEASURES.json]
+
+Bad input (a log, map, labels or model file) ends the command with one line naming the file,
+column and row, exit status 2, and no output file written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from aerofdc import signals
+from aerofdc.config import ConfigError
+from aerofdc.flightlog import MAX_GAP_S, FlightLog, read_log, write_log
+from aerofdc.io import atomic_file
+from aerofdc.stage import InputError
+
+
+def _read(args) -> FlightLog:
+    return read_log(args.log, args.map, max_gap_s=args.max_gap_s, allow_gaps=args.allow_gaps)
+
+
+def _classify(args):
+    from aerofdc.detect import classify_log, default_model, load_detector
+
+    log = _read(args)
+    model = args.model or default_model()
+    net, meta = load_detector(model)
+    windows, rate = classify_log(log, net, meta)
+    return log, model, windows, rate
+
+
+def detect(args) -> None:
+    from aerofdc.detect import episodes
+
+    log, model, windows, rate = _classify(args)
+    out = Path(args.out) if args.out else log.path.with_name(f"{log.path.stem}.pred.csv")
+    with atomic_file(out) as tmp:
+        windows.to_csv(tmp, index=False, float_format="%.5g")
+    found = episodes(windows)
+    skipped = f", windows with the {len(log.gaps)} gap(s) skipped" if log.gaps else ""
+    print(f"detect: {log.path}: {len(windows)} windows ({windows.t_end_s.iloc[0]:g}..{windows.t_end_s.iloc[-1]:g} s"
+          f"{skipped}) with {model}: {rate:,.0f} windows/s; predictions in {out}")
+    if found.empty:
+        print("detect: no fault episode found")
+    else:
+        print(f"detect: {len(found)} fault episode(s) (start/end: end times of the first/last window naming it):")
+        print(found.to_string(index=False))
+
+
+def simulate_log(args) -> None:
+    from aerofdc.config import as_dict, compose, validate
+    from aerofdc.faults import inject, plan_faults
+    from aerofdc.simulate import FlightDiverged, flight_seed, fly
+
+    overrides = [f"flights.{args.flight}.duration_min={args.minutes}"] if args.minutes else []
+    cfg = validate(compose(args.profile, overrides))
+    if args.flight not in cfg.flights:
+        raise InputError(f"--flight {args.flight}: unknown flight; known: {', '.join(cfg.flights)}")
+    flight = cfg.flights[args.flight]
+    try:
+        result = fly(args.flight, as_dict(flight), as_dict(cfg.aircraft[flight.aircraft]), as_dict(cfg.simulate),
+                     args.seed)
+    except FlightDiverged as err:
+        raise InputError(f"--flight {args.flight} --seed {args.seed}: {err}") from None
+    rng = flight_seed(args.seed, f"{args.flight}:faults")
+    clean = result.table[[signals.TIME_COLUMN, *signals.COLUMNS]]
+    plan = plan_faults(float(clean.time_s.iloc[-1]), cfg.inject.block_s, cfg.inject.min_duration_s, rng)
+    faulty = inject(clean, plan, rng)
+    out = Path(args.out)
+    labels = Path(args.labels) if args.labels else out.with_name(f"{out.stem}.labels.csv")
+    write_log(faulty, out)
+    with atomic_file(labels) as tmp:
+        faulty[[signals.TIME_COLUMN, "case", "fault_id"]].to_csv(tmp, index=False, float_format="%.9g")
+    print(f"simulate-log: {args.flight} ({flight.aircraft}, {len(faulty)} samples, {faulty.time_s.iloc[-1]:.0f} s, "
+          f"seed {args.seed}): {len(plan)} faults; log {out}, labels {labels}")
+
+
+def evaluate_log(args) -> None:
+    from aerofdc.detect import log_measures, read_labels
+
+    faults = read_labels(Path(args.labels))
+    log, model, windows, rate = _classify(args)
+    summary, per_fault = log_measures(windows, faults, min_fault_s=args.min_fault_s)
+    summary = {"log": str(log.path), "model": model, "windows_per_s": rate, **summary}
+    if args.out:
+        with atomic_file(Path(args.out)) as tmp:
+            tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"evaluate-log: {log.path} with {model} ({summary['windows']} windows, {rate:,.0f} windows/s)")
+    for key in ("window_accuracy", "macro_f1", "detection_rate", "median_delay_s", "max_delay_s",
+                "false_alarms_per_hour", "isolation_accuracy"):
+        print(f"  {key}: {summary[key]:.3f}")
+    print(f"  faults detected: {summary['detected']} of {summary['faults']}; false alarms: "
+          f"{summary['false_alarms']} in {summary['fault_free_hours']:.2f} fault-free hours")
+    with pd.option_context("display.width", 120):
+        print(per_fault.to_string(index=False))
+
+
+def _log_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", help="flight log, .csv or .parquet (format: README, 'Flight logs')")
+    p.add_argument("--model", help="model file or MLflow model URI (default: reports/best_model.json's pruned net)")
+    p.add_argument("--map", help="YAML map renaming columns and converting units into the log format")
+    p.add_argument("--max-gap-s", type=float, default=MAX_GAP_S, help="longest allowed gap between samples [s]")
+    p.add_argument("--allow-gaps", action="store_true", help="skip windows containing a longer gap instead of failing")
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="aerofdc", description=__doc__.splitlines()[0])
+    sub = top.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("detect", help="classify every 30 s window of a flight log, one per second")
+    _log_options(d)
+    d.add_argument("--out", help="predictions CSV (default: LOG's name with .pred.csv)")
+    d.set_defaults(func=detect)
+    s = sub.add_parser("simulate-log", help="fly a configured flight in JSBSim, inject faults, write a flight log")
+    s.add_argument("--flight", required=True, help="a flight of conf/flights, e.g. B1_cruise")
+    s.add_argument("--out", required=True, help="log file to write (.csv or .parquet)")
+    s.add_argument("--labels", help="per-sample labels CSV (default: LOG's name with .labels.csv)")
+    s.add_argument("--seed", type=int, default=1, help="turbulence, noise and fault seed (the pipeline's is 0)")
+    s.add_argument("--minutes", type=float, help="flight duration (default: the profile's)")
+    s.add_argument("--profile", default="cpu", help="config profile for durations and faults")
+    s.set_defaults(func=simulate_log)
+    e = sub.add_parser("evaluate-log", help="detect on a log and score it against its true labels")
+    _log_options(e)
+    e.add_argument("labels", help="per-sample labels CSV (time_s, case, fault_id), as simulate-log writes")
+    e.add_argument("--min-fault-s", type=float, default=2.0, help="label rule: fault seconds that label a window")
+    e.add_argument("--out", help="write the measures as JSON")
+    e.set_defaults(func=evaluate_log)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (InputError, ConfigError) as err:
+        print(f"aerofdc {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
