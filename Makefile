@@ -5,10 +5,10 @@ PROFILE ?= cpu
 UV ?= $(shell command -v uv 2>/dev/null || echo .tools/bin/uv)
 RUN := $(UV) run --frozen
 
-.PHONY: help install params run repro test bench ui clean
+.PHONY: help install params run generalize test bench ui clean
 
 help: ## list the targets
-	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
+	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
 	@echo "  PROFILE=smoke|cpu|paper picks the profile of make run (default cpu)"
 
 .tools/bin/uv:
@@ -26,9 +26,14 @@ params: install ## regenerate params.yaml from conf/ (the default profile, cpu)
 # A profile other than cpu reaches DVC through params.yaml for the length of the run only:
 # it is composed from conf/, dvc repro runs, and the default composition is put back, so the
 # committed params.yaml always stays the cpu profile's (dvc.lock records what really ran).
-run: install ## run the whole pipeline (dvc repro) on PROFILE (default cpu)
+run: install ## run the pipeline through gradcam (dvc repro gradcam) on PROFILE (default cpu)
 	$(RUN) python -m aerofdc.config --profile $(PROFILE) -o params.yaml
-	status=0; $(RUN) dvc repro || status=$$?; \
+	status=0; $(RUN) dvc repro gradcam || status=$$?; \
+	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
+
+generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, fresh flights (after make run)
+	$(RUN) python -m aerofdc.config --profile $(PROFILE) -o params.yaml
+	status=0; $(RUN) dvc repro generalize || status=$$?; \
 	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
 
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)

@@ -285,3 +285,57 @@ stages:
     metrics:
       - reports/gradcam_metrics.json:
           cache: false
+  generalize:  # not reached by `make run` (dvc repro gradcam); `make generalize` or a bare `dvc repro`
+    cmd: python pipelines/generalize.py --params params.yaml
+    deps:
+      - pipelines/generalize.py
+      - src/aerofdc/generalize.py
+      - src/aerofdc/baselines.py
+      - src/aerofdc/detect.py
+      - src/aerofdc/flightlog.py
+      - src/aerofdc/evaluate.py
+      - src/aerofdc/simulate.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/faults.py
+      - src/aerofdc/sdi.py
+      - src/aerofdc/train.py
+      - src/aerofdc/data.py
+      - src/aerofdc/model.py
+      - src/aerofdc/modelfile.py
+      - src/aerofdc/augment.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/tracking.py
+      - src/aerofdc/config.py
+      - src/aerofdc/stage.py
+      - reports/augment_pick.json
+      - reports/best_model.json
+      - models/finetune
+      - models/pruned
+      - data/sdi
+      - data/folds
+      - data/augment
+    params:
+      - generalize
+      - simulate
+      - inject
+      - sdi
+      - train
+      - model
+      - cv
+      - augment.image_size
+      - aircraft
+      - flights
+    outs:
+      - data/generalize
+      - reports/generalization.csv:
+          cache: false
+      - reports/generalization_fresh.csv:
+          cache: false
+      - reports/generalization_detector.csv:
+          cache: false
+      - reports/generalization.md:
+          cache: false
+    metrics:
+      - reports/generalization_metrics.json:
+          cache: false

@@ -193,6 +193,14 @@ gradcam:
   windows_per_class: 20
   target: label
   seed: 0
+generalize:
+  models:
+  - vgg16
+  - shallow_cnn
+  - boosting
+  shallow_epochs: 30
+  shallow_lr: 0.001
+  fresh_seed: 1
 tracking:
   uri: sqlite:///mlflow.db
   experiment: aerofdc

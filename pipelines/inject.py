@@ -11,7 +11,7 @@ import pandas as pd
 
 from aerofdc import signals
 from aerofdc.config import Config
-from aerofdc.faults import inject, plan_faults
+from aerofdc.faults import plan_and_inject
 from aerofdc.figures import plot_injection
 from aerofdc.io import atomic_dir, write_table
 from aerofdc.simulate import flight_seed
@@ -29,8 +29,7 @@ def inject_faults(cfg: Config) -> None:
         for row in flights.itertuples():
             clean = pd.read_parquet(source / f"{row.flight}.parquet", columns=[signals.TIME_COLUMN, *signals.COLUMNS])
             rng = flight_seed(cfg.inject.seed, row.flight)
-            plan = plan_faults(float(clean.time_s.iloc[-1]), cfg.inject.block_s, cfg.inject.min_duration_s, rng)
-            faulty = inject(clean, plan, rng)
+            faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s, rng)
             write_table(faulty, out / f"{row.flight}.parquet")
             plans.append(plan.assign(flight=row.flight, aircraft=row.aircraft))
             if row.Index == 0:

@@ -69,6 +69,14 @@ def copy_run(source: Path, target: Path) -> Path:
     return target
 
 
+def run_stage_on_copy(source: Path, target: Path, stage: str, *overrides: str) -> Path:
+    """Copy the run in `source` to `target` and run one more stage there; it must succeed."""
+    work = copy_run(source, target)
+    done = run_pipeline_script(stage, *overrides, cwd=work)
+    assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
+    return work
+
+
 def mlflow_runs(work: Path, filter_string: str = "") -> list:
     """Runs of experiment aerofdc in `work`/mlflow.db, read by a client of that store alone
     (not mlflow's process-wide tracking URI, which other tests move)."""

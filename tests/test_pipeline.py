@@ -69,12 +69,12 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
 
     first = _dvc(work, "repro")
     stages = ("simulate", "inject", "stack", "augment@all_tile", "folds", "finetune@all_repeat-1", "compare",
-              "prune@taylor", "evaluate", "gradcam")
+              "prune@taylor", "evaluate", "gradcam", "generalize")
     assert all(f"Running stage '{s}'" in first for s in stages), first
     again = _dvc(work, "repro")
     assert "Running stage" not in again and "up to date" in again
     shown = _dvc(work, "metrics", "show", "--json")
-    assert "best_criterion" in shown and "relevance_mass" in shown
+    assert "best_criterion" in shown and "relevance_mass" in shown and "detection_rate" in shown
 
     # A pruning setting reruns prune and evaluate, never the stages before them.
     params = work / "params.yaml"

@@ -36,3 +36,5 @@ evaluate:
   latency_sizes: [64]
 gradcam:
   windows_per_class: 3
+generalize:
+  shallow_epochs: 2

@@ -58,7 +58,7 @@ def detect(args) -> None:
 
 def simulate_log(args) -> None:
     from aerofdc.config import as_dict, compose, validate
-    from aerofdc.faults import inject, plan_faults
+    from aerofdc.faults import plan_and_inject
     from aerofdc.simulate import FlightDiverged, flight_seed, fly
 
     overrides = [f"flights.{args.flight}.duration_min={args.minutes}"] if args.minutes else []
@@ -73,8 +73,7 @@ def simulate_log(args) -> None:
         raise InputError(f"--flight {args.flight} --seed {args.seed}: {err}") from None
     rng = flight_seed(args.seed, f"{args.flight}:faults")
     clean = result.table[[signals.TIME_COLUMN, *signals.COLUMNS]]
-    plan = plan_faults(float(clean.time_s.iloc[-1]), cfg.inject.block_s, cfg.inject.min_duration_s, rng)
-    faulty = inject(clean, plan, rng)
+    faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s, rng)
     out = Path(args.out)
     labels = Path(args.labels) if args.labels else out.with_name(f"{out.stem}.labels.csv")
     write_log(faulty, out)

@@ -31,6 +31,7 @@ CRITERIA = ("random", "l1", "l2", "taylor")  # pruning criteria (aerofdc.prune)
 TUNE_OBJECTIVES = ("accuracy", "pareto")
 CAM_METHODS = ("gradcam", "gradcam++")  # pytorch_grad_cam.GradCAM, GradCAMPlusPlus
 CAM_TARGETS = ("label", "predicted")
+GENERALIZE_MODELS = ("vgg16", "shallow_cnn", "boosting")
 
 
 class ConfigError(ValueError):
@@ -204,6 +205,14 @@ class Gradcam:
 
 
 @dataclass
+class Generalize:
+    models: list[str] = field(default_factory=lambda: ["vgg16", "shallow_cnn", "boosting"])
+    shallow_epochs: int = 30  # the shallow-CNN baseline (prior art), Adam
+    shallow_lr: float = 1e-3
+    fresh_seed: int = 1  # turbulence, noise and fault seed of the fresh flights (the pipeline uses 0)
+
+
+@dataclass
 class Tracking:
     uri: str = "sqlite:///mlflow.db"  # MLFLOW_TRACKING_URI in the environment wins
     experiment: str = "aerofdc"
@@ -233,6 +242,7 @@ class Config:
     tune: Tune = field(default_factory=Tune)
     evaluate: Evaluate = field(default_factory=Evaluate)
     gradcam: Gradcam = field(default_factory=Gradcam)
+    generalize: Generalize = field(default_factory=Generalize)
     tracking: Tracking = field(default_factory=Tracking)
 
     def folds_to_run(self) -> list[int]:
@@ -370,6 +380,12 @@ def _validate_training(cfg: Config) -> None:
     _check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
     for layer in gc.layers:
         _check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
+    ge = cfg.generalize
+    for m in ge.models:
+        _check(m in GENERALIZE_MODELS, "generalize.models", f"unknown model {m!r}; known: {', '.join(GENERALIZE_MODELS)}")
+    _check(ge.shallow_epochs >= 1, "generalize.shallow_epochs", f"must be >= 1, got {ge.shallow_epochs}")
+    _check(ge.fresh_seed != cfg.simulate.seed, "generalize.fresh_seed",
+           f"must differ from simulate.seed ({cfg.simulate.seed}): fresh flights need new turbulence and noise")
     _check(gc.windows_per_class >= 1, "gradcam.windows_per_class", f"must be >= 1, got {gc.windows_per_class}")
 
 

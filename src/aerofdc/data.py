@@ -69,7 +69,7 @@ def read_folds(path: Path, n_windows: int) -> pd.DataFrame:
 
 
 class SdiDataModule(L.LightningDataModule):
-    def __init__(self, store: Path, folds_file: Path, index_map_file: Path, *, image_size: int, splitter: str,
+    def __init__(self, store: Path, folds_file: Path, index_map_file: Path | None, *, image_size: int, splitter: str,
                  fold: int, batch_size: int, eval_batch_size: int, mean: float, std: float, seed: int,
                  score_test: bool = True):
         super().__init__()
@@ -79,7 +79,8 @@ class SdiDataModule(L.LightningDataModule):
         for role, w in self.windows.items():
             if len(w) == 0:
                 raise InputError(f"{folds_file}: no {role} windows in fold {fold} of splitter {splitter}")
-        self.index = torch.from_numpy(read_index_map(Path(index_map_file), image_size))
+        # no index map: the raw 15 x 31 SDI is the input (the shallow-CNN baseline)
+        self.index = None if index_map_file is None else torch.from_numpy(read_index_map(Path(index_map_file), image_size))
         self.batch_size, self.eval_batch_size = batch_size, eval_batch_size
         self.mean, self.std, self.seed = mean, std, seed
         self.score_test = score_test  # False for tuning: validation only
@@ -106,6 +107,8 @@ class SdiDataModule(L.LightningDataModule):
 
     def on_after_batch_transfer(self, batch, dataloader_idx: int):
         sdi, labels = batch
+        if self.index is None:
+            return ((sdi - self.mean) / self.std)[:, None], labels
         if self.index.device != sdi.device:
             self.index = self.index.to(sdi.device)
         return to_images(sdi, self.index, self.mean, self.std), labels

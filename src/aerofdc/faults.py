@@ -190,3 +190,10 @@ def inject(flight: pd.DataFrame, faults: pd.DataFrame, rng: np.random.Generator)
     out["case"] = case_col
     out["fault_id"] = id_col
     return out
+
+
+def plan_and_inject(clean: pd.DataFrame, block_s: float, min_duration_s: float,
+                    rng: np.random.Generator) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(faulty flight, fault plan): one fault per whole block of a measured flight, injected."""
+    plan = plan_faults(float(clean[signals.TIME_COLUMN].iloc[-1]), block_s, min_duration_s, rng)
+    return inject(clean, plan, rng), plan

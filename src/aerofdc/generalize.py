@@ -1,0 +1,281 @@
+"""The generalize stage: is the accuracy real? (beyond the paper)
+
+The paper shuffles overlapping windows into folds, so a test window shares up to 29 of its 30
+seconds with training windows. This stage scores the same recipe where that cannot help:
+- **splits**: `random` (the paper's protocol, fold 0), `grouped` (whole flight segments,
+  fold 0) and leave-one-aircraft-out (train on the other aircraft, test on one);
+- **models** on the same splits: the pipeline's VGG16-FDC (for `random`, the fine-tuned fold-0
+  net itself), the prior art's shallow CNN on the raw SDI, and gradient boosting on per-row
+  window statistics (aerofdc.baselines);
+- **fully covered drift windows** (a drift spanning the whole window looks clean after row
+  normalisation) counted in and left out;
+- **fresh flights**: every configured flight flown again with `generalize.fresh_seed`
+  (turbulence, noise and faults all new), stacked as the stack stage does: the random-split
+  models scored on them, and the registered best pruned net run as the flight-log detector
+  (`aerofdc.detect`) for detection rate, delay, false alarms and isolation.
+
+Writes reports/generalization.md and .csv, reports/generalization_fresh.csv and
+reports/generalization_metrics.json (DVC metrics); one MLflow parent run with the numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import mlflow
+import numpy as np
+import pandas as pd
+import torch
+
+from aerofdc import signals, tracking
+from aerofdc.baselines import ShallowSdiCnn, boosting, row_features
+from aerofdc.config import Config
+from aerofdc.data import SdiDataModule, read_folds, read_store
+from aerofdc.detect import classify_log, load_detector, log_measures
+from aerofdc.evaluate import predict, scores
+from aerofdc.faults import N_CLASSES, plan_and_inject
+from aerofdc.finetune import resolve_precision
+from aerofdc.flightlog import FlightLog
+from aerofdc.folds import windows
+from aerofdc.io import write_table
+from aerofdc.model import build_vgg16_fdc, init_weights
+from aerofdc.modelfile import load_model_file
+from aerofdc.prune_folds import parent_file, picked_method
+from aerofdc.sdi import stack_flight
+from aerofdc.simulate import FlightDiverged, flight_seed, fly_all
+from aerofdc.stage import InputError
+from aerofdc.train import FdcModule, make_trainer
+
+LOAO = "leave-one-aircraft-out"
+
+
+def split_table(folds: pd.DataFrame, meta: pd.DataFrame, val_fraction: float, seed: int) -> pd.DataFrame:
+    """The splits in the folds table's format: fold 0 of `random` and `grouped`, and splitter
+    `loao` with one fold per aircraft (test: that aircraft; validation: a random share of the
+    other aircraft's whole segments; train: the rest)."""
+    parts = [folds[(folds.splitter.isin(["random", "grouped"])) & (folds.fold == 0)]]
+    rng = np.random.default_rng(seed)
+    segment = meta.flight.astype(str) + "/" + meta.segment.astype(str)
+    for k, aircraft in enumerate(sorted(meta.aircraft.unique())):
+        role = np.where(meta.aircraft == aircraft, "test", "train").astype(object)
+        others = segment[role == "train"].unique()
+        val = rng.choice(others, max(1, round(val_fraction * len(others))), replace=False)
+        role[(role == "train") & segment.isin(val).to_numpy()] = "val"
+        parts.append(pd.DataFrame({"splitter": "loao", "fold": k, "window": np.arange(len(meta)), "role": role}))
+    return pd.concat(parts, ignore_index=True)
+
+
+def _fit(cfg: Config, net, datamodule: SdiDataModule, epochs: int, optimizer: str, lr: float):
+    t = cfg.train
+    L.seed_everything(t.seed, verbose=False)
+    module = FdcModule(net, num_classes=N_CLASSES, optimizer=optimizer, lr=lr, momentum=t.momentum,
+                       weight_decay=t.weight_decay, channels_last=t.channels_last)
+    make_trainer(epochs, t.accelerator, resolve_precision(t.precision, t.accelerator)).fit(module, datamodule=datamodule)
+    return module.net.eval()
+
+
+@torch.inference_mode()
+def _predict_raw(net, sdi: np.ndarray, mean: float, std: float) -> np.ndarray:
+    x = (torch.from_numpy(np.ascontiguousarray(sdi, dtype=np.float32)) - mean) / std
+    return torch.cat([net(x[i:i + 1000, None]) for i in range(0, len(x), 1000)]).argmax(1).numpy()
+
+
+class Models:
+    """Trains each model on one split and answers `predict(name, sdi) -> classes`."""
+
+    def __init__(self, cfg: Config, table_file: Path, method: str):
+        self.cfg, self.table_file, self.method = cfg, table_file, method
+        data = Path(cfg.paths.data)
+        self.store, self.index_file = data / "sdi", data / "augment" / f"{method}.npy"
+        self.sdi, self.labels = read_store(self.store)
+        self.trained: dict[str, Any] = {}
+
+    def _datamodule(self, splitter: str, fold: int, index_file: Path | None) -> SdiDataModule:
+        t, m = self.cfg.train, self.cfg.model
+        return SdiDataModule(self.store, self.table_file, index_file, image_size=self.cfg.augment.image_size,
+                             splitter=splitter, fold=fold, batch_size=t.batch_size, eval_batch_size=t.eval_batch_size,
+                             mean=m.mean, std=m.std, seed=t.seed, score_test=False)
+
+    def train(self, name: str, splitter: str, fold: int) -> None:
+        cfg, t, g = self.cfg, self.cfg.train, self.cfg.generalize
+        if name == "vgg16" and splitter == "random":
+            # the paper's protocol: the fine-tuned fold-0 net of the pipeline itself
+            self.trained[name] = load_model_file(parent_file(cfg, self.method, 0))
+        elif name == "vgg16":
+            net = build_vgg16_fdc(N_CLASSES, cfg.model.width)
+            init_weights(net, cfg.model.weights)
+            dm = self._datamodule(splitter, fold, self.index_file)
+            meta = {"augment_method": self.method, "image_size": cfg.augment.image_size,
+                    "mean": cfg.model.mean, "std": cfg.model.std}
+            self.trained[name] = (_fit(cfg, net, dm, t.epochs, t.optimizer, t.lr), meta)
+        elif name == "shallow_cnn":
+            dm = self._datamodule(splitter, fold, None)
+            self.trained[name] = _fit(cfg, ShallowSdiCnn(), dm, g.shallow_epochs, "adam", g.shallow_lr)
+        elif name == "boosting":
+            table = read_folds(self.table_file, len(self.labels))
+            train = np.concatenate([windows(table, splitter, fold, r) for r in ("train", "val")])
+            self.trained[name] = boosting(t.seed).fit(row_features(np.asarray(self.sdi[train])), self.labels[train])
+        else:
+            raise InputError(f"generalize.models: unknown model {name!r}")
+
+    def predict(self, name: str, sdi: np.ndarray) -> np.ndarray:
+        model = self.trained[name]
+        if name == "vgg16":
+            net, meta = model
+            with torch.inference_mode():
+                return predict(net, meta, sdi).argmax(1)
+        if name == "shallow_cnn":
+            return _predict_raw(model, sdi, self.cfg.model.mean, self.cfg.model.std)
+        return model.predict(row_features(sdi))
+
+
+def _score_row(labels: np.ndarray, predicted: np.ndarray, covered: np.ndarray) -> dict[str, Any]:
+    s, kept = scores(labels, predicted), ~covered
+    return {"test_windows": len(labels), "accuracy": s["accuracy"], "macro_f1": s["macro_f1"],
+            "accuracy_without_fully_covered": float((labels[kept] == predicted[kept]).mean()),
+            "fully_covered_windows": int(covered.sum()),
+            "majority_rate": float(np.bincount(labels, minlength=N_CLASSES).max() / len(labels))}
+
+
+def fresh_flights(cfg: Config) -> list[tuple[str, str, pd.DataFrame, pd.DataFrame]]:
+    """Every configured flight flown and injected again with `generalize.fresh_seed`:
+    (flight, aircraft, faulty table, fault plan); a flight that diverges is reported and left out."""
+    seed = cfg.generalize.fresh_seed
+    fresh_cfg = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, seed=seed))
+    out = []
+    for result in fly_all(fresh_cfg):
+        if isinstance(result, FlightDiverged):
+            print(f"generalize: fresh flight left out: {result}")
+            continue
+        clean = result.table[[signals.TIME_COLUMN, *signals.COLUMNS]]
+        faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s,
+                                       flight_seed(seed, f"{result.name}:faults"))
+        out.append((result.name, cfg.flights[result.name].aircraft, faulty, plan))
+    return sorted(out, key=lambda item: item[0])
+
+
+def markdown(split_rows: pd.DataFrame, fresh_rows: pd.DataFrame, detector: pd.DataFrame, header: str) -> str:
+    lines = [header, "", "## Splits (test part of each; accuracy in %)", "",
+             ("| split | test aircraft | model | test windows | accuracy | macro-F1 | accuracy without fully covered "
+             "drifts | majority rate |"), "|---|---|---|---|---|---|---|---|"]
+    for r in split_rows.itertuples():
+        lines.append(f"| {r.split} | {r.test_aircraft} | {r.model} | {r.test_windows} | {100 * r.accuracy:.2f} | "
+                     f"{r.macro_f1:.3f} | {100 * r.accuracy_without_fully_covered:.2f} | {100 * r.majority_rate:.2f} |")
+    lines += ["", "## Fresh flights (new seeds of every flight; models of the random split)", "",
+              "| model | windows | accuracy | macro-F1 | accuracy without fully covered drifts | majority rate |",
+              "|---|---|---|---|---|---|"]
+    for r in fresh_rows.itertuples():
+        lines.append(f"| {r.model} | {r.test_windows} | {100 * r.accuracy:.2f} | {r.macro_f1:.3f} | "
+                     f"{100 * r.accuracy_without_fully_covered:.2f} | {100 * r.majority_rate:.2f} |")
+    lines += ["", "## The flight-log detector on the fresh flights (best pruned net, a window every second)", "",
+              ("| flight | aircraft | windows | window accuracy | macro-F1 | faults detected | median delay [s] | "
+              "false alarms per fault-free hour | isolation accuracy | windows/s |"), "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in detector.itertuples():
+        lines.append(f"| {r.flight} | {r.aircraft} | {r.windows} | {100 * r.window_accuracy:.2f} | {r.macro_f1:.3f} | "
+                     f"{r.detected}/{r.faults} | {r.median_delay_s:.1f} | {r.false_alarms_per_hour:.1f} | "
+                     f"{r.isolation_accuracy:.3f} | {r.windows_per_s:,.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def run(cfg: Config) -> None:
+    data, reports = Path(cfg.paths.data), Path(cfg.paths.reports)
+    method = picked_method(cfg)
+    sdi, labels = read_store(data / "sdi")
+    meta = pd.read_parquet(data / "sdi" / "meta.parquet")
+    folds = read_folds(data / "folds" / "folds.parquet", len(labels))
+    out = data / "generalize"
+    out.mkdir(parents=True, exist_ok=True)
+    table_file = out / "splits.parquet"
+    write_table(split_table(folds, meta, cfg.cv.val_fraction, cfg.cv.seed), table_file)
+    table = read_folds(table_file, len(labels))
+    aircraft = sorted(meta.aircraft.unique())
+    splits = [("random", "random", 0, "all"), ("grouped", "grouped", 0, "all")]
+    splits += [(LOAO, "loao", k, a) for k, a in enumerate(aircraft)]
+    covered = meta.fully_covered.to_numpy(dtype=bool)
+    models = Models(cfg, table_file, method)
+    rows = []
+    tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
+    with tracking.stage_run("generalize", {"profile": cfg.profile, "method": method,
+                                           "models": ",".join(cfg.generalize.models),
+                                           "fresh_seed": cfg.generalize.fresh_seed}):
+        fresh_rows, fresh_sdi, flights = [], np.empty(0), []
+        for split, splitter, fold, test_aircraft in splits:
+            test = windows(table, splitter, fold, "test")
+            for name in cfg.generalize.models:
+                models.train(name, splitter, fold)
+                row = {"split": split, "test_aircraft": test_aircraft, "model": name,
+                       **_score_row(labels[test], models.predict(name, np.asarray(sdi[test])), covered[test])}
+                rows.append(row)
+                print(f"generalize: {split} (test {test_aircraft}) {name}: accuracy {row['accuracy']:.3f}, "
+                      f"macro-F1 {row['macro_f1']:.3f} (majority {row['majority_rate']:.3f})")
+            if split == "random":
+                flights = fresh_flights(cfg)
+                fresh = [stack_flight(f, plan, aircraft=a, flight=n, window_s=cfg.sdi.window_s,
+                                      stride_s=cfg.sdi.stride_s, min_fault_s=cfg.sdi.min_fault_s,
+                                      segment_s=cfg.sdi.segment_s) for n, a, f, plan in flights]
+                fresh_sdi = np.concatenate([f[0] for f in fresh])
+                fresh_y = np.concatenate([f[1] for f in fresh])
+                fresh_covered = np.concatenate([f[2].fully_covered.to_numpy(dtype=bool) for f in fresh])
+                for name in cfg.generalize.models:
+                    fresh_rows.append({"model": name, **_score_row(fresh_y, models.predict(name, fresh_sdi),
+                                                                   fresh_covered)})
+        split_rows, fresh_table = pd.DataFrame(rows), pd.DataFrame(fresh_rows)
+        detector = _detector_rows(reports, flights, cfg.sdi.min_fault_s)
+        header = (f"Profile {cfg.profile}; augmentation {method}; VGG16-FDC as the finetune stage trains it "
+                  f"({cfg.train.epochs} epochs, width {cfg.model.width}, {cfg.model.weights} init), the shallow CNN "
+                  f"{cfg.generalize.shallow_epochs} epochs (Adam {cfg.generalize.shallow_lr:g}), gradient boosting on "
+                  f"per-row statistics. Fresh flights: seed {cfg.generalize.fresh_seed} for turbulence, noise and "
+                  f"faults ({len(fresh_sdi)} windows at stride {cfg.sdi.stride_s:g} s).")
+        split_rows.to_csv(reports / "generalization.csv", index=False, float_format="%.4f")
+        fresh_table.assign(split="fresh flights").to_csv(reports / "generalization_fresh.csv", index=False,
+                                                         float_format="%.4f")
+        detector.to_csv(reports / "generalization_detector.csv", index=False, float_format="%.4f")
+        (reports / "generalization.md").write_text(markdown(split_rows, fresh_table, detector, header))
+        metrics = _metrics(split_rows, fresh_table, detector)
+        (reports / "generalization_metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+        mlflow.log_metrics({k: v for k, v in _flat(metrics).items()})
+        for name in ("generalization.md", "generalization.csv", "generalization_fresh.csv",
+                     "generalization_detector.csv", "generalization_metrics.json"):
+            mlflow.log_artifact(str(reports / name))
+    print((reports / "generalization.md").read_text())
+
+
+def _detector_rows(reports: Path, flights, min_fault_s: float) -> pd.DataFrame:
+    from aerofdc.detect import default_model
+
+    model = default_model(reports)
+    net, meta = load_detector(model)
+    rows = []
+    for name, aircraft, faulty, plan in flights:
+        log = FlightLog(Path(name), faulty[signals.TIME_COLUMN].to_numpy(),
+                        faulty[list(signals.COLUMNS)].to_numpy(), [])
+        windows_table, rate = classify_log(log, net, meta)
+        summary, _ = log_measures(windows_table, plan, min_fault_s=min_fault_s)
+        summary.pop("per_class_f1")
+        rows.append({"flight": name, "aircraft": aircraft, "model": model, **summary, "windows_per_s": rate})
+    return pd.DataFrame(rows)
+
+
+def _metrics(split_rows: pd.DataFrame, fresh: pd.DataFrame, detector: pd.DataFrame) -> dict[str, Any]:
+    def clean(v):
+        return float(v) if np.isfinite(v) else None
+
+    out: dict[str, Any] = {}
+    for (split, model), part in split_rows.groupby(["split", "model"], sort=False):
+        out[f"{split}/{model}"] = {"accuracy": clean(part.accuracy.mean()), "macro_f1": clean(part.macro_f1.mean())}
+    for r in fresh.itertuples():
+        out[f"fresh/{r.model}"] = {"accuracy": clean(r.accuracy), "macro_f1": clean(r.macro_f1)}
+    out["detector"] = {"detection_rate": clean(detector.detected.sum() / max(detector.faults.sum(), 1)),
+                       "median_delay_s": clean(detector.median_delay_s.median()),
+                       "false_alarms_per_hour": clean(detector.false_alarms.sum() / detector.fault_free_hours.sum())
+                       if detector.fault_free_hours.sum() else None,
+                       "windows_per_s": clean(detector.windows_per_s.median())}
+    return out
+
+
+def _flat(metrics: dict[str, Any]) -> dict[str, float]:
+    return {f"{k.replace('/', '.')}.{m}": v for k, d in metrics.items() for m, v in d.items() if v is not None}

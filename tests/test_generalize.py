@@ -1,0 +1,66 @@
+"""Is the accuracy real? Splits, baselines and fresh flights on the smoke profile."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import run_stage_on_copy
+
+from aerofdc.baselines import ShallowSdiCnn, row_features
+from aerofdc.generalize import split_table
+
+
+def test_shallow_cnn_takes_the_raw_sdi_with_2x2_valid_convolutions():
+    import torch
+
+    net = ShallowSdiCnn()
+    assert net(torch.zeros(3, 1, 15, 31)).shape == (3, 10)
+    assert all(m.kernel_size == (2, 2) and m.padding == (0, 0) for m in net if isinstance(m, torch.nn.Conv2d))
+
+
+def test_row_features_see_a_drift_and_extra_noise():
+    rng = np.random.default_rng(0)
+    sdi = rng.random((2, 15, 31)).astype(np.float32)
+    sdi[1, 2] = np.linspace(0, 1, 31)  # a ramp: smooth, so its mean |first difference| is small
+    feats = row_features(sdi)
+    assert feats.shape == (2, 15 * 7)
+    rough = feats[:, 2 * 15 + 2]  # mean |first difference| block, row 2
+    assert rough[1] < rough[0] / 5
+
+
+def test_leave_one_aircraft_out_never_tests_on_a_training_aircraft():
+    meta = pd.DataFrame({"aircraft": ["A"] * 6 + ["B"] * 6 + ["C"] * 6,
+                         "flight": ["A1"] * 6 + ["B1"] * 6 + ["C1"] * 6, "segment": [0, 0, 1, 1, 2, 2] * 3})
+    folds = pd.DataFrame({"splitter": "random", "fold": 0, "window": np.arange(18), "role": ["train"] * 18})
+    table = split_table(folds, meta, 0.3, 0)
+    loao = table[table.splitter == "loao"]
+    for k, aircraft in enumerate(["A", "B", "C"]):
+        part = loao[loao.fold == k].set_index("window").role
+        test_aircraft = set(meta.aircraft[part[part == "test"].index])
+        assert test_aircraft == {aircraft}
+        assert aircraft not in set(meta.aircraft[part[part != "test"].index])
+        assert (part == "val").any() and (part == "train").any()
+
+
+@pytest.fixture(scope="module")
+def generalized(evaluated, tmp_path_factory):
+    return run_stage_on_copy(evaluated, tmp_path_factory.mktemp("generalize"), "generalize")
+
+
+def test_generalization_report_has_every_split_model_and_the_detector(generalized):
+    reports = generalized / "reports"
+    rows = pd.read_csv(reports / "generalization.csv")
+    assert set(rows.split) == {"random", "grouped", "leave-one-aircraft-out"}
+    assert set(rows.model) == {"vgg16", "shallow_cnn", "boosting"}
+    assert set(rows[rows.split == "leave-one-aircraft-out"].test_aircraft) == {"B1", "B2", "D", "Y"}
+    assert rows.accuracy.between(0, 1).all() and (rows.test_windows > 0).all()
+    fresh = pd.read_csv(reports / "generalization_fresh.csv")
+    assert set(fresh.model) == {"vgg16", "shallow_cnn", "boosting"} and (fresh.test_windows > 0).all()
+    detector = pd.read_csv(reports / "generalization_detector.csv")
+    assert set(detector.flight) == {"B1_cruise", "B1_free", "B2_lto", "D_cruise", "Y_lto"}
+    assert (detector.faults > 0).all() and (detector.windows_per_s > 0).all()
+    text = (reports / "generalization.md").read_text()
+    assert "leave-one-aircraft-out" in text and "Fresh flights" in text and "flight-log detector" in text
+    metrics = json.loads((reports / "generalization_metrics.json").read_text())
+    assert "grouped/boosting" in metrics and "detection_rate" in metrics["detector"]
