@@ -60,6 +60,9 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
     detector = pd.read_csv(reports / "generalization_detector.csv")
     assert set(detector.flight) == {"B1_cruise", "B1_free", "B2_lto", "D_cruise", "Y_lto"}
     assert (detector.faults > 0).all() and (detector.windows_per_s > 0).all()
+    unseen = detector[detector.model.str.startswith("vgg16 trained without")]
+    assert all(unseen.model == "vgg16 trained without " + unseen.aircraft)  # only aircraft it never saw
+    assert set(unseen.aircraft) == {"B1", "B2", "D", "Y"} and "f1 beta drift" in detector
     text = (reports / "generalization.md").read_text()
     assert "leave-one-aircraft-out" in text and "Fresh flights" in text and "flight-log detector" in text
     metrics = json.loads((reports / "generalization_metrics.json").read_text())

@@ -35,7 +35,7 @@ from aerofdc import signals, tracking
 from aerofdc.baselines import ShallowSdiCnn, boosting, row_features
 from aerofdc.config import Config
 from aerofdc.data import SdiDataModule, read_folds, read_store
-from aerofdc.detect import classify_log, load_detector, log_measures
+from aerofdc.detect import classify_log, default_model, load_detector, log_measures
 from aerofdc.evaluate import predict, scores
 from aerofdc.faults import N_CLASSES, plan_and_inject
 from aerofdc.finetune import resolve_precision
@@ -171,11 +171,13 @@ def markdown(split_rows: pd.DataFrame, fresh_rows: pd.DataFrame, detector: pd.Da
     for r in fresh_rows.itertuples():
         lines.append(f"| {r.model} | {r.test_windows} | {100 * r.accuracy:.2f} | {r.macro_f1:.3f} | "
                      f"{100 * r.accuracy_without_fully_covered:.2f} | {100 * r.majority_rate:.2f} |")
-    lines += ["", "## The flight-log detector on the fresh flights (best pruned net, a window every second)", "",
-              ("| flight | aircraft | windows | window accuracy | macro-F1 | faults detected | median delay [s] | "
-              "false alarms per fault-free hour | isolation accuracy | windows/s |"), "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["", "## The flight-log detector on the fresh flights (a window every second)", "",
+              ("The best pruned net on every fresh flight, then each leave-one-aircraft-out VGG16-FDC on the fresh "
+              "flights of the aircraft it never saw."), "",
+              ("| flight | aircraft | model | windows | window accuracy | macro-F1 | faults detected | median delay [s] | "
+              "false alarms per fault-free hour | isolation accuracy | windows/s |"), "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in detector.itertuples():
-        lines.append(f"| {r.flight} | {r.aircraft} | {r.windows} | {100 * r.window_accuracy:.2f} | {r.macro_f1:.3f} | "
+        lines.append(f"| {r.flight} | {r.aircraft} | {r.model} | {r.windows} | {100 * r.window_accuracy:.2f} | {r.macro_f1:.3f} | "
                      f"{r.detected}/{r.faults} | {r.median_delay_s:.1f} | {r.false_alarms_per_hour:.1f} | "
                      f"{r.isolation_accuracy:.3f} | {r.windows_per_s:,.0f} |")
     return "\n".join(lines) + "\n"
@@ -202,7 +204,8 @@ def run(cfg: Config) -> None:
     with tracking.stage_run("generalize", {"profile": cfg.profile, "method": method,
                                            "models": ",".join(cfg.generalize.models),
                                            "fresh_seed": cfg.generalize.fresh_seed}):
-        fresh_rows, fresh_sdi, flights = [], np.empty(0), []
+        best = default_model(reports)
+        fresh_rows, fresh_sdi, flights, unseen = [], np.empty(0), [], []
         for split, splitter, fold, test_aircraft in splits:
             test = windows(table, splitter, fold, "test")
             for name in cfg.generalize.models:
@@ -212,6 +215,12 @@ def run(cfg: Config) -> None:
                 rows.append(row)
                 print(f"generalize: {split} (test {test_aircraft}) {name}: accuracy {row['accuracy']:.3f}, "
                       f"macro-F1 {row['macro_f1']:.3f} (majority {row['majority_rate']:.3f})")
+            if splitter == "loao" and "vgg16" in cfg.generalize.models:
+                # the detector on fresh flights of an aircraft its net never saw
+                net, net_meta = models.trained["vgg16"]
+                mine = [f for f in flights if f[1] == test_aircraft]
+                unseen.append(detector_rows(net, net_meta, f"vgg16 trained without {test_aircraft}", mine,
+                                            cfg.sdi.min_fault_s))
             if split == "random":
                 flights = fresh_flights(cfg)
                 fresh = [stack_flight(f, plan, aircraft=a, flight=n, window_s=cfg.sdi.window_s,
@@ -224,7 +233,8 @@ def run(cfg: Config) -> None:
                     fresh_rows.append({"model": name, **_score_row(fresh_y, models.predict(name, fresh_sdi),
                                                                    fresh_covered)})
         split_rows, fresh_table = pd.DataFrame(rows), pd.DataFrame(fresh_rows)
-        detector = _detector_rows(reports, flights, cfg.sdi.min_fault_s)
+        detector = pd.concat([detector_rows(*load_detector(best), best, flights, cfg.sdi.min_fault_s), *unseen],
+                             ignore_index=True)
         header = (f"Profile {cfg.profile}; augmentation {method}; VGG16-FDC as the finetune stage trains it "
                   f"({cfg.train.epochs} epochs, width {cfg.model.width}, {cfg.model.weights} init), the shallow CNN "
                   f"{cfg.generalize.shallow_epochs} epochs (Adam {cfg.generalize.shallow_lr:g}), gradient boosting on "
@@ -244,19 +254,16 @@ def run(cfg: Config) -> None:
     print((reports / "generalization.md").read_text())
 
 
-def _detector_rows(reports: Path, flights, min_fault_s: float) -> pd.DataFrame:
-    from aerofdc.detect import default_model
-
-    model = default_model(reports)
-    net, meta = load_detector(model)
+def detector_rows(net, meta: dict[str, Any], model: str, flights, min_fault_s: float) -> pd.DataFrame:
+    """The flight-log detector's measures on each fresh flight: `net` run a window every second."""
     rows = []
     for name, aircraft, faulty, plan in flights:
         log = FlightLog(Path(name), faulty[signals.TIME_COLUMN].to_numpy(),
                         faulty[list(signals.COLUMNS)].to_numpy(), [])
         windows_table, rate = classify_log(log, net, meta)
         summary, _ = log_measures(windows_table, plan, min_fault_s=min_fault_s)
-        summary.pop("per_class_f1")
-        rows.append({"flight": name, "aircraft": aircraft, "model": model, **summary, "windows_per_s": rate})
+        f1 = {f"f1 {c}": v for c, v in summary.pop("per_class_f1").items()}
+        rows.append({"flight": name, "aircraft": aircraft, "model": model, **summary, "windows_per_s": rate, **f1})
     return pd.DataFrame(rows)
 
 
@@ -269,6 +276,7 @@ def _metrics(split_rows: pd.DataFrame, fresh: pd.DataFrame, detector: pd.DataFra
         out[f"{split}/{model}"] = {"accuracy": clean(part.accuracy.mean()), "macro_f1": clean(part.macro_f1.mean())}
     for r in fresh.itertuples():
         out[f"fresh/{r.model}"] = {"accuracy": clean(r.accuracy), "macro_f1": clean(r.macro_f1)}
+    detector = detector[detector.model == detector.model.iloc[0]]  # the best pruned net's rows
     out["detector"] = {"detection_rate": clean(detector.detected.sum() / max(detector.faults.sum(), 1)),
                        "median_delay_s": clean(detector.median_delay_s.median()),
                        "false_alarms_per_hour": clean(detector.false_alarms.sum() / detector.fault_free_hours.sum())
