@@ -152,6 +152,12 @@ def plot_injection(clean: pd.DataFrame, faulty: pd.DataFrame, faults: pd.DataFra
     return path
 
 
+def _outline(ax, mask: np.ndarray, width: float = 0.8) -> None:
+    """Outline a boolean mask (a fault region) in red."""
+    if mask.any():
+        ax.contour(mask.astype(float), levels=[0.5], colors="red", linewidths=width)
+
+
 def plot_inflation(sdi: np.ndarray, image: np.ndarray, fault: np.ndarray, inflated_fault: np.ndarray,
                    title: str, path: str | os.PathLike) -> Path:
     """An SDI [15, 31] and its inflated image [S, S], the fault region outlined in red on both
@@ -164,9 +170,8 @@ def plot_inflation(sdi: np.ndarray, image: np.ndarray, fault: np.ndarray, inflat
     left.set_title("SDI 15x31")
     right.imshow(image, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
     right.set_title(f"inflated {image.shape[0]}x{image.shape[1]}")
-    for ax, mask in ((left, fault), (right, inflated_fault)):
-        if mask.any():
-            ax.contour(mask.astype(float), levels=[0.5], colors="red", linewidths=1.0)
+    _outline(left, fault, 1.0)
+    _outline(right, inflated_fault, 1.0)
     fig.suptitle(title)
     path = Path(path)
     _save_atomic(fig, path)
@@ -285,11 +290,6 @@ def plot_feature_maps(image: np.ndarray, before: np.ndarray, after: np.ndarray, 
     path = Path(path)
     _save_atomic(fig, path)
     return path
-
-
-def _outline(ax, mask: np.ndarray) -> None:
-    if mask.any():
-        ax.contour(mask.astype(float), levels=[0.5], colors="red", linewidths=0.8)
 
 
 def plot_gradcam(sdi: np.ndarray, image: np.ndarray, fault: np.ndarray, inflated_fault: np.ndarray,

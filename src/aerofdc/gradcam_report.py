@@ -87,6 +87,7 @@ def explain_net(net, model_meta: dict[str, Any], sdi: np.ndarray, labels: np.nda
     for i, region in enumerate(regions):
         region_img = region_image(region, index)
         sensor_rows = region.any(axis=1)
+        sensor_uniform = float(region_image(np.repeat(sensor_rows[:, None], region.shape[1], 1), index).mean())
         for li, layer in enumerate(layers):
             cam = cams[li, i]
             grids[li, i], _ = back_project(cam, index)
@@ -96,7 +97,7 @@ def explain_net(net, model_meta: dict[str, Any], sdi: np.ndarray, labels: np.nda
                 "relevance_mass": relevance_mass(cam, region_img), "pointing": pointing_hit(cam, region_img),
                 "uniform": float(region_img.mean()),
                 "sensor_mass": float(grids[li, i][sensor_rows].sum() / total) if total > 0 else float("nan"),
-                "sensor_uniform": float(region_image(np.repeat(sensor_rows[:, None], region.shape[1], 1), index).mean()),
+                "sensor_uniform": sensor_uniform,
                 "empty": not total > 0, "output_spread": spread,
             })
     return cams, grids, pd.DataFrame(rows)
