@@ -138,7 +138,9 @@ sdi:
   min_fault_s: 2.0
   segment_s: 300
 model:
+  arch: vgg16
   width: 0.125
+  dropout: 0.5
   weights: random
   mean: 0.449
   std: 0.226
@@ -147,6 +149,9 @@ train:
   lr: 0.0003
   momentum: 0.9
   weight_decay: 0.0
+  scheduler: none
+  warmup_fraction: 0.0
+  label_smoothing: 0.0
   batch_size: 32
   epochs: 20
   seed: 0

@@ -41,7 +41,9 @@ augment:
   image_size: 224     # VGG16's input; smaller sizes keep the paper's rule (whole copies, padding)
 
 model:
+  arch: vgg16         # vgg16 (the paper's) | vgg16_bn (torchvision's layout with a BatchNorm2d after every conv)
   width: 1.0          # channel multiplier; 1.0 is the paper's VGG16 (134,300,362 parameters)
+  dropout: 0.5        # of both hidden Linears (torchvision's)
   weights: imagenet   # imagenet | random | auto (ImageNet if the file can be had, else random)
   mean: 0.449         # input normalisation: ImageNet's RGB mean and std averaged (grey level)
   std: 0.226
@@ -50,7 +52,10 @@ train:                # the paper's recipe (Section 4.2)
   optimizer: sgd      # sgd | adam
   lr: 1.0e-4          # constant
   momentum: 0.9
-  weight_decay: 0.0
+  weight_decay: 0.0   # SGD: L2; Adam: decoupled (AdamW)
+  scheduler: none     # none (constant lr) | onecycle | cosine (linear warm-up, then cosine), per step
+  warmup_fraction: 0.0  # share of the steps the lr rises over (onecycle, cosine)
+  label_smoothing: 0.0
   batch_size: 100
   epochs: 50          # no early stopping; the last epoch's net is the one kept
   seed: 0

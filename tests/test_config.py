@@ -47,6 +47,11 @@ def test_paper_profile_keeps_table_1_durations():
         ("cv.fold=5", "cv.fold"),
         ("cv.folds=[0,7]", "cv.folds"),
         ("cv.val_fraction=1.0", "cv.val_fraction"),
+        ("model.arch=resnet18", "model.arch"),
+        ("model.dropout=1.0", "model.dropout"),
+        ("train.scheduler=step", "train.scheduler"),
+        ("train.warmup_fraction=1.5", "train.warmup_fraction"),
+        ("train.label_smoothing=-0.1", "train.label_smoothing"),
     ],
 )
 def test_bad_values_name_their_key(override, key):

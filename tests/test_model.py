@@ -68,6 +68,36 @@ def test_imagenet_weights_load_from_the_hub_cache(full_net, hub_dir):
     assert own["classifier.6.weight"].shape == (10, 4096)  # fresh head, not the 1000-class one
 
 
+def test_batch_norm_layout_matches_torchvision_vgg16_bn():
+    """vgg16_bn has torchvision's state-dict names (its ImageNet file loads by name), and
+    imagenet_cache_path names that file."""
+    ours = build_vgg16_fdc(width=1.0, arch="vgg16_bn")
+    theirs = torchvision.models.vgg16_bn().state_dict()
+    assert [k for k in ours.state_dict() if k != "features.0.weight"] == [k for k in theirs if k != "features.0.weight"]
+    assert count_parameters(ours) == 134_308_810
+    assert imagenet_cache_path("vgg16_bn").name == "vgg16_bn-6c64b313.pth"
+
+
+def test_imagenet_weights_load_for_vgg16_bn(hub_dir):
+    torch.manual_seed(0)
+    saved = torchvision.models.vgg16_bn().state_dict()
+    # torchvision's file predates BN's num_batches_tracked counters
+    saved = {k: v for k, v in saved.items() if not k.endswith("num_batches_tracked")}
+    path = imagenet_cache_path("vgg16_bn")
+    path.parent.mkdir(parents=True)
+    torch.save(saved, path)
+    net = build_vgg16_fdc(arch="vgg16_bn")
+    assert init_weights(net, "imagenet") == "imagenet"
+    own = net.state_dict()
+    torch.testing.assert_close(own["features.1.running_var"], saved["features.1.running_var"])
+    torch.testing.assert_close(own["features.0.weight"], saved["features.0.weight"].sum(dim=1, keepdim=True))
+
+
+def test_unknown_arch_is_refused():
+    with pytest.raises(ValueError, match="model.arch"):
+        build_vgg16_fdc(width=0.25, arch="resnet")
+
+
 def test_imagenet_needs_full_width():
     with pytest.raises(ValueError, match="width=1.0"):
         load_imagenet_weights(build_vgg16_fdc(width=0.25))

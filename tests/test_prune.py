@@ -11,17 +11,22 @@ from aerofdc.prune import CRITERIA, ActivationTaylorImportance, importance_for, 
 
 def eq17_by_retained_gradients(model, batches):
     """|1/M sum_m dC/dz_m z_m| per output channel of every conv and hidden Linear, averaged over
-    samples: a forward pass written out layer by layer, keeping each layer's output's gradient."""
+    samples: a forward pass written out layer by layer, keeping each layer's output's gradient.
+    In vgg16_bn z is a conv's BatchNorm2d output, scored for the conv it follows."""
     layers = [m for m in model.modules() if isinstance(m, (nn.Conv2d, nn.Linear))][:-1]
     sums, count = {m: 0 for m in layers}, 0
     model.eval()
     for images, labels in batches:
-        outputs, x = {}, images
+        outputs, x, owner = {}, images, None
         for module in list(model.features) + [model.avgpool, model.flatten] + list(model.classifier):
             x = nn.functional.relu(x) if isinstance(module, nn.ReLU) else module(x)
             if module in sums:
+                owner = module
+            if owner is not None and not isinstance(module, (nn.Conv2d, nn.BatchNorm2d, nn.Linear)):
+                owner = None  # z of the layer is the tensor before this module
+            if owner is not None:
                 x.retain_grad()
-                outputs[module] = x
+                outputs[owner] = x
         nn.functional.cross_entropy(x, labels).backward()
         for module, z in outputs.items():
             product = z.grad * z
@@ -31,9 +36,15 @@ def eq17_by_retained_gradients(model, batches):
     return {m: s / count for m, s in sums.items()}
 
 
-def test_taylor_scores_are_the_papers_eq17():
+@pytest.mark.parametrize("arch", ["vgg16", "vgg16_bn"])
+def test_taylor_scores_are_the_papers_eq17(arch):
     torch.manual_seed(0)
-    model = build_vgg16_fdc(width=0.0625)
+    model = build_vgg16_fdc(width=0.0625, arch=arch)
+    if arch == "vgg16_bn":  # running stats away from their init, so BN is not the identity
+        model.train()
+        with torch.no_grad():
+            for _ in range(3):
+                model(torch.randn(8, 1, 32, 32) * 3 + 1)
     batches = [(torch.randn(6, 1, 32, 32), torch.randint(0, 10, (6,))) for _ in range(3)]
     importance = ActivationTaylorImportance()
     importance.accumulate(model, batches)
@@ -42,6 +53,23 @@ def test_taylor_scores_are_the_papers_eq17():
     for module, scores in expected.items():
         torch.testing.assert_close(importance.scores(module), scores, rtol=1e-4, atol=1e-9)
     assert all(m.inplace for m in model.modules() if isinstance(m, nn.ReLU)), "in-place ReLUs restored"
+
+
+@pytest.mark.parametrize("criterion", CRITERIA)
+def test_batch_norm_channels_go_with_their_conv(criterion):
+    torch.manual_seed(5)
+    model = build_vgg16_fdc(width=0.25, arch="vgg16_bn")
+    importance = importance_for(criterion)
+    x, y = torch.randn(4, 1, 32, 32), torch.randint(0, 10, (4,))
+    if criterion == "taylor":
+        importance.accumulate(model, [(x, y)])
+    prune(model, importance, 0.5, x[:1])
+    layers = list(model.features)
+    for i, m in enumerate(layers):
+        if isinstance(m, nn.Conv2d):
+            assert layers[i + 1].num_features == m.out_channels
+            assert layers[i + 1].running_mean.shape == (m.out_channels,)
+    assert widths_of(model)[0][0] == 8 and model.eval()(x).shape == (4, 10)
 
 
 def test_taylor_needs_scores_before_pruning():
@@ -89,11 +117,12 @@ def test_zero_gradients_are_an_error():
         ActivationTaylorImportance().accumulate(model, [(torch.randn(2, 1, 32, 32), torch.tensor([0, 1]))])
 
 
-def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_path):
+@pytest.mark.parametrize("arch", ["vgg16", "vgg16_bn"])
+def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_path, arch):
     from aerofdc.modelfile import load_model_file, save_model_file
 
     torch.manual_seed(3)
-    model = build_vgg16_fdc(width=0.125)
+    model = build_vgg16_fdc(width=0.125, arch=arch, dropout=0.2)
     prune(model, importance_for("l2"), 0.7, torch.zeros(1, 1, 32, 32))
     save_model_file(tmp_path / "m.pt", model, {"criterion": "l2"})
     raw = torch.load(tmp_path / "m.pt", weights_only=True)
@@ -103,13 +132,15 @@ def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_p
     with torch.no_grad():
         assert torch.equal(loaded(x), model.eval()(x))
     assert meta == {"criterion": "l2"}
+    assert loaded.classifier[2].p == 0.2
 
 
-def test_onnx_export_matches_torch(tmp_path):
+@pytest.mark.parametrize("arch", ["vgg16", "vgg16_bn"])
+def test_onnx_export_matches_torch(tmp_path, arch):
     import onnxruntime as ort
 
     torch.manual_seed(4)
-    model = build_vgg16_fdc(width=0.125)
+    model = build_vgg16_fdc(width=0.125, arch=arch)
     prune(model, importance_for("l1"), 0.9, torch.zeros(1, 1, 32, 32))
     model.eval()
     x = torch.randn(1, 1, 32, 32)

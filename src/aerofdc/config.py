@@ -27,6 +27,7 @@ DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
 SIM_HZ = 120
 OPTIMIZERS = ("sgd", "adam")
+SCHEDULERS = ("none", "onecycle", "cosine")  # per-step lr schedules (aerofdc.train)
 CRITERIA = ("random", "l1", "l2", "taylor")  # pruning criteria (aerofdc.prune)
 TUNE_OBJECTIVES = ("accuracy", "pareto")
 CAM_METHODS = ("gradcam", "gradcam++")  # pytorch_grad_cam.GradCAM, GradCAMPlusPlus
@@ -129,7 +130,9 @@ class Augment:
 
 @dataclass
 class Model:
+    arch: str = "vgg16"  # vgg16 (the paper's) | vgg16_bn (a BatchNorm2d after every conv)
     width: float = 1.0  # channel multiplier of every layer; 1.0 is the paper's VGG16
+    dropout: float = 0.5  # of both hidden Linears (torchvision's 0.5)
     weights: str = "imagenet"  # imagenet | random | auto (ImageNet, else random, recorded)
     # The net's input normalisation: ImageNet's RGB mean and std averaged, the grey-level
     # equivalent of what its pretrained weights expect.
@@ -142,7 +145,10 @@ class Train:
     optimizer: str = "sgd"  # sgd | adam
     lr: float = 1e-4
     momentum: float = 0.9  # SGD only
-    weight_decay: float = 0.0
+    weight_decay: float = 0.0  # SGD's L2; Adam's is decoupled (AdamW)
+    scheduler: str = "none"  # none (the paper's constant lr) | onecycle | cosine, stepped per batch
+    warmup_fraction: float = 0.0  # share of the steps the lr rises over (onecycle, cosine)
+    label_smoothing: float = 0.0
     batch_size: int = 100
     epochs: int = 50
     seed: int = 0
@@ -334,9 +340,15 @@ def validate(raw: DictConfig | dict) -> Config:
 
 def _validate_training(cfg: Config) -> None:
     from aerofdc.folds import SPLITTERS
-    from aerofdc.model import WEIGHT_SOURCES
+    from aerofdc.model import ARCHS, WEIGHT_SOURCES
 
     m, t, cv = cfg.model, cfg.train, cfg.cv
+    _check(m.arch in ARCHS, "model.arch", f"unknown {m.arch!r}; known: {', '.join(ARCHS)}")
+    _check(0 <= m.dropout < 1, "model.dropout", f"must lie in [0, 1), got {m.dropout}")
+    _check(t.scheduler in SCHEDULERS, "train.scheduler", f"unknown {t.scheduler!r}; known: {', '.join(SCHEDULERS)}")
+    _check(0 <= t.warmup_fraction < 1, "train.warmup_fraction", f"must lie in [0, 1), got {t.warmup_fraction}")
+    _check(0 <= t.label_smoothing < 1, "train.label_smoothing", f"must lie in [0, 1), got {t.label_smoothing}")
+    _check(t.weight_decay >= 0, "train.weight_decay", f"must be >= 0, got {t.weight_decay}")
     _check(0 < m.width <= 1, "model.width", f"must lie in (0, 1], got {m.width}")
     _check(m.weights in WEIGHT_SOURCES, "model.weights", f"unknown {m.weights!r}; known: {', '.join(WEIGHT_SOURCES)}")
     _check(m.weights == "random" or m.width == 1, "model.weights",

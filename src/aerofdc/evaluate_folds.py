@@ -33,6 +33,7 @@ from aerofdc.evaluate import (
 )
 from aerofdc.figures import plot_confusion, plot_feature_maps
 from aerofdc.folds import windows
+from aerofdc.model import conv_blocks
 from aerofdc.modelfile import load_model_file
 from aerofdc.prune_folds import parent_file, picked_method
 from aerofdc.registry import register
@@ -169,6 +170,7 @@ def _feature_maps(pruned: Path, parent: Path, sdi: np.ndarray, path: Path) -> No
         net, meta = load_model_file(file)
         image = to_images(torch.from_numpy(sdi[None]), torch.from_numpy(index_map(meta["augment_method"],
                           meta["image_size"])), meta["mean"], meta["std"])
-        maps.append(torch.relu(net.features[0](image))[0].numpy())
+        first = list(net.features).index(conv_blocks(net)[0]) + 1  # through its BN in vgg16_bn
+        maps.append(torch.relu(net.features[:first](image))[0].numpy())
     plot_feature_maps(image[0, 0].numpy(), maps[0], maps[1],
                       f"first conv layer's feature maps for one test SDI ({pruned.parent.name} pruning)", path)

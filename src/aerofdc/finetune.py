@@ -34,7 +34,7 @@ from aerofdc.figures import plot_training_curves
 from aerofdc.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.modelfile import save_model_file
 from aerofdc.stage import InputError
-from aerofdc.train import EpochEnd, FdcModule, make_trainer, read_checkpoint_extra, table4_accuracy
+from aerofdc.train import EpochEnd, fdc_module, make_trainer, read_checkpoint_extra, table4_accuracy
 
 log = logging.getLogger(__name__)
 
@@ -124,10 +124,9 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
     expected = fingerprint(cfg, method, fold)
     resumed = _resumable(checkpoint, expected)
     L.seed_everything(t.seed + fold, verbose=False)
-    net = build_vgg16_fdc(N_CLASSES, cfg.model.width)
+    net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
-    module = FdcModule(net, num_classes=N_CLASSES, optimizer=t.optimizer, lr=t.lr, momentum=t.momentum,
-                       weight_decay=t.weight_decay, channels_last=t.channels_last)
+    module = fdc_module(net, t)
     tags = {"method": method, "fold": str(fold), "splitter": splitter, "weights": weights, "profile": cfg.profile}
     with tracking.child_run(f"{method}/fold{fold}", tags) as run:
         mlflow.log_params(tracking.flatten(training_config(cfg, method, fold)))
@@ -166,7 +165,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
         }
         save_model_file(out / "model.pt", module.net, {
             "augment_method": method, "image_size": cfg.augment.image_size, "class_names": list(CLASS_NAMES),
-            "mean": cfg.model.mean, "std": cfg.model.std, "weights": weights, "width": cfg.model.width,
+            "mean": cfg.model.mean, "std": cfg.model.std, "weights": weights, "width": cfg.model.width, "arch": cfg.model.arch,
             "splitter": splitter, "fold": fold, "criterion": None, "ratio": 0.0, "parent": None,
         })
         _write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")

@@ -48,7 +48,7 @@ from aerofdc.prune_folds import parent_file, picked_method
 from aerofdc.sdi import stack_flight
 from aerofdc.simulate import FlightDiverged, flight_seed, fly_all
 from aerofdc.stage import InputError
-from aerofdc.train import FdcModule, make_trainer
+from aerofdc.train import fdc_module, make_trainer
 
 LOAO = "leave-one-aircraft-out"
 
@@ -69,11 +69,11 @@ def split_table(folds: pd.DataFrame, meta: pd.DataFrame, val_fraction: float, se
     return pd.concat(parts, ignore_index=True)
 
 
-def _fit(cfg: Config, net, datamodule: SdiDataModule, epochs: int, optimizer: str, lr: float):
+def _fit(cfg: Config, net, datamodule: SdiDataModule, epochs: int, **changes):
+    """Train `net` with the train recipe (`changes` override single settings)."""
     t = cfg.train
     L.seed_everything(t.seed, verbose=False)
-    module = FdcModule(net, num_classes=N_CLASSES, optimizer=optimizer, lr=lr, momentum=t.momentum,
-                       weight_decay=t.weight_decay, channels_last=t.channels_last)
+    module = fdc_module(net, t, **changes)
     make_trainer(epochs, t.accelerator, resolve_precision(t.precision, t.accelerator)).fit(module, datamodule=datamodule)
     return module.net.eval()
 
@@ -106,15 +106,17 @@ class Models:
             # the paper's protocol: the fine-tuned fold-0 net of the pipeline itself
             self.trained[name] = load_model_file(parent_file(cfg, self.method, 0))
         elif name == "vgg16":
-            net = build_vgg16_fdc(N_CLASSES, cfg.model.width)
+            net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
             init_weights(net, cfg.model.weights)
             dm = self._datamodule(splitter, fold, self.index_file)
             meta = {"augment_method": self.method, "image_size": cfg.augment.image_size,
                     "mean": cfg.model.mean, "std": cfg.model.std}
-            self.trained[name] = (_fit(cfg, net, dm, t.epochs, t.optimizer, t.lr), meta)
+            self.trained[name] = (_fit(cfg, net, dm, t.epochs), meta)
         elif name == "shallow_cnn":
             dm = self._datamodule(splitter, fold, None)
-            self.trained[name] = _fit(cfg, ShallowSdiCnn(), dm, g.shallow_epochs, "adam", g.shallow_lr)
+            # the prior art's own recipe: Adam at a constant lr, no schedule or smoothing
+            self.trained[name] = _fit(cfg, ShallowSdiCnn(), dm, g.shallow_epochs, optimizer="adam", lr=g.shallow_lr,
+                                      weight_decay=0.0, scheduler="none", label_smoothing=0.0)
         elif name == "boosting":
             table = read_folds(self.table_file, len(self.labels))
             train = np.concatenate([windows(table, splitter, fold, r) for r in ("train", "val")])

@@ -23,13 +23,15 @@ from pytorch_grad_cam.utils.model_targets import ClassifierOutputTarget
 from torch import nn
 
 from aerofdc.augment import M_ROWS, N_COLS
+from aerofdc.model import conv_blocks
 
 CAM_CLASSES = {"gradcam": GradCAM, "gradcam++": GradCAMPlusPlus}
 
 
-def conv_layers(net: nn.Module, positions: list[int]) -> list[nn.Conv2d]:
-    """The convs at 1-based `positions` among a VGG16-FDC's 13 (a pruned net keeps all 13)."""
-    convs = [m for m in net.features if isinstance(m, nn.Conv2d)]
+def conv_layers(net: nn.Module, positions: list[int]) -> list[nn.Module]:
+    """Conv layers at 1-based `positions` among a VGG16-FDC's 13 (a pruned net keeps all 13):
+    the conv itself, or in vgg16_bn its BatchNorm2d, whose output is the layer's feature map."""
+    convs = conv_blocks(net)
     for p in positions:
         if not 1 <= p <= len(convs):
             raise ValueError(f"conv layer {p} outside 1..{len(convs)}")

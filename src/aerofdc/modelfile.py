@@ -1,7 +1,7 @@
 """Model files: a VGG16-FDC (pruned or not) as its widths, its metadata and a plain state dict.
 
-A pruned VGG16-FDC is fully described by its 13 conv and 2 hidden widths, so a file holds
-those, the metadata later stages and `detect` need (augmentation method, image size, class
+A pruned VGG16-FDC is fully described by its 13 conv and 2 hidden widths, its layout
+(batch norm or not) and its dropout, so a file holds those, the metadata later stages and `detect` need (augmentation method, image size, class
 names, normalisation, ...) and the state dict: it loads with `torch.load(weights_only=True)`
 into a rebuilt net, without Lightning or the pruning code.
 """
@@ -15,7 +15,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from aerofdc.model import build_from_widths, widths_of
+from aerofdc.model import DROPOUT, build_from_widths, dropout_of, has_batch_norm, widths_of
 
 FORMAT = "aerofdc.vgg16_fdc/1"
 
@@ -27,6 +27,8 @@ def save_model_file(path: str | Path, model: nn.Module, metadata: dict[str, Any]
         "format": FORMAT,
         "conv_widths": convs,
         "hidden_widths": hidden,
+        "batch_norm": has_batch_norm(model),
+        "dropout": dropout_of(model),
         "num_classes": model.classifier[-1].out_features,
         "metadata": metadata,
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
@@ -47,6 +49,8 @@ def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
         raise ValueError(f"{path}: not a readable model file ({err})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ValueError(f"{path}: not an aerofdc model file (format {FORMAT!r} expected)")
-    model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"])
+    # files written before vgg16_bn existed hold neither key: plain VGG16, torchvision's dropout
+    model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"],
+                              payload.get("batch_norm", False), payload.get("dropout", DROPOUT))
     model.load_state_dict(payload["state_dict"])
     return model.eval(), payload["metadata"]

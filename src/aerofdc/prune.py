@@ -7,10 +7,13 @@
   per output channel k of layer l, |1/M sum_m dC/dz_{l,m}^(k) z_{l,m}^(k)| over the M positions
   of its feature map, averaged over the samples of several training batches. Torch-Pruning's
   own TaylorImportance scores weight x gradient products over a group: another estimate.
+  In vgg16_bn, z is the BatchNorm2d output (the feature map the ReLU sees): the conv's own
+  output has an arbitrary per-channel scale and offset that BN removes.
 
 All four are structured (whole channels and neurons go), so the pruned net is smaller and
 faster with dense kernels; the paper calls its L1 "unstructured", which would shrink neither.
 Every conv and both hidden Linear layers are pruned by the same ratio; the 10-class layer never.
+Torch-Pruning's dependency graph removes each BatchNorm2d channel with its conv's.
 """
 
 from __future__ import annotations
@@ -23,14 +26,17 @@ import torch_pruning as tp
 from torch import nn
 
 from aerofdc.config import CRITERIA
+from aerofdc.model import conv_blocks
 
 __all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "prune"]
 
 
-def _scored_layers(model: nn.Module) -> list[nn.Module]:
-    """The layers whose outputs are pruned: every conv and every Linear but the head."""
+def _scored_layers(model: nn.Module) -> dict[nn.Module, nn.Module]:
+    """Each pruned layer (every conv, every Linear but the head) -> the module whose output
+    is its z: the layer itself, or a conv's BatchNorm2d in vgg16_bn."""
+    convs = [m for m in model.features if isinstance(m, nn.Conv2d)]
     linears = [m for m in model.modules() if isinstance(m, nn.Linear)]
-    return [m for m in model.modules() if isinstance(m, nn.Conv2d)] + linears[:-1]
+    return dict(zip(convs, conv_blocks(model), strict=True)) | {m: m for m in linears[:-1]}
 
 
 @contextlib.contextmanager
@@ -58,8 +64,8 @@ class ActivationTaylorImportance(tp.importance.Importance):
         C is the cross-entropy of the batch."""
         layers = _scored_layers(model)
 
-        def keep_output(module, _inputs, output):
-            def on_grad(grad, module=module, output=output):
+        def keep_output(module, output):
+            def on_grad(grad):
                 per_sample = (grad * output).flatten(2).mean(2) if output.dim() == 4 else grad * output
                 total = per_sample.detach().abs().sum(0)
                 self.sums[module] = self.sums.get(module, 0) + total
@@ -67,7 +73,8 @@ class ActivationTaylorImportance(tp.importance.Importance):
 
         was_training = model.training
         model.eval()  # dropout off: score the net that will be pruned, not a random thinning of it
-        hooks = [m.register_forward_hook(keep_output) for m in layers]
+        hooks = [z.register_forward_hook(lambda _m, _i, out, layer=layer: keep_output(layer, out))
+                 for layer, z in layers.items()]
         try:
             with _out_of_place_relus(model):
                 for images, labels in batches:

@@ -31,7 +31,7 @@ from aerofdc.model import count_parameters
 from aerofdc.modelfile import load_model_file, save_model_file
 from aerofdc.prune import importance_for, prune
 from aerofdc.stage import InputError
-from aerofdc.train import FdcModule, make_trainer
+from aerofdc.train import fdc_module, make_trainer
 
 
 def picked_method(cfg: Config) -> str:
@@ -62,8 +62,7 @@ def prune_and_finetune(cfg: Config, criterion: str, ratio: float, parent: Path, 
     prune(net, importance, ratio, torch.zeros(1, 1, size, size))
     net.train()  # Lightning keeps each submodule's mode: dropout must be on for fine-tuning
     t = cfg.train
-    module = FdcModule(net, num_classes=net.classifier[-1].out_features, optimizer=t.optimizer, lr=t.lr,
-                       momentum=t.momentum, weight_decay=t.weight_decay, channels_last=t.channels_last)
+    module = fdc_module(net, t)
     make_trainer(epochs, t.accelerator, resolve_precision(t.precision, t.accelerator), progress=False).fit(
         module, datamodule=datamodule)
     return net, module.history

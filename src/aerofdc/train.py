@@ -1,7 +1,8 @@
 """Fine-tuning VGG16-FDC on one cross-validation fold with PyTorch Lightning.
 
 `FdcModule` is the paper's recipe (SGD, momentum 0.9, constant lr, cross-entropy, no early
-stopping) with the optimiser as config. After every training epoch it scores the validation
+stopping) with the optimiser, a per-step lr schedule (none | onecycle | cosine with linear
+warm-up) and label smoothing as config. After every training epoch it scores the validation
 and the test part (the paper's protocol: the test part is scored at the end of every epoch)
 and appends one row to its history, which travels inside the checkpoint: a resumed fold
 keeps every epoch it already trained.
@@ -10,6 +11,7 @@ keeps every epoch it already trained.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import pickle
 import warnings
@@ -22,8 +24,9 @@ from torch import nn
 from torchmetrics import MeanMetric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
 
-from aerofdc.config import OPTIMIZERS
+from aerofdc.config import OPTIMIZERS, SCHEDULERS, Train
 from aerofdc.data import TEST, VAL
+from aerofdc.faults import N_CLASSES
 
 SPLITS = ("train", "val", "test")
 
@@ -35,10 +38,12 @@ warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*
 
 class FdcModule(L.LightningModule):
     def __init__(self, net: nn.Module, *, num_classes: int, optimizer: str, lr: float, momentum: float,
-                 weight_decay: float, channels_last: bool = False):
+                 weight_decay: float, scheduler: str = "none", warmup_fraction: float = 0.0,
+                 label_smoothing: float = 0.0, channels_last: bool = False):
         super().__init__()
         self.net = net
         self.optimizer, self.lr, self.momentum, self.weight_decay = optimizer, lr, momentum, weight_decay
+        self.scheduler, self.warmup_fraction, self.label_smoothing = scheduler, warmup_fraction, label_smoothing
         self.channels_last = channels_last
         # ModuleDict keys must not shadow nn.Module attributes ("train" is a method)
         self.metrics = nn.ModuleDict({f"{split}_split": MetricCollection({
@@ -56,7 +61,9 @@ class FdcModule(L.LightningModule):
     def _score(self, split: str, batch) -> torch.Tensor:
         images, labels = batch
         logits = self(images)
-        loss = nn.functional.cross_entropy(logits, labels)
+        # label smoothing shapes the training loss only; val/test losses stay plain cross-entropy
+        smoothing = self.label_smoothing if split == "train" else 0.0
+        loss = nn.functional.cross_entropy(logits, labels, label_smoothing=smoothing)
         self.losses[f"{split}_split"].update(loss.detach(), weight=len(labels))
         self.metrics[f"{split}_split"].update(logits.detach(), labels)
         return loss
@@ -86,19 +93,50 @@ class FdcModule(L.LightningModule):
         self.history.append(row)
         self.log_dict({k: row[k] for k in ("val_acc", "test_acc") if k in row}, prog_bar=True)
 
-    def configure_optimizers(self):
+    def _optimizer(self) -> torch.optim.Optimizer:
         params = self.net.parameters()
         if self.optimizer == "sgd":
             return torch.optim.SGD(params, lr=self.lr, momentum=self.momentum, weight_decay=self.weight_decay)
-        if self.optimizer == "adam":
-            return torch.optim.Adam(params, lr=self.lr, weight_decay=self.weight_decay)
+        if self.optimizer == "adam":  # decoupled weight decay (AdamW); equal to Adam at weight_decay 0
+            return torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
         raise ValueError(f"train.optimizer: unknown {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+
+    def configure_optimizers(self):
+        optimizer = self._optimizer()
+        if self.scheduler == "none":
+            return optimizer
+        steps = max(1, int(self.trainer.estimated_stepping_batches))
+        warmup = self.warmup_fraction
+        if self.scheduler == "onecycle":  # lr rises to train.lr over the warm-up share, then anneals
+            schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=self.lr, total_steps=steps,
+                                                           pct_start=max(warmup, 1e-3))
+        elif self.scheduler == "cosine":  # linear warm-up, then cosine decay to zero
+            rise = max(1, round(warmup * steps))
+
+            def factor(step: int) -> float:
+                if step < rise:
+                    return (step + 1) / rise
+                return 0.5 * (1 + math.cos(math.pi * min(1.0, (step - rise) / max(1, steps - rise))))
+
+            schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+        else:
+            raise ValueError(f"train.scheduler: unknown {self.scheduler!r}; known: {', '.join(SCHEDULERS)}")
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["aerofdc_history"] = list(self.history)
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         self.history = list(checkpoint.get("aerofdc_history", []))
+
+
+def fdc_module(net: nn.Module, t: Train, **changes: Any) -> FdcModule:
+    """An FdcModule with the recipe of `t` (train config section); `changes` override single
+    settings, e.g. the shallow baseline's own optimiser and lr."""
+    recipe = {"optimizer": t.optimizer, "lr": t.lr, "momentum": t.momentum, "weight_decay": t.weight_decay,
+              "scheduler": t.scheduler, "warmup_fraction": t.warmup_fraction,
+              "label_smoothing": t.label_smoothing, "channels_last": t.channels_last}
+    return FdcModule(net, num_classes=N_CLASSES, **(recipe | changes))
 
 
 class EpochEnd(L.Callback):
