@@ -5,7 +5,7 @@ PROFILE ?= cpu
 UV ?= $(shell command -v uv 2>/dev/null || echo .tools/bin/uv)
 RUN := $(UV) run --frozen
 
-.PHONY: help install params run generalize test bench ui clean
+.PHONY: help install params run generalize ablate lint test bench ui clean
 
 help: ## list the targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -35,6 +35,12 @@ generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, f
 	$(RUN) python -m aerofdc.config --profile $(PROFILE) -o params.yaml
 	status=0; $(RUN) dvc repro generalize || status=$$?; \
 	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
+
+ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 45 min)
+	$(RUN) python -m aerofdc.ablation
+
+lint: install ## ruff over src, tests, pipelines and benchmarks
+	$(RUN) ruff check src tests pipelines benchmarks
 
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
 	$(RUN) pytest -q

@@ -167,6 +167,13 @@ stages:
         - pipelines/prune.py
         - src/aerofdc/prune_folds.py
         - src/aerofdc/prune.py
+        - src/aerofdc/detect.py  # the persistence rule, chosen on validation segments
+        - src/aerofdc/persistence.py
+        - src/aerofdc/flightlog.py
+        - src/aerofdc/evaluate.py
+        - src/aerofdc/sdi.py
+        - src/aerofdc/signals.py
+        - src/aerofdc/faults.py
         - src/aerofdc/latency.py
         - src/aerofdc/train.py
         - src/aerofdc/data.py
@@ -182,10 +189,12 @@ stages:
         - src/aerofdc/stage.py
         - reports/augment_pick.json
         - models/finetune
+        - data/injected
         - data/sdi
         - data/folds
         - data/augment
       params:
+        - sdi.min_fault_s
         - prune.ratio
         - prune.taylor_batches
         - prune.epochs
@@ -292,6 +301,7 @@ stages:
       - src/aerofdc/generalize.py
       - src/aerofdc/baselines.py
       - src/aerofdc/detect.py
+      - src/aerofdc/persistence.py
       - src/aerofdc/flightlog.py
       - src/aerofdc/evaluate.py
       - src/aerofdc/simulate.py
@@ -333,6 +343,8 @@ stages:
       - reports/generalization_fresh.csv:
           cache: false
       - reports/generalization_detector.csv:
+          cache: false
+      - reports/generalization_clean.csv:
           cache: false
       - reports/generalization.md:
           cache: false

@@ -34,7 +34,7 @@ flights:
     aircraft: 'Y'
     condition: low altitude, LTO, manual
     pilot: lto
-    duration_min: 48
+    duration_min: 295
     altitude_m: 300
     start_agl_m: 80
     start_gamma_deg: 3
@@ -47,7 +47,7 @@ flights:
     aircraft: B1
     condition: high altitude, cruise, autopilot
     pilot: autopilot
-    duration_min: 48
+    duration_min: 151
     altitude_m: 10700
     speed_mps: 245
     change_every_s:
@@ -62,7 +62,7 @@ flights:
     aircraft: B1
     condition: low altitude, free flight, manual
     pilot: manual
-    duration_min: 48
+    duration_min: 327
     altitude_m: 2000
     speed_mps: 150
     max_bank_deg: 30
@@ -74,7 +74,7 @@ flights:
     aircraft: B2
     condition: low altitude, LTO, manual
     pilot: lto
-    duration_min: 48
+    duration_min: 67
     altitude_m: 450
     start_agl_m: 80
     start_gamma_deg: 3
@@ -87,7 +87,7 @@ flights:
     aircraft: D
     condition: high altitude, cruise, autopilot
     pilot: autopilot
-    duration_min: 48
+    duration_min: 162
     altitude_m: 3500
     speed_mps: 70
     change_every_s:
@@ -134,26 +134,26 @@ inject:
   min_duration_s: 10
 sdi:
   window_s: 30
-  stride_s: 4.0
+  stride_s: 2.0
   min_fault_s: 2.0
   segment_s: 300
 model:
-  arch: vgg16
+  arch: vgg16_bn
   width: 0.125
-  dropout: 0.5
+  dropout: 0.0
   weights: random
   mean: 0.449
   std: 0.226
 train:
   optimizer: adam
-  lr: 0.0003
+  lr: 0.002
   momentum: 0.9
   weight_decay: 0.0
-  scheduler: none
-  warmup_fraction: 0.0
+  scheduler: onecycle
+  warmup_fraction: 0.3
   label_smoothing: 0.0
-  batch_size: 32
-  epochs: 20
+  batch_size: 128
+  epochs: 12
   seed: 0
   accelerator: auto
   precision: 32-true
@@ -165,12 +165,12 @@ cv:
   n_folds: 5
   folds:
   - 0
-  - 1
   fold: null
   seed: 0
   val_fraction: 0.1
 tune:
   trials: 8
+  startup_trials: 4
   epochs: 2
   ratio_min: 0.8
   ratio_max: 0.97
@@ -206,6 +206,12 @@ generalize:
   shallow_epochs: 30
   shallow_lr: 0.001
   fresh_seed: 1
+  clean_seed: 2
+ablate:
+  splitters:
+  - random
+  - grouped
+  parent_run: null
 tracking:
   uri: sqlite:///mlflow.db
   experiment: aerofdc

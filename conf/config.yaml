@@ -80,6 +80,7 @@ prune:                # Section 4.3: prune the fine-tuned net, then fine-tune it
 
 tune:                 # Optuna: the pruning ratio, once per criterion, on fold 0's train/val split
   trials: 20
+  startup_trials: 10  # random trials before TPE (Optuna's default); fewer than trials, or TPE never starts
   epochs: 2           # fine-tuning per trial before it is scored on validation data
   ratio_min: 0.80
   ratio_max: 0.97
@@ -109,6 +110,12 @@ generalize:           # `make generalize`: random vs grouped vs leave-one-aircra
   shallow_epochs: 30  # the prior art's shallow CNN on the raw 15x31 SDI (2x2 kernels, valid convs)
   shallow_lr: 1.0e-3
   fresh_seed: 1       # new turbulence, noise and faults for every flight (simulate.seed is the pipeline's)
+  clean_seed: 2       # every flight again without faults: false alarms per flight hour
+
+ablate:               # `make ablate` (aerofdc.ablation): one factor at a time on fold 0
+  splitters: [random, grouped]  # validation accuracy of fold 0 of each
+  parent_run: null    # set by `make ablate`: the MLflow run every setting nests under
+  rows: data/ablate/rows  # one JSON file per setting done; a rerun skips those
 
 tracking:
   uri: sqlite:///mlflow.db  # MLFLOW_TRACKING_URI in the environment overrides it

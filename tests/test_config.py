@@ -62,7 +62,7 @@ def test_bad_values_name_their_key(override, key):
 def test_augment_group_picks_one_method_and_cv_fold_narrows_the_folds():
     cfg = validate(compose("cpu", ["augment=lr_flip_tile", "cv.fold=3"]))
     assert cfg.augment.methods == ["lr_flip_tile"] and cfg.folds_to_run() == [3]
-    assert validate(compose("cpu")).folds_to_run() == [0, 1]
+    assert validate(compose("smoke")).folds_to_run() == [0, 1]
 
 
 def test_dvc_matrix_overrides_apply_to_a_params_file(tmp_path):

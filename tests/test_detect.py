@@ -8,12 +8,14 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 import yaml
 
 from aerofdc import signals
 from aerofdc.cli import main
 from aerofdc.detect import episodes, log_measures, log_windows
 from aerofdc.flightlog import LOG_COLUMNS, read_log, write_log
+from aerofdc.persistence import choose, declare, runs
 from aerofdc.sdi import normalise_rows, sample_windows
 
 
@@ -170,6 +172,29 @@ def test_measures_count_detections_delays_false_alarms_and_isolation():
     assert summary["isolation_accuracy"] == pytest.approx(1.0)
 
 
+def test_persistence_declares_a_fault_after_k_of_n_windows_within_a_run():
+    case = np.array([0, 3, 3, 3, 0, 0, 5, 0, 5, 5])
+    run = np.array([1, 1, 1, 1, 1, 1, 1, 1, 2, 2])  # a gap before the ninth window
+    assert declare(case, run, 2, 3).tolist() == [0, 0, 3, 3, 3, 0, 0, 0, 0, 5]
+    assert declare(case, run, 1, 1).tolist() == case.tolist()
+    assert runs(np.array([30.0, 31, 32, 40, 41]), 1.0).tolist() == [1, 1, 1, 2, 2]
+    with pytest.raises(ValueError, match="k <= n"):
+        declare(case, run, 4, 3)
+
+
+def test_the_rule_is_the_one_that_detects_most_within_the_false_alarm_limit():
+    t = np.arange(30.0, 3630.0)  # an hour of windows
+    faults = pd.DataFrame({"fault_id": [0], "case": [2], "start_s": [1000.0], "end_s": [1040.0]})
+    case = np.zeros(len(t), dtype=int)
+    case[(t >= 1003) & (t < 1060)] = 2
+    case[::300] = 7  # a stray answer every 5 minutes: 12 false alarms an hour when taken raw
+    windows = pd.DataFrame({"t_end_s": t, "case": case})
+    rule, table = choose([(windows, faults)], log_measures, 1.0)
+    raw = table[(table.k == 1) & (table.n == 1)].iloc[0]
+    assert raw.false_alarms_per_hour > 10 and rule == {"k": 2, "n": 2}  # the quickest vote that ignores strays
+    assert table.chosen.sum() == 1 and table[table.chosen].detection_rate.iloc[0] == 1.0
+
+
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
     folder = tmp_path_factory.mktemp("logs")
@@ -197,7 +222,7 @@ def test_round_trip_simulated_log_detect_and_evaluate(simulated, evaluated, caps
     printed = capsys.readouterr().out
     assert "windows/s" in printed
     windows = pd.read_csv(pred)
-    assert list(windows.columns) == ["t_end_s", "case", *[f"p{c}" for c in range(10)]]
+    assert list(windows.columns) == ["t_end_s", "case", "declared", *[f"p{c}" for c in range(10)]]
     assert len(windows) == 211 and np.allclose(windows[[f"p{c}" for c in range(10)]].sum(axis=1), 1, atol=1e-4)
     measures = tmp_path / "measures.json"
     assert main(["evaluate-log", str(log_file), str(labels_file), "--model", model, "--out", str(measures)]) == 0
@@ -209,3 +234,12 @@ def test_round_trip_simulated_log_detect_and_evaluate(simulated, evaluated, caps
     by_uri = tmp_path / "by_uri.csv"
     assert main(["detect", str(log_file), "--model", "models:/aerofdc-vgg16-fdc@best", "--out", str(by_uri)]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(by_uri), windows)
+    # the model file's persistence rule applies unless --k/--n override it
+    rule = torch.load(model, weights_only=True)["metadata"]["persistence"]
+    assert set(rule) == {"k", "n"} and 1 <= rule["k"] <= rule["n"]
+    raw = tmp_path / "raw.csv"
+    assert main(["detect", str(log_file), "--model", model, "--out", str(raw), "--k", "1", "--n", "1"]) == 0
+    raw_windows = pd.read_csv(raw)
+    assert (raw_windows.declared == raw_windows.case).all()
+    assert main(["detect", str(log_file), "--model", model, "--k", "3"]) == 2
+    assert "--k and --n" in capsys.readouterr().err

@@ -17,29 +17,28 @@
 defaults:
   - override /augment: operations
 profile: cpu
-flights:
-  Y_lto: {duration_min: 48}
-  B1_cruise: {duration_min: 48}
-  B1_free: {duration_min: 48}
-  B2_lto: {duration_min: 48}
-  D_cruise: {duration_min: 48}
 sdi:
-  stride_s: 4.0
+  stride_s: 2.0
 augment:
   image_size: 32
 model:
+  arch: vgg16_bn
   width: 0.125
   weights: random
+  dropout: 0.0
 train:
   optimizer: adam
-  lr: 3.0e-4
-  batch_size: 32
-  epochs: 20
+  lr: 2.0e-3
+  scheduler: onecycle
+  warmup_fraction: 0.3
+  batch_size: 128
+  epochs: 12
 cv:
-  folds: [0, 1]
+  folds: [0]
 prune:
   epochs: 5           # fine-tuning after pruning (a 1%-size net trains in about a second per epoch)
 tune:
   trials: 8           # per criterion (paper profile: 20)
+  startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
 evaluate:
   latency_runs: 30

@@ -29,6 +29,7 @@ prune:
   epochs: 1
 tune:
   trials: 2
+  startup_trials: 1   # then one TPE trial, so the smoke run exercises TPE
   epochs: 1
 evaluate:
   latency_runs: 3

@@ -1,6 +1,6 @@
 """The `aerofdc` command: detect faults on a flight log, write simulated logs, score a log.
 
-    aerofdc detect LOG [--model MODEL] [--map MAP.yaml] [--out PRED.csv] [--allow-gaps]
+    aerofdc detect LOG [--model MODEL] [--map MAP.yaml] [--out PRED.csv] [--allow-gaps] [--k K --n N]
     aerofdc simulate-log --flight B1_cruise --out LOG.csv [--labels LABELS.csv] [--seed 1]
     aerofdc evaluate-log LOG LABELS [--model MODEL] [--out MEASURES.json]
 
@@ -34,7 +34,14 @@ def _classify(args):
     log = _read(args)
     model = args.model or default_model()
     net, meta = load_detector(model)
-    windows, rate = classify_log(log, net, meta)
+    rule = None
+    if (args.k is None) != (args.n is None):
+        raise InputError("--k and --n: give both (a fault is declared when k of the last n windows name it)")
+    if args.k is not None:
+        if not 1 <= args.k <= args.n:
+            raise InputError(f"--k {args.k} --n {args.n}: need 1 <= k <= n")
+        rule = (args.k, args.n)
+    windows, rate = classify_log(log, net, meta, rule)
     return log, model, windows, rate
 
 
@@ -109,6 +116,9 @@ def _log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map", help="YAML map renaming columns and converting units into the log format")
     p.add_argument("--max-gap-s", type=float, default=MAX_GAP_S, help="longest allowed gap between samples [s]")
     p.add_argument("--allow-gaps", action="store_true", help="skip windows containing a longer gap instead of failing")
+    p.add_argument("--k", type=int, help="persistence: declare a fault when K of the last N windows name it "
+                   "(default: the model file's rule)")
+    p.add_argument("--n", type=int, help="persistence: the N of --k")
 
 
 def parser() -> argparse.ArgumentParser:

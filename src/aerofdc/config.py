@@ -180,6 +180,7 @@ class Prune:
 @dataclass
 class Tune:
     trials: int = 20  # complete Optuna trials per criterion (a rerun adds only the missing ones)
+    startup_trials: int = 10  # random trials before TPE models the objective (Optuna's default)
     epochs: int = 2  # fine-tuning per trial before it is scored on fold 0's validation part
     ratio_min: float = 0.80
     ratio_max: float = 0.97
@@ -216,6 +217,14 @@ class Generalize:
     shallow_epochs: int = 30  # the shallow-CNN baseline (prior art), Adam
     shallow_lr: float = 1e-3
     fresh_seed: int = 1  # turbulence, noise and fault seed of the fresh flights (the pipeline uses 0)
+    clean_seed: int = 2  # the fault-free flights' turbulence and noise (for false alarms per hour)
+
+
+@dataclass
+class Ablate:
+    splitters: list[str] = field(default_factory=lambda: ["random", "grouped"])  # fold 0 of each
+    parent_run: str | None = None  # the MLflow run `make ablate` opens; each setting nests below it
+    rows: str = "data/ablate/rows"  # one JSON file per setting done (a rerun skips those)
 
 
 @dataclass
@@ -249,6 +258,7 @@ class Config:
     evaluate: Evaluate = field(default_factory=Evaluate)
     gradcam: Gradcam = field(default_factory=Gradcam)
     generalize: Generalize = field(default_factory=Generalize)
+    ablate: Ablate = field(default_factory=Ablate)
     tracking: Tracking = field(default_factory=Tracking)
 
     def folds_to_run(self) -> list[int]:
@@ -374,6 +384,7 @@ def _validate_training(cfg: Config) -> None:
     for key in ("taylor_batches", "epochs"):
         _check(getattr(p, key) >= 1, f"prune.{key}", f"must be >= 1, got {getattr(p, key)}")
     _check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
+    _check(1 <= tu.startup_trials, "tune.startup_trials", f"must be >= 1, got {tu.startup_trials}")
     _check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")
     _check(0 <= tu.ratio_min < tu.ratio_max < 1, "tune.ratio_min",
            f"need 0 <= tune.ratio_min < tune.ratio_max < 1, got {tu.ratio_min}, {tu.ratio_max}")
@@ -392,12 +403,16 @@ def _validate_training(cfg: Config) -> None:
     _check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
     for layer in gc.layers:
         _check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
+    for sp in cfg.ablate.splitters:
+        _check(sp in SPLITTERS, "ablate.splitters", f"unknown {sp!r}; known: {', '.join(SPLITTERS)}")
     ge = cfg.generalize
     for m in ge.models:
         _check(m in GENERALIZE_MODELS, "generalize.models", f"unknown model {m!r}; known: {', '.join(GENERALIZE_MODELS)}")
     _check(ge.shallow_epochs >= 1, "generalize.shallow_epochs", f"must be >= 1, got {ge.shallow_epochs}")
     _check(ge.fresh_seed != cfg.simulate.seed, "generalize.fresh_seed",
            f"must differ from simulate.seed ({cfg.simulate.seed}): fresh flights need new turbulence and noise")
+    _check(len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3, "generalize.clean_seed",
+           f"must differ from simulate.seed and generalize.fresh_seed, got {ge.clean_seed}")
     _check(gc.windows_per_class >= 1, "gradcam.windows_per_class", f"must be >= 1, got {gc.windows_per_class}")
 
 

@@ -3,8 +3,10 @@
 `classify_log` slides the 30 s window every second over a checked log (aerofdc.flightlog),
 stacks and normalises each window with the stack stage's own functions (`sample_windows`
 interpolates at the 1 Hz column times, i.e. resamples to 1 Hz; `normalise_rows`) and
-classifies it with a model file or an MLflow model. `episodes` turns window answers into fault
-episodes; `log_measures` scores them against a log's true per-sample labels.
+classifies it with a model file or an MLflow model; the persistence rule (aerofdc.persistence,
+k of n windows) turns window answers (`case`) into declared faults (`declared`). `episodes`
+turns declared faults into fault episodes; `log_measures` scores them against a log's true
+per-sample labels.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from aerofdc.evaluate import predict, scores
 from aerofdc.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
 from aerofdc.flightlog import FlightLog
 from aerofdc.modelfile import load_model_file
+from aerofdc.persistence import choose, declare, rule_of, runs
 from aerofdc.sdi import WINDOW_S, label_windows, normalise_rows, sample_windows, window_ends
 from aerofdc.stage import InputError
 
@@ -70,24 +73,33 @@ def log_windows(log: FlightLog, window_s: float = WINDOW_S, stride_s: float = ST
     return t_end, normalise_rows(sample_windows(log.time_s, log.values, t_end, window_s))
 
 
-def classify_log(log: FlightLog, net, meta: dict[str, Any]) -> tuple[pd.DataFrame, float]:
-    """One row per window (t_end_s, case, p0..p9) and the windows per second processed
+def classify_log(log: FlightLog, net, meta: dict[str, Any], rule: tuple[int, int] | None = None,
+                 ) -> tuple[pd.DataFrame, float]:
+    """One row per window (t_end_s, case: the window's answer, declared: after the persistence
+    rule `rule` = (k, n), by default the model's; p0..p9) and the windows per second processed
     (stacking and classification together, on this machine)."""
     started = time.perf_counter()
     t_end, sdi = log_windows(log)
     with torch.inference_mode():
         probs = predict(net, meta, sdi)
     rate = len(t_end) / (time.perf_counter() - started)
-    table = pd.DataFrame({"t_end_s": t_end, "case": probs.argmax(1)})
+    k, n = rule or rule_of(meta)
+    case = probs.argmax(1)
+    table = pd.DataFrame({"t_end_s": t_end, "case": case, "declared": declare(case, runs(t_end, STRIDE_S), k, n)})
     for c, name in enumerate(PROB_COLUMNS):
         table[name] = probs[:, c]
     return table, rate
 
 
+def declared(windows: pd.DataFrame) -> np.ndarray:
+    """The declared fault per window (the window answers where no rule was applied)."""
+    return (windows.declared if "declared" in windows else windows.case).to_numpy()
+
+
 def episodes(windows: pd.DataFrame) -> pd.DataFrame:
-    """Runs of consecutive windows naming the same fault: case, name, sensors, the end times of
-    the first and last window of the run (start_s, end_s), and its length in windows."""
-    case = windows.case.to_numpy()
+    """Runs of consecutive windows declaring the same fault: case, name, sensors, the end times
+    of the first and last window of the run (start_s, end_s), and its length in windows."""
+    case = declared(windows)
     t = windows.t_end_s.to_numpy()
     new_run = np.ones(len(case), dtype=bool)
     new_run[1:] = (case[1:] != case[:-1]) | (np.diff(t) > STRIDE_S * 1.5)
@@ -127,24 +139,26 @@ def log_measures(windows: pd.DataFrame, faults: pd.DataFrame, *, window_s: float
     """Measures of a log's window answers against its fault table.
 
     Truth per window is the stack stage's label rule (`label_windows`). Returns the summary
-    (window accuracy, macro-F1, per-class F1, episodes detected, median and max detection
-    delay, false alarms per fault-free flight hour, isolation accuracy) and one row per fault
-    episode (detected, delay_s from onset to the first window naming the right case).
+    (window accuracy, macro-F1, per-class F1 and isolation accuracy of the window answers;
+    episodes detected, median and max detection delay, false alarms per fault-free flight hour
+    of the declared faults) and one row per fault episode (detected, delay_s from onset to the
+    first window declaring the right case).
     """
     t_end = windows.t_end_s.to_numpy()
     predicted = windows.case.to_numpy()
+    alarms = declared(windows)
     truth = label_windows(t_end, faults, window_s, min_fault_s)
     s = scores(truth.case.to_numpy(), predicted)
     rows = []
     for f in faults.itertuples():
         near = (t_end >= f.start_s) & (t_end - window_s < f.end_s)
-        hits = np.flatnonzero(near & (predicted == f.case))
+        hits = np.flatnonzero(near & (alarms == f.case))
         rows.append({"fault_id": f.fault_id, "case": int(f.case), "name": CLASS_NAMES[int(f.case)],
                      "start_s": f.start_s, "end_s": f.end_s, "detected": len(hits) > 0,
                      "delay_s": float(t_end[hits[0]] - f.start_s) if len(hits) else float("nan")})
     per_fault = pd.DataFrame(rows, columns=["fault_id", "case", "name", "start_s", "end_s", "detected", "delay_s"])
     clean = (truth.case.to_numpy() == 0) & ~truth.faulty_unlabelled.to_numpy()
-    alarm = clean & (predicted != 0)
+    alarm = clean & (alarms != 0)
     alarm_starts = alarm & ~np.concatenate([[False], alarm[:-1] & clean[:-1]])
     clean_hours = clean.sum() * STRIDE_S / 3600.0
     named_fault = (truth.case.to_numpy() > 0) & (predicted > 0)
@@ -163,3 +177,39 @@ def log_measures(windows: pd.DataFrame, faults: pd.DataFrame, *, window_s: float
         "isolation_accuracy": float(np.mean(isolated)) if isolated else float("nan"),
     }
     return summary, per_fault
+
+
+def validation_spans(data: Path, splitter: str = "grouped", fold: int = 0) -> list[tuple[FlightLog, pd.DataFrame]]:
+    """The validation part of fold `fold` of `splitter` (whole 300 s segments for `grouped`) as
+    flight-log stretches of the training flights, each with the flight's faults overlapping
+    it: what a detector's persistence rule is chosen on, never the flights it is scored on."""
+    from aerofdc.data import read_folds
+    from aerofdc.folds import windows as fold_windows
+    from aerofdc.signals import COLUMNS, TIME_COLUMN
+
+    meta = pd.read_parquet(data / "sdi" / "meta.parquet")
+    table = read_folds(data / "folds" / "folds.parquet", len(meta))
+    val = meta.iloc[fold_windows(table, splitter, fold, "val")]
+    injected = data / "injected"
+    faults = pd.read_parquet(injected / "faults.parquet")
+    out = []
+    for flight, part in val.groupby("flight"):
+        if not (injected / f"{flight}.parquet").is_file():
+            raise InputError(f"{injected / f'{flight}.parquet'}: missing; run the inject stage")
+        samples = pd.read_parquet(injected / f"{flight}.parquet")
+        t, values = samples[TIME_COLUMN].to_numpy(), samples[list(COLUMNS)].to_numpy()
+        mine = faults[faults.flight == flight]
+        for _, seg in part.groupby("segment"):
+            first, last = seg.t_end.min(), seg.t_end.max()
+            inside = (t >= first - WINDOW_S) & (t <= last + 1e-9)
+            log = FlightLog(Path(f"{flight}@{first:g}s"), t[inside], values[inside], [])
+            overlapping = mine[(mine.end_s > first - WINDOW_S) & (mine.start_s < last)]
+            out.append((log, overlapping[["fault_id", "case", "start_s", "end_s"]]))
+    return out
+
+
+def choose_rule(net, meta: dict[str, Any], spans: list[tuple[FlightLog, pd.DataFrame]],
+                min_fault_s: float) -> tuple[dict[str, int], pd.DataFrame]:
+    """The persistence rule for `net` on validation `spans` (aerofdc.persistence.choose)."""
+    scored = [(classify_log(log, net, meta, rule=(1, 1))[0], faults) for log, faults in spans]
+    return choose(scored, lambda w, f: log_measures(w, f, min_fault_s=min_fault_s), STRIDE_S)

@@ -160,7 +160,36 @@ def fresh_flights(cfg: Config) -> list[tuple[str, str, pd.DataFrame, pd.DataFram
     return sorted(out, key=lambda item: item[0])
 
 
-def markdown(split_rows: pd.DataFrame, fresh_rows: pd.DataFrame, detector: pd.DataFrame, header: str) -> str:
+def clean_flights(cfg: Config) -> list[tuple[str, str, pd.DataFrame]]:
+    """Every configured flight flown once more with `generalize.clean_seed` and no fault:
+    (flight, aircraft, table), for false alarms per hour of truly fault-free flight."""
+    seed = cfg.generalize.clean_seed
+    clean_cfg = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, seed=seed))
+    out = []
+    for result in fly_all(clean_cfg):
+        if isinstance(result, FlightDiverged):
+            print(f"generalize: fault-free flight left out: {result}")
+            continue
+        out.append((result.name, cfg.flights[result.name].aircraft, result.table))
+    return sorted(out, key=lambda item: item[0])
+
+
+def clean_rows(net, meta: dict[str, Any], flights) -> pd.DataFrame:
+    """False alarms of the detector (its persistence rule included) on fault-free flights."""
+    rows = []
+    no_faults = pd.DataFrame(columns=["fault_id", "case", "start_s", "end_s"])
+    for name, aircraft, table in flights:
+        log = FlightLog(Path(name), table[signals.TIME_COLUMN].to_numpy(), table[list(signals.COLUMNS)].to_numpy(), [])
+        windows_table, _ = classify_log(log, net, meta)
+        summary, _ = log_measures(windows_table, no_faults)
+        rows.append({"flight": name, "aircraft": aircraft, "hours": summary["fault_free_hours"],
+                     "false_alarms": summary["false_alarms"], "false_alarms_per_hour": summary["false_alarms_per_hour"],
+                     "window_false_alarm_rate": float((windows_table.case != 0).mean())})
+    return pd.DataFrame(rows)
+
+
+def markdown(split_rows: pd.DataFrame, fresh_rows: pd.DataFrame, detector: pd.DataFrame, clean: pd.DataFrame,
+             header: str) -> str:
     lines = [header, "", "## Splits (test part of each; accuracy in %)", "",
              ("| split | test aircraft | model | test windows | accuracy | macro-F1 | accuracy without fully covered "
              "drifts | majority rate |"), "|---|---|---|---|---|---|---|---|"]
@@ -182,6 +211,12 @@ def markdown(split_rows: pd.DataFrame, fresh_rows: pd.DataFrame, detector: pd.Da
         lines.append(f"| {r.flight} | {r.aircraft} | {r.model} | {r.windows} | {100 * r.window_accuracy:.2f} | {r.macro_f1:.3f} | "
                      f"{r.detected}/{r.faults} | {r.median_delay_s:.1f} | {r.false_alarms_per_hour:.1f} | "
                      f"{r.isolation_accuracy:.3f} | {r.windows_per_s:,.0f} |")
+    lines += ["", "## The detector on fault-free flights (every flight flown again, no fault injected)", "",
+              "| flight | aircraft | hours | false alarms | false alarms per hour | windows naming a fault |",
+              "|---|---|---|---|---|---|"]
+    for r in clean.itertuples():
+        lines.append(f"| {r.flight} | {r.aircraft} | {r.hours:.2f} | {r.false_alarms} | {r.false_alarms_per_hour:.2f} | "
+                     f"{100 * r.window_false_alarm_rate:.2f} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -235,8 +270,10 @@ def run(cfg: Config) -> None:
                     fresh_rows.append({"model": name, **_score_row(fresh_y, models.predict(name, fresh_sdi),
                                                                    fresh_covered)})
         split_rows, fresh_table = pd.DataFrame(rows), pd.DataFrame(fresh_rows)
-        detector = pd.concat([detector_rows(*load_detector(best), best, flights, cfg.sdi.min_fault_s), *unseen],
+        best_net, best_meta = load_detector(best)
+        detector = pd.concat([detector_rows(best_net, best_meta, best, flights, cfg.sdi.min_fault_s), *unseen],
                              ignore_index=True)
+        clean = clean_rows(best_net, best_meta, clean_flights(cfg))
         header = (f"Profile {cfg.profile}; augmentation {method}; VGG16-FDC as the finetune stage trains it "
                   f"({cfg.train.epochs} epochs, width {cfg.model.width}, {cfg.model.weights} init), the shallow CNN "
                   f"{cfg.generalize.shallow_epochs} epochs (Adam {cfg.generalize.shallow_lr:g}), gradient boosting on "
@@ -246,12 +283,15 @@ def run(cfg: Config) -> None:
         fresh_table.assign(split="fresh flights").to_csv(reports / "generalization_fresh.csv", index=False,
                                                          float_format="%.4f")
         detector.to_csv(reports / "generalization_detector.csv", index=False, float_format="%.4f")
-        (reports / "generalization.md").write_text(markdown(split_rows, fresh_table, detector, header))
+        clean.to_csv(reports / "generalization_clean.csv", index=False, float_format="%.4f")
+        (reports / "generalization.md").write_text(markdown(split_rows, fresh_table, detector, clean, header))
         metrics = _metrics(split_rows, fresh_table, detector)
+        metrics["fault_free"] = {"hours": float(clean.hours.sum()), "false_alarms": int(clean.false_alarms.sum()),
+                                 "false_alarms_per_hour": float(clean.false_alarms.sum() / clean.hours.sum())}
         (reports / "generalization_metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
         mlflow.log_metrics({k: v for k, v in _flat(metrics).items()})
         for name in ("generalization.md", "generalization.csv", "generalization_fresh.csv",
-                     "generalization_detector.csv", "generalization_metrics.json"):
+                     "generalization_detector.csv", "generalization_clean.csv", "generalization_metrics.json"):
             mlflow.log_artifact(str(reports / name))
     print((reports / "generalization.md").read_text())
 

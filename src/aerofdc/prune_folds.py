@@ -23,6 +23,7 @@ import torch
 from aerofdc import tracking
 from aerofdc.config import Config, as_dict
 from aerofdc.data import SdiDataModule
+from aerofdc.detect import choose_rule, validation_spans
 from aerofdc.figures import plot_tuning
 from aerofdc.finetune import datamodule_for, fold_dir, resolve_precision
 from aerofdc.io import atomic_dir
@@ -84,8 +85,9 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
     parent = parent_file(cfg, method, 0)
     datamodule = datamodule_for(cfg, method, 0, score_test=False)  # tuning never sees test data
     pareto = tu.objective == "pareto"
+    # n_startup_trials: Optuna's default (10 random trials) would leave a shorter study all random
     sampler = optuna.samplers.TPESampler(
-        seed=tu.seed, constraints_func=lambda trial: [trial.user_attrs["parameters"] - budget])
+        seed=tu.seed, n_startup_trials=tu.startup_trials, constraints_func=lambda trial: [trial.user_attrs["parameters"] - budget])
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name=_study_name(cfg, criterion, parent), storage=tu.storage, load_if_exists=True, sampler=sampler,
@@ -159,6 +161,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
     mlflow.log_params({"ratio": ratio, "ratio_source": source, "param_budget": budget})
     print(f"prune: {criterion}: ratio {ratio:.3f} ({source}); budget {budget:,} parameters")
     folds: list[dict[str, Any]] = []
+    spans = validation_spans(Path(cfg.paths.data))  # the detector's rule is chosen on these
     with atomic_dir(Path(cfg.paths.models) / "pruned" / criterion) as out:
         for fold in cfg.folds_to_run():
             parent = parent_file(cfg, method, fold)
@@ -168,18 +171,22 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                 net, history = prune_and_finetune(cfg, criterion, ratio, parent, datamodule, cfg.prune.epochs,
                                                   cfg.train.seed + fold)
                 _, meta = load_model_file(parent)
-                save_model_file(out / f"fold{fold}.pt", net, {
-                    **meta, "criterion": criterion, "ratio": ratio, "parent": str(parent)})
+                meta = {**meta, "criterion": criterion, "ratio": ratio, "parent": str(parent)}
+                rule, rules = choose_rule(net.eval(), meta, spans, cfg.sdi.min_fault_s)
+                rules.to_csv(out / f"fold{fold}_persistence.csv", index=False, float_format="%.4f")
+                save_model_file(out / f"fold{fold}.pt", net, {**meta, "persistence": rule})
                 pd.DataFrame(history).to_csv(out / f"fold{fold}_history.csv", index=False)
                 for row in history:
                     mlflow.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"]))
                 last = history[-1]
-                summary = {"fold": fold, "parameters": count_parameters(net), "val_acc": last["val_acc"],
+                summary = {"fold": fold, "parameters": count_parameters(net), "persistence": rule,
+                           "val_acc": last["val_acc"],
                            "test_acc": last["test_acc"], "test_f1": last["test_f1"]}
                 mlflow.log_metrics({"parameters": summary["parameters"], "last_val_acc": summary["val_acc"]})
                 folds.append(summary)
                 print(f"prune: {criterion} fold {fold}: {summary['parameters']:,} parameters, "
-                      f"val acc {summary['val_acc']:.3f}, test acc {summary['test_acc']:.3f}")
+                      f"val acc {summary['val_acc']:.3f}, test acc {summary['test_acc']:.3f}; detector rule "
+                      f"{rule['k']} of {rule['n']} windows")
         (out / "summary.json").write_text(json.dumps({
             "criterion": criterion, "method": method, "ratio": ratio, "ratio_source": source,
             "param_budget": budget, "splitter": cfg.cv.splitter, "folds": folds,
