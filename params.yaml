@@ -34,7 +34,7 @@ flights:
     aircraft: 'Y'
     condition: low altitude, LTO, manual
     pilot: lto
-    duration_min: 295
+    duration_min: 1180
     altitude_m: 300
     start_agl_m: 80
     start_gamma_deg: 3
@@ -47,7 +47,7 @@ flights:
     aircraft: B1
     condition: high altitude, cruise, autopilot
     pilot: autopilot
-    duration_min: 151
+    duration_min: 604
     altitude_m: 10700
     speed_mps: 245
     change_every_s:
@@ -62,7 +62,7 @@ flights:
     aircraft: B1
     condition: low altitude, free flight, manual
     pilot: manual
-    duration_min: 327
+    duration_min: 1308
     altitude_m: 2000
     speed_mps: 150
     max_bank_deg: 30
@@ -74,7 +74,7 @@ flights:
     aircraft: B2
     condition: low altitude, LTO, manual
     pilot: lto
-    duration_min: 67
+    duration_min: 268
     altitude_m: 450
     start_agl_m: 80
     start_gamma_deg: 3
@@ -87,7 +87,7 @@ flights:
     aircraft: D
     condition: high altitude, cruise, autopilot
     pilot: autopilot
-    duration_min: 162
+    duration_min: 648
     altitude_m: 3500
     speed_mps: 70
     change_every_s:
@@ -134,7 +134,7 @@ inject:
   min_duration_s: 10
 sdi:
   window_s: 30
-  stride_s: 2.0
+  stride_s: 8.0
   min_fault_s: 2.0
   segment_s: 300
 model:
@@ -203,7 +203,7 @@ generalize:
   - vgg16
   - shallow_cnn
   - boosting
-  shallow_epochs: 30
+  shallow_epochs: 8
   shallow_lr: 0.001
   fresh_seed: 1
   clean_seed: 2
@@ -212,6 +212,7 @@ ablate:
   - random
   - grouped
   parent_run: null
+  rows: data/ablate/rows
 tracking:
   uri: sqlite:///mlflow.db
   experiment: aerofdc

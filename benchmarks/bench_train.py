@@ -39,10 +39,10 @@ def bench_gather(device: torch.device) -> None:
         print(f"  {size:3d}x{size:<3d} {100 / s:12,.0f} SDIs/s")
 
 
-def bench_training(device: torch.device, cases: list[tuple[str, float, int, int]]) -> None:
+def bench_training(device: torch.device, cases: list[tuple[str, str, float, int, int]]) -> None:
     print(f"training (one SGD step, fp32, {device}, {torch.get_num_threads()} threads): images per second, median of 5")
-    for name, width, size, batch in cases:
-        model = build_vgg16_fdc(width=width).to(device)
+    for name, arch, width, size, batch in cases:
+        model = build_vgg16_fdc(width=width, arch=arch).to(device)
         opt = torch.optim.SGD(model.parameters(), lr=1e-4, momentum=0.9)
         x = torch.randn(batch, 1, size, size, device=device)
         y = torch.randint(0, 10, (batch,), device=device)
@@ -55,7 +55,7 @@ def bench_training(device: torch.device, cases: list[tuple[str, float, int, int]
                 torch.cuda.synchronize()
 
         s = median_seconds(step, 5, 2)
-        print(f"  {name:6s} width {width:<6} {size:3d}x{size:<3d} batch {batch:3d} "
+        print(f"  {name:6s} {arch:8s} width {width:<6} {size:3d}x{size:<3d} batch {batch:3d} "
               f"({count_parameters(model):>11,} parameters) {batch / s:8.1f} images/s")
 
 
@@ -68,9 +68,13 @@ def main() -> None:
         torch.set_num_threads(args.threads)
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     bench_gather(device)
-    cases = [("smoke", 0.0625, 32, 32), ("cpu", 0.125, 32, 32), ("cpu", 0.125, 64, 32), ("cpu", 0.25, 64, 32)]
+    # the cpu profile's net at its batch and at the old batch 32, without and with batch norm,
+    # then at twice the width and image size: what each costs per image
+    cases = [("smoke", "vgg16_bn", 0.0625, 32, 32), ("old", "vgg16", 0.125, 32, 32), ("cpu", "vgg16", 0.125, 32, 128),
+             ("cpu", "vgg16_bn", 0.125, 32, 32), ("cpu", "vgg16_bn", 0.125, 32, 128),
+             ("cpu", "vgg16_bn", 0.25, 32, 128), ("cpu", "vgg16_bn", 0.125, 64, 128)]
     if args.full or device.type == "cuda":
-        cases.append(("paper", 1.0, 224, 8 if device.type == "cpu" else 100))
+        cases.append(("paper", "vgg16", 1.0, 224, 8 if device.type == "cpu" else 100))
     bench_training(device, cases)
 
 

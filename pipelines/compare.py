@@ -44,7 +44,7 @@ def main(cfg: Config) -> None:
     best = table[table.key == picked].iloc[0]
     (reports / "augment_pick.json").write_text(json.dumps({
         "method": picked, "splitter": cfg.cv.splitter, "folds": cfg.folds_to_run(),
-        "val_mean": best.val_mean, "test_mean": best["mean"], "test_std": best["std"],
+        "val_mean": best.val_mean, "test_mean": best["mean"], "test_std": None if pd.isna(best["std"]) else best["std"],
     }, indent=2) + "\n")
     plot_method_curves(histories, reports / "finetune_curves.png")
     print(table.drop(columns="key").to_string(index=False, float_format="%.2f"))

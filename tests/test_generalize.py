@@ -67,3 +67,8 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
     assert "leave-one-aircraft-out" in text and "Fresh flights" in text and "flight-log detector" in text
     metrics = json.loads((reports / "generalization_metrics.json").read_text())
     assert "grouped/boosting" in metrics and "detection_rate" in metrics["detector"]
+    clean = pd.read_csv(reports / "generalization_clean.csv")  # every flight again, no fault
+    assert set(clean.flight) == set(detector.flight) and (clean.hours > 0).all()
+    assert list(clean.columns[:5]) == ["flight", "aircraft", "hours", "false_alarms", "false_alarms_per_hour"]
+    assert np.allclose(clean.false_alarms_per_hour, clean.false_alarms / clean.hours, rtol=1e-3, atol=1e-3)
+    assert "fault-free flights" in text and metrics["fault_free"]["hours"] == pytest.approx(clean.hours.sum())

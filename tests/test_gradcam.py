@@ -21,6 +21,7 @@ from aerofdc.gradcam import (
     pointing_hit,
     region_image,
     relevance_mass,
+    resolving_layer,
 )
 from aerofdc.model import build_from_widths, build_vgg16_fdc
 
@@ -63,6 +64,11 @@ def hand_cams():
     images = to_images(torch.from_numpy(sdi), torch.from_numpy(index), 0.0, 1.0)
     cams = layer_cams(bright_region_net(), images, np.full(len(sdi), 4), LAYERS)
     return cams, np.stack([region_image(r, index) for r in regions])
+
+
+def test_only_full_resolution_layers_resolve_a_sensor_row():
+    assert resolving_layer([1, 2, 6, 10, 13]) == 2
+    assert resolving_layer([1, 6]) == 1 and resolving_layer([6, 10, 13]) is None
 
 
 def test_cams_of_a_net_that_looks_at_the_region_score_high(hand_cams):
@@ -156,6 +162,7 @@ def test_gradcam_stage_writes_scores_figures_and_metrics(explained):
     assert ((finite >= 0) & (finite <= 1)).all()
     metrics = json.loads((reports / "gradcam_metrics.json").read_text())
     assert metrics["layer"] == 13 and {"relevance_mass", "pointing", "uniform"} <= set(metrics["pruned"])
+    assert metrics["resolving"]["layer"] == 2 and "relevance_mass" in metrics["resolving"]["pruned"]
     sensors = pd.read_csv(reports / "gradcam_sensors.csv")
     assert {"V", "alpha", "beta", "z"} <= set(sensors.columns)
     figures = sorted((reports / "gradcam").glob("*.png"))

@@ -1,24 +1,39 @@
 # @package _global_
-# Default (`make run`): the whole pipeline on a 2-core CPU in <= 20 minutes.
-# Changed from the paper, each for the time budget:
-# - flights 48 min each (paper: 67-327 min) at an SDI stride of 4 s: ~3,600 SDIs, ~48 fault
-#   episodes per flight (more flight minutes buy more distinct faults, which is what the
-#   net lacks; a finer stride only adds near-copies);
+# Default (`make run`): the whole pipeline on a 2-core CPU in <= 30 minutes, with a net that
+# learns. Each change from the paper is backed by a row of reports/ablation.md (`make ablate`:
+# fold 0, validation accuracy, random / grouped folds) or says what it is for:
+# - flights of 4x the paper's Table 1 durations (~4,000 min; simulated in ~4 min) at an SDI
+#   stride of 8 s (~30,000 SDIs, as many as Table 1 at 2 s): the net needs distinct fault
+#   episodes to generalise. Same windows, same training time: table1_stride2 66.7 % grouped,
+#   table1x4_stride8 76.5 %; twice the windows of 2x the flights (table1x2_stride2) 77.1 % at
+#   2.6x the time; a finer stride mostly buys leakage (table1_stride1: 92.4 % random but
+#   72.6 % grouped, train 99 %). The old cpu data (48min_stride4) stays at 16-24 %;
 # - images 32x32 (2 x 1 copies of the SDI, padded as the paper pads 224x224);
-# - VGG16 at 1/8 width (2,104,354 parameters; training ~0.8 ms per image at 32^2, 2 threads,
-#   against ~644 ms for the full net at 224^2), from random initialisation: no machine here
-#   can download the ImageNet weights, and only the full-width net could take them;
-# - Adam at lr 3e-4, batch 32, 20 epochs instead of SGD at 1e-4, batch 100, 50 epochs: from
-#   random init, SGD (lr 1e-4 to 1e-2) did not leave the majority-class plateau in 8 epochs;
-# - three of the seven methods (conf/augment/operations.yaml) and folds 0 and 1 of the five.
-# What it does not reach: macro-F1 0.5. Trained from scratch at this scale the net memorises
-# its training windows (train accuracy climbs, validation and test stay near the majority rate);
-# see README "Measured here" for what would.
+# - VGG16 at 1/8 width (2.1 M parameters), from random initialisation: no machine here can
+#   download the ImageNet weights, and only the full-width net could take them;
+# - vgg16_bn (a BatchNorm2d after every conv), no dropout, AdamW with a OneCycle schedule to
+#   lr 2e-3 over 30 % of the steps, batch 128, 12 epochs: a plain 13-conv net from random init
+#   stays at the majority rate with Adam 3e-4 (issue 11's exploratory rows: 18-19 %, with or
+#   without BN, constant lr; BN without dropout at Adam 1e-3: 53 %). The one-factor rows for
+#   arch, dropout, scheduler, width and epochs are in TRAINING_FACTORS (aerofdc.ablation) and
+#   not all measured yet: see reports/ablation.md. Batch 128 trains 1.6x the images per second
+#   of batch 32 here (make bench); at 12 epochs the table1x4_stride8 net still under-fits
+#   (train 84 %);
+# - the three operations of the seven methods (conf/augment/operations.yaml: at 32x32 there is
+#   one copy across, so the LR_Flip methods would equal their unflipped twins) on fold 0 only
+#   of the five: Table 4 compares the methods on one fold, without an STD;
+# - tuning and pruning as the paper's, with 8 Optuna trials per criterion (4 of them TPE).
 defaults:
   - override /augment: operations
 profile: cpu
+flights:
+  Y_lto: {duration_min: 1180}
+  B1_cruise: {duration_min: 604}
+  B1_free: {duration_min: 1308}
+  B2_lto: {duration_min: 268}
+  D_cruise: {duration_min: 648}
 sdi:
-  stride_s: 2.0
+  stride_s: 8.0
 augment:
   image_size: 32
 model:
@@ -36,9 +51,11 @@ train:
 cv:
   folds: [0]
 prune:
-  epochs: 5           # fine-tuning after pruning (a 1%-size net trains in about a second per epoch)
+  epochs: 5           # fine-tuning after pruning (a 1%-size net trains fast)
 tune:
   trials: 8           # per criterion (paper profile: 20)
   startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
 evaluate:
   latency_runs: 30
+generalize:
+  shallow_epochs: 8   # the shallow CNN costs about what the 1/8-width VGG16 does per window

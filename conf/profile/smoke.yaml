@@ -1,6 +1,7 @@
 # @package _global_
 # Seconds: what the tests and CI run end to end. Each flight long enough for one circuit.
-# Two augmentation methods x two folds, a VGG16 at 1/16 width on 32x32 images, 3 epochs.
+# Two augmentation methods x two folds, a VGG16 at 1/16 width on 32x32 images, 3 epochs; the
+# cpu profile's recipe (vgg16_bn, OneCycle), so the tests take batch norm through every stage.
 defaults:
   - override /augment: pair
 profile: smoke
@@ -15,11 +16,14 @@ sdi:
 augment:
   image_size: 32
 model:
+  arch: vgg16_bn
   width: 0.0625
   weights: random     # no machine here can download ImageNet weights; width < 1 cannot take them
 train:
   optimizer: adam
   lr: 1.0e-3
+  scheduler: onecycle
+  warmup_fraction: 0.3
   batch_size: 32
   epochs: 3
 cv:

@@ -47,6 +47,7 @@ TABLE1_MIN = {"Y_lto": 295, "B1_cruise": 151, "B1_free": 327, "B2_lto": 67, "D_c
 FLIGHT_SETS = {
     "table1": [],
     "table1x2": [f"flights.{f}.duration_min={2 * m}" for f, m in TABLE1_MIN.items()],
+    "table1x4": [f"flights.{f}.duration_min={4 * m}" for f, m in TABLE1_MIN.items()],
     "48min": [f"flights.{f}.duration_min=48" for f in TABLE1_MIN],
 }
 # Data settings: name -> (flight set, overrides of the stride stages). The first is the base.
@@ -55,11 +56,15 @@ DATA_SETTINGS = {
     "table1_stride4": ("table1", ["sdi.stride_s=4.0"]),
     "table1_stride1": ("table1", ["sdi.stride_s=1.0"]),
     "table1x2_stride2": ("table1x2", ["sdi.stride_s=2.0"]),  # twice the paper's flight minutes
+    # as many windows as the base, from two and four times the flight minutes (fault episodes)
+    "table1x2_stride4": ("table1x2", ["sdi.stride_s=4.0"]),
+    "table1x4_stride8": ("table1x4", ["sdi.stride_s=8.0"]),
     "48min_stride4": ("48min", ["sdi.stride_s=4.0"]),  # the old cpu profile's data
 }
 # Training factors, one Hydra multirun each on the base data: key -> the values other than
 # the base's (a value equal to the base's would only find the base's row).
 TRAINING_FACTORS = {
+    "augment": ["all_repeat", "all_flip"],  # a Hydra group: conf/augment/<name>.yaml
     "model.arch": ["vgg16"],
     "model.dropout": [0.5],
     "train.scheduler": ["none"],
@@ -147,10 +152,12 @@ def _stage(stage: str, data: Path, overrides: list[str]) -> None:
     subprocess.run(cmd, cwd=ROOT, check=True)
 
 
+def _all_maps(params: Path, data: Path) -> bool:
+    return all((data / "augment" / f"{m}.npy").is_file() for m in load_params(params).augment.methods)
+
+
 def prepare(params: Path, names: list[str]) -> None:
     """Run the data stages for each data setting, skipping what is there already."""
-    cfg = load_params(params)
-    method = cfg.augment.methods[0]
     for name in names:
         flight_set, stride = DATA_SETTINGS[name]
         flights = ABLATE_DIR / f"flights_{flight_set}"
@@ -158,13 +165,13 @@ def prepare(params: Path, names: list[str]) -> None:
             for stage in ("simulate", "inject"):
                 _stage(stage, flights, FLIGHT_SETS[flight_set])
         data = ABLATE_DIR / name
-        if not (ROOT / data / "folds" / "folds.parquet").is_file():
+        if not (ROOT / data / "folds" / "folds.parquet").is_file() or not _all_maps(params, ROOT / data):
             (ROOT / data).mkdir(parents=True, exist_ok=True)
             link = ROOT / data / "injected"
             if not link.exists():
                 link.symlink_to(Path("..") / flights.name / "injected")  # the stride stages read paths.data/injected
             _stage("stack", data, stride)
-            _stage("augment", data, [f"augment.methods=[{method}]"])
+            _stage("augment", data, [])  # every method of the profile (the augment factor)
             _stage("folds", data, [])
 
 
@@ -195,21 +202,36 @@ def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
     df = pd.DataFrame(rows)
     df.insert(0, "factor", [factor_of(json.loads(s), base) for s in df.setting])
     df = df.sort_values("factor", key=lambda f: f.ne(BASE)).reset_index(drop=True)
-    numbers = [c for c in df.columns if c.endswith(("_val_acc", "_train_acc", "_seconds"))]
-    cols = ["factor", *sorted(numbers, key=lambda c: (not c.startswith("grouped"), c)), "parameters"]
+    splitters = [sp for sp in ("grouped", "random") if f"{sp}_val_acc" in df]
+    numbers = [f"{sp}_{k}" for k in ("val_acc", "train_acc", "seconds") for sp in splitters]
+    cols = ["factor", *numbers, *[f"{sp}_train_windows" for sp in splitters], "parameters"]
     out_dir.mkdir(parents=True, exist_ok=True)
     df[cols + ["setting"]].to_csv(out_dir / "ablation.csv", index=False)
     shown = df[cols].copy()
     for c in numbers:
         shown[c] = shown[c].map((lambda v: f"{v:.0f}") if c.endswith("_seconds") else (lambda v: f"{100 * v:.1f}"))
+    shown.columns = [c.replace("_", " ") for c in cols]
     base_text = ", ".join(f"{k}={v}" for k, v in _flat(base).items() if k != "splitters")
     (out_dir / "ablation.md").write_text(
         "# Ablation: fold-0 validation accuracy [%], one factor at a time from the base\n\n"
         f"Base: {base_text}.\n\nAccuracy of the last epoch on fold 0's validation part (never the test part); "
-        "`grouped` folds hold whole 300 s flight segments out, so overlapping windows cannot leak; "
-        "seconds are the wall time of training and validation on this machine.\n\n"
+        "`grouped` folds hold whole 300 s flight segments out, so overlapping windows cannot leak (the number "
+        "that matters), `random` folds are the paper's shuffled windows. Seconds: wall time of training and "
+        "validation on this machine (2 cores). Data settings (`data=<flights>_stride<s>`) are flight "
+        "minutes (table1: the paper's Table 1 durations, x2/x4: twice/four times) and SDI stride.\n\n"
         + shown.to_markdown(index=False) + "\n")
     return df
+
+
+def parent_run() -> str:
+    """The id of the study's parent MLflow run `ablation`: the existing one, so that a rerun
+    (which adds only the missing settings) nests them beside the others, or a new one."""
+    found = mlflow.search_runs(filter_string="tags.stage = 'ablate' and tags.mlflow.runName = 'ablation'",
+                               order_by=["attributes.start_time ASC"], max_results=1)
+    if len(found):
+        return str(found.run_id.iloc[0])
+    with tracking.stage_run("ablation", {}, {"stage": "ablate"}) as parent:
+        return parent.info.run_id
 
 
 def _sweep(params: list[str]) -> None:
@@ -230,8 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         prepare(args.params, args.data)
         cfg = load_params(args.params)
         tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
-        with tracking.stage_run("ablation", {"data": ",".join(args.data), "factors": ",".join(args.factors)}) as parent:
-            pid = parent.info.run_id
+        pid = parent_run()
         base_data = f"paths.data={ABLATE_DIR / next(iter(DATA_SETTINGS))}"
         for name in args.data:  # every data setting with the base training
             _sweep([f"paths.data={ABLATE_DIR / name}", f"ablate.parent_run={pid}"])

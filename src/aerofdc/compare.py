@@ -59,7 +59,8 @@ def markdown(table: pd.DataFrame, picked: str, splitter: str, header: str) -> st
     ]
     for _, r in table.iterrows():
         mark = " (picked)" if r.key == picked else ""
-        cells = [f"{r[c]:.2f}" for c in folds] + [f"{r['mean']:.2f}", f"{r['std']:.2f}", f"{r.val_mean:.2f}",
+        std = f"{r['std']:.2f}" if pd.notna(r["std"]) else "– (one fold)"
+        cells = [f"{r[c]:.2f}" for c in folds] + [f"{r['mean']:.2f}", std, f"{r.val_mean:.2f}",
                                                    f"{r.test_macro_f1:.3f}", f"{r.majority_rate:.2f}"]
         lines.append(f"| {r.method}{mark} | " + " | ".join(cells) + " |")
     lines += ["", f"Picked for pruning: **{METHODS[picked]}** (`{picked}`).", "", PAPER_NOTE, ""]

@@ -38,6 +38,21 @@ def conv_layers(net: nn.Module, positions: list[int]) -> list[nn.Module]:
     return [convs[p - 1] for p in positions]
 
 
+# VGG16's pooling block of each conv layer: a block-b map has one cell per 2^b x 2^b pixels
+BLOCK_OF_CONV = (0, 0, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4)
+
+
+def resolving_layer(positions: list[int]) -> int | None:
+    """The deepest of the 1-based conv `positions` whose map resolves one sensor row.
+
+    Every augmentation method copies the SDI whole, so a sensor row is one pixel row of the
+    inflated image at any size; only full-resolution maps (block 0: layers 1 and 2) keep rows
+    apart. None when no listed layer does.
+    """
+    fine = [p for p in positions if BLOCK_OF_CONV[p - 1] == 0]
+    return max(fine) if fine else None
+
+
 def without_inplace(net: nn.Module) -> nn.Module:
     """A copy of `net` whose ReLUs do not work in place.
 

@@ -9,7 +9,8 @@ store and the folds. Writes:
 - reports/gradcam_scores.csv and .md: relevance mass, pointing game and the share of the map
   on the faulty sensor rows, per net x layer x class, beside a uniform map's scores;
 - reports/gradcam_sensors.csv: the CAM's share per SDI row (sensor), per net x layer x class;
-- reports/gradcam_metrics.json: DVC metrics (last layer, all fault classes).
+- reports/gradcam_metrics.json: DVC metrics (all fault classes) of the last layer and of the
+  deepest layer whose map resolves one sensor row (`gradcam.resolving_layer`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,14 @@ from aerofdc.data import read_folds, read_store
 from aerofdc.faults import CLASS_NAMES
 from aerofdc.figures import plot_gradcam, plot_relevance
 from aerofdc.folds import windows
-from aerofdc.gradcam import back_project, layer_cams, pointing_hit, region_image, relevance_mass
+from aerofdc.gradcam import (
+    back_project,
+    layer_cams,
+    pointing_hit,
+    region_image,
+    relevance_mass,
+    resolving_layer,
+)
 from aerofdc.modelfile import load_model_file
 from aerofdc.sdi import fault_region
 from aerofdc.stage import InputError
@@ -134,8 +142,11 @@ def sensor_shares(grids: dict[str, np.ndarray], labels: np.ndarray, layers: list
     return pd.DataFrame(rows)
 
 
-def markdown(summary: pd.DataFrame, header: str, last: int) -> str:
+def markdown(summary: pd.DataFrame, header: str, last: int, resolving: int | None) -> str:
     overall = summary[summary["class"] == ALL]
+    header += (f" A sensor row is one pixel row of the inflated image; the deepest listed layer whose map resolves "
+               f"it is layer {resolving} (deeper maps pool 2^b x 2^b pixels per cell)." if resolving else
+               " No listed layer's map resolves one sensor row (only layers 1 and 2 keep full resolution).")
     lines = [header, "", ("All fault classes, per layer (relevance mass = share of the CAM inside the fault "
              "region; pointing = share of maps whose maximum lies inside it; uniform = the region's area share):"),
              "", "| layer | net | windows | relevance mass | uniform | pointing | uniform | faulty-sensor rows | uniform |",
@@ -157,14 +168,21 @@ def markdown(summary: pd.DataFrame, header: str, last: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def metrics(summary: pd.DataFrame, last: int) -> dict[str, Any]:
-    """DVC metrics of the last layer; a score with no map to average is null (JSON has no NaN)."""
-    out: dict[str, Any] = {"layer": last}
-    for r in summary[(summary["class"] == ALL) & (summary.layer == last)].itertuples():
+def _layer_metrics(summary: pd.DataFrame, layer: int) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for r in summary[(summary["class"] == ALL) & (summary.layer == layer)].itertuples():
         scores = {"relevance_mass": r.relevance_mass, "pointing": r.pointing, "uniform": r.uniform,
                   "sensor_mass": r.sensor_mass, "output_spread": r.output_spread}
         out[r.net] = {**{k: float(v) if np.isfinite(v) else None for k, v in scores.items()},
                       "windows": int(r.windows), "empty_maps": int(r.empty_maps)}
+    return out
+
+
+def metrics(summary: pd.DataFrame, last: int, resolving: int | None) -> dict[str, Any]:
+    """DVC metrics of the last layer and, under `resolving`, of the deepest layer that resolves
+    a sensor row; a score with no map to average is null (JSON has no NaN)."""
+    out: dict[str, Any] = {"layer": last, **_layer_metrics(summary, last)}
+    out["resolving"] = {"layer": resolving, **(_layer_metrics(summary, resolving) if resolving else {})}
     return out
 
 
@@ -184,6 +202,7 @@ def run(cfg: Config) -> None:
     x, y = np.asarray(sdi[chosen]), labels[chosen]
     regions = np.stack([fault_region(meta.iloc[w]) for w in chosen])
     layers, last = list(gc.layers), gc.layers[-1]
+    resolving = resolving_layer(layers)
     out = reports / "gradcam"
     out.mkdir(parents=True, exist_ok=True)
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
@@ -214,13 +233,13 @@ def run(cfg: Config) -> None:
                   f"(up to {gc.windows_per_class} per fault class), profile {cfg.profile}. Empty maps "
                   f"(all zero) are left out of the means and counted.")
         summary.to_csv(reports / "gradcam_scores.csv", index=False, float_format="%.4f")
-        (reports / "gradcam_scores.md").write_text(markdown(summary, header, last))
+        (reports / "gradcam_scores.md").write_text(markdown(summary, header, last, resolving))
         sensor_shares(grids, y, layers).to_csv(reports / "gradcam_sensors.csv", index=False,
                                                         float_format="%.4f")
-        m = metrics(summary, last)
+        m = metrics(summary, last, resolving)
         (reports / "gradcam_metrics.json").write_text(json.dumps(m, indent=2, allow_nan=False) + "\n")
-        mlflow.log_metrics({f"{net}.{k}": float(v) for net, d in m.items() if isinstance(d, dict)
-                            for k, v in d.items() if v is not None})
+        mlflow.log_metrics({k: float(v) for k, v in tracking.flatten(m).items()
+                            if isinstance(v, (int, float)) and v is not None})
         for name in ("gradcam_scores.csv", "gradcam_scores.md", "gradcam_sensors.csv", "gradcam_metrics.json"):
             mlflow.log_artifact(str(reports / name))
         mlflow.log_artifacts(str(out), "gradcam")
