@@ -39,8 +39,8 @@ def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, mo
     assert ablation.run(cfg) == row  # read from its row file
 
 
-def test_the_report_names_each_rows_factor_against_the_base(cfg, tmp_path):
-    base = ablation.setting(cfg)
+def test_the_report_names_each_rows_factor_against_the_base(tmp_path):
+    base = ablation.setting(validate(compose("smoke")))
     rows = tmp_path / "rows"
     rows.mkdir()
     other = json.loads(json.dumps(base))
@@ -49,7 +49,7 @@ def test_the_report_names_each_rows_factor_against_the_base(cfg, tmp_path):
         (rows / f"{name}.json").write_text(json.dumps({
             "data": values["data"], "setting": json.dumps(values), "random_val_acc": acc, "grouped_val_acc": acc / 2,
             "random_train_acc": 0.9, "grouped_train_acc": 0.9, "random_seconds": 3.0, "grouped_seconds": 4.0,
-            "parameters": 100}))
+            "random_train_windows": 80, "grouped_train_windows": 70, "parameters": 100}))
     table = ablation.report(base, rows, tmp_path / "reports")
     assert table.factor.tolist() == ["base", "model.dropout=0.25, train.epochs=7"]
     md = (tmp_path / "reports" / "ablation.md").read_text()
