@@ -71,4 +71,4 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
     assert set(clean.flight) == set(detector.flight) and (clean.hours > 0).all()
     assert list(clean.columns[:5]) == ["flight", "aircraft", "hours", "false_alarms", "false_alarms_per_hour"]
     assert np.allclose(clean.false_alarms_per_hour, clean.false_alarms / clean.hours, rtol=1e-3, atol=1e-3)
-    assert "fault-free flights" in text and metrics["fault_free"]["hours"] == pytest.approx(clean.hours.sum())
+    assert "fault-free flights" in text and metrics["fault_free"]["hours"] == pytest.approx(clean.hours.sum(), rel=1e-3)

@@ -35,6 +35,12 @@ tune:
   trials: 2
   startup_trials: 1   # then one TPE trial, so the smoke run exercises TPE
   epochs: 1
+  # at 1/16 width with BN the paper's 1 % budget (5,457) is met only near ratio 0.91-0.93 (layers
+  # that would round to no channel stay whole, so counts are not monotonic in the ratio); 2 % and
+  # [0.90, 0.96] make every trial feasible (measured 3,618-8,377 parameters)
+  ratio_min: 0.90
+  ratio_max: 0.96
+  param_budget_fraction: 0.02
 evaluate:
   latency_runs: 3
   latency_warmup: 1
