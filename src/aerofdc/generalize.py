@@ -143,35 +143,40 @@ def _score_row(labels: np.ndarray, predicted: np.ndarray, covered: np.ndarray) -
             "majority_rate": float(np.bincount(labels, minlength=N_CLASSES).max() / len(labels))}
 
 
-def fresh_flights(cfg: Config) -> list[tuple[str, str, pd.DataFrame, pd.DataFrame]]:
-    """Every configured flight flown and injected again with `generalize.fresh_seed`:
-    (flight, aircraft, faulty table, fault plan); a flight that diverges is reported and left out."""
-    seed = cfg.generalize.fresh_seed
-    fresh_cfg = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, seed=seed))
+def _fly_again(cfg: Config, seed: int, what: str) -> list[tuple[str, str, pd.DataFrame]]:
+    """Every configured flight flown again with simulation seed `seed`: (flight, aircraft,
+    clean table) sorted by flight; a flight that diverges is reported and left out."""
+    again = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, seed=seed))
     out = []
-    for result in fly_all(fresh_cfg):
+    for result in fly_all(again):
         if isinstance(result, FlightDiverged):
-            print(f"generalize: fresh flight left out: {result}")
+            print(f"generalize: {what} flight left out: {result}")
             continue
         clean = result.table[[signals.TIME_COLUMN, *signals.COLUMNS]]
-        faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s,
-                                       flight_seed(seed, f"{result.name}:faults"))
-        out.append((result.name, cfg.flights[result.name].aircraft, faulty, plan))
+        out.append((result.name, cfg.flights[result.name].aircraft, clean))
     return sorted(out, key=lambda item: item[0])
+
+
+def fresh_flights(cfg: Config) -> list[tuple[str, str, pd.DataFrame, pd.DataFrame]]:
+    """Every configured flight flown and injected again with `generalize.fresh_seed`:
+    (flight, aircraft, faulty table, fault plan)."""
+    seed = cfg.generalize.fresh_seed
+    out = []
+    for name, aircraft, clean in _fly_again(cfg, seed, "fresh"):
+        faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s,
+                                       flight_seed(seed, f"{name}:faults"))
+        out.append((name, aircraft, faulty, plan))
+    return out
 
 
 def clean_flights(cfg: Config) -> list[tuple[str, str, pd.DataFrame]]:
-    """Every configured flight flown once more with `generalize.clean_seed` and no fault:
-    (flight, aircraft, table), for false alarms per hour of truly fault-free flight."""
-    seed = cfg.generalize.clean_seed
-    clean_cfg = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, seed=seed))
-    out = []
-    for result in fly_all(clean_cfg):
-        if isinstance(result, FlightDiverged):
-            print(f"generalize: fault-free flight left out: {result}")
-            continue
-        out.append((result.name, cfg.flights[result.name].aircraft, result.table))
-    return sorted(out, key=lambda item: item[0])
+    """Every configured flight flown once more with `generalize.clean_seed` and no fault, for
+    false alarms per hour of truly fault-free flight."""
+    return _fly_again(cfg, cfg.generalize.clean_seed, "fault-free")
+
+
+def _as_log(name: str, table: pd.DataFrame) -> FlightLog:
+    return FlightLog(Path(name), table[signals.TIME_COLUMN].to_numpy(), table[list(signals.COLUMNS)].to_numpy(), [])
 
 
 def clean_rows(net, meta: dict[str, Any], flights) -> pd.DataFrame:
@@ -179,8 +184,7 @@ def clean_rows(net, meta: dict[str, Any], flights) -> pd.DataFrame:
     rows = []
     no_faults = pd.DataFrame(columns=["fault_id", "case", "start_s", "end_s"])
     for name, aircraft, table in flights:
-        log = FlightLog(Path(name), table[signals.TIME_COLUMN].to_numpy(), table[list(signals.COLUMNS)].to_numpy(), [])
-        windows_table, _ = classify_log(log, net, meta)
+        windows_table, _ = classify_log(_as_log(name, table), net, meta)
         summary, _ = log_measures(windows_table, no_faults)
         rows.append({"flight": name, "aircraft": aircraft, "hours": summary["fault_free_hours"],
                      "false_alarms": summary["false_alarms"], "false_alarms_per_hour": summary["false_alarms_per_hour"],
@@ -300,9 +304,7 @@ def detector_rows(net, meta: dict[str, Any], model: str, flights, min_fault_s: f
     """The flight-log detector's measures on each fresh flight: `net` run a window every second."""
     rows = []
     for name, aircraft, faulty, plan in flights:
-        log = FlightLog(Path(name), faulty[signals.TIME_COLUMN].to_numpy(),
-                        faulty[list(signals.COLUMNS)].to_numpy(), [])
-        windows_table, rate = classify_log(log, net, meta)
+        windows_table, rate = classify_log(_as_log(name, faulty), net, meta)
         summary, _ = log_measures(windows_table, plan, min_fault_s=min_fault_s)
         f1 = {f"f1 {c}": v for c, v in summary.pop("per_class_f1").items()}
         rows.append({"flight": name, "aircraft": aircraft, "model": model, **summary, "windows_per_s": rate, **f1})
