@@ -100,7 +100,6 @@ flights:
       wind_20ft_mps: 15
 augment:
   methods:
-  - all_tile
   - all_repeat
   - all_flip
   image_size: 32
@@ -112,7 +111,9 @@ prune:
   - taylor
   ratio: null
   taylor_batches: 10
-  epochs: 5
+  epochs: 15
+  lr: 0.006
+  min_channels: 4
 profile: cpu
 paths:
   data: data
@@ -172,8 +173,9 @@ tune:
   trials: 8
   startup_trials: 4
   epochs: 2
-  ratio_min: 0.8
-  ratio_max: 0.97
+  train_fraction: 0.25
+  ratio_min: 0.89
+  ratio_max: 0.95
   param_budget_fraction: 0.01033
   objective: accuracy
   storage: sqlite:///optuna.db

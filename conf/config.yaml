@@ -77,11 +77,14 @@ prune:                # Section 4.3: prune the fine-tuned net, then fine-tune it
   ratio: null         # share of channels removed from every conv and hidden Linear; null: tuned
   taylor_batches: 10  # training batches the Taylor scores (Eq. 17) average over
   epochs: 10          # fine-tuning after pruning, on the same fold's training part
+  lr: null            # lr of that fine-tuning and of the tuning trials; null: train.lr
+  min_channels: 4     # every pruned layer keeps at least this many (binds only in narrow nets)
 
 tune:                 # Optuna: the pruning ratio, once per criterion, on fold 0's train/val split
   trials: 20
   startup_trials: 10  # random trials before TPE (Optuna's default); fewer than trials, or TPE never starts
   epochs: 2           # fine-tuning per trial before it is scored on validation data
+  train_fraction: 1.0 # share of fold 0's training windows a trial fine-tunes on (seeded subset)
   ratio_min: 0.80
   ratio_max: 0.97
   param_budget_fraction: 0.01033  # the paper's 1,387,333 of 134,300,362 parameters

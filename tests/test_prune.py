@@ -149,3 +149,12 @@ def test_onnx_export_matches_torch(tmp_path, arch):
     (out,) = session.run(None, {session.get_inputs()[0].name: x.numpy()})
     with torch.no_grad():
         torch.testing.assert_close(torch.from_numpy(out), model(x), rtol=1e-4, atol=1e-4)
+
+
+def test_every_pruned_layer_keeps_min_channels():
+    # At ratio 0.9 a 1/8-width net's 16-channel convs would keep 1 channel: a bottleneck.
+    model = build_vgg16_fdc(width=0.125, arch="vgg16_bn")
+    prune(model, importance_for("l1"), 0.9, torch.zeros(1, 1, 32, 32), min_channels=4)
+    convs, hidden = widths_of(model)
+    assert min(convs) == 4 and convs[-1] == 6 and hidden == [51, 51]  # 64 and 512 lose 90 %
+    assert model.eval()(torch.zeros(2, 1, 32, 32)).shape == (2, 10)

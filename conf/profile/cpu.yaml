@@ -19,12 +19,14 @@
 #   not all measured yet: see reports/ablation.md. Batch 128 trains 1.6x the images per second
 #   of batch 32 here (make bench); at 12 epochs the table1x4_stride8 net still under-fits
 #   (train 84 %);
-# - the three operations of the seven methods (conf/augment/operations.yaml: at 32x32 there is
-#   one copy across, so the LR_Flip methods would equal their unflipped twins) on fold 0 only
-#   of the five: Table 4 compares the methods on one fold, without an STD;
-# - tuning and pruning as the paper's, with 8 Optuna trials per criterion (4 of them TPE).
+# - two of the seven methods, All_Repeat and All_Flip (conf/augment/repeat_flip.yaml: at 32x32
+#   there is one copy across, so the LR_Flip methods equal their unflipped twins, and All_Tile
+#   trailed), on fold 0 only of the five: Table 4 compares the methods on one fold, without an STD;
+# - tuning and pruning as the paper's, with 8 Optuna trials per criterion (4 of them TPE) on a
+#   quarter of the training windows, and a longer, faster re-training (prune: below; measured
+#   with benchmarks/prune_recipe.py).
 defaults:
-  - override /augment: operations
+  - override /augment: repeat_flip
 profile: cpu
 flights:
   Y_lto: {duration_min: 1180}
@@ -50,11 +52,17 @@ train:
   epochs: 12
 cv:
   folds: [0]
-prune:
-  epochs: 5           # fine-tuning after pruning (a 1%-size net trains fast)
+prune:               # measured one at a time on fold 0 (l1 at ratio 0.9, validation accuracy)
+  epochs: 15          # 5 epochs: 58.3 %, 15: 71.3 %, 25: 76.2 % (still rising)
+  lr: 6.0e-3          # 15 epochs at 2e-3: 71.3 %, at 6e-3: 77.0 %
+  # min_channels: 4 (conf/config.yaml): 88.2 % (15 epochs, 6e-3), where Torch-Pruning's plain
+  # uniform ratio leaves the 16-channel convs 1 channel each: 77.0 %
 tune:
   trials: 8           # per criterion (paper profile: 20)
   startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
+  train_fraction: 0.25  # a trial fine-tunes on a quarter of the windows: it only ranks ratios
+  ratio_min: 0.89     # the 1.033 % budget (21,749 parameters) is met from ratio 0.90 on
+  ratio_max: 0.95
 evaluate:
   latency_runs: 30
 generalize:

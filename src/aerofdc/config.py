@@ -175,6 +175,8 @@ class Prune:
     ratio: float | None = None  # share of channels removed per layer; null: tuned by Optuna
     taylor_batches: int = 10  # training batches the Taylor scores average over
     epochs: int = 10  # fine-tuning after pruning, on the same fold's training part
+    lr: float | None = None  # of that fine-tuning (and of the tuning trials); null: train.lr
+    min_channels: int = 4  # every pruned layer keeps at least this many channels
 
 
 @dataclass
@@ -182,6 +184,7 @@ class Tune:
     trials: int = 20  # complete Optuna trials per criterion (a rerun adds only the missing ones)
     startup_trials: int = 10  # random trials before TPE models the objective (Optuna's default)
     epochs: int = 2  # fine-tuning per trial before it is scored on fold 0's validation part
+    train_fraction: float = 1.0  # share of fold 0's training windows a trial fine-tunes on
     ratio_min: float = 0.80
     ratio_max: float = 0.97
     # parameter budget as a share of the unpruned net: the paper's 1,387,333 of 134,300,362
@@ -381,8 +384,10 @@ def _validate_training(cfg: Config) -> None:
     for c in p.criteria:
         _check(c in CRITERIA, "prune.criteria", f"unknown criterion {c!r}; known: {', '.join(CRITERIA)}")
     _check(p.ratio is None or 0 <= p.ratio < 1, "prune.ratio", f"must lie in [0, 1) or be null, got {p.ratio}")
-    for key in ("taylor_batches", "epochs"):
+    for key in ("taylor_batches", "epochs", "min_channels"):
         _check(getattr(p, key) >= 1, f"prune.{key}", f"must be >= 1, got {getattr(p, key)}")
+    _check(p.lr is None or p.lr > 0, "prune.lr", f"must be > 0 or null, got {p.lr}")
+    _check(0 < tu.train_fraction <= 1, "tune.train_fraction", f"must lie in (0, 1], got {tu.train_fraction}")
     _check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
     _check(1 <= tu.startup_trials, "tune.startup_trials", f"must be >= 1, got {tu.startup_trials}")
     _check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")

@@ -71,11 +71,15 @@ def read_folds(path: Path, n_windows: int) -> pd.DataFrame:
 class SdiDataModule(L.LightningDataModule):
     def __init__(self, store: Path, folds_file: Path, index_map_file: Path | None, *, image_size: int, splitter: str,
                  fold: int, batch_size: int, eval_batch_size: int, mean: float, std: float, seed: int,
-                 score_test: bool = True):
+                 score_test: bool = True, train_fraction: float = 1.0):
         super().__init__()
         self.sdi, self.labels = read_store(Path(store))
         table = read_folds(Path(folds_file), len(self.labels))
         self.windows = {role: folds_mod.windows(table, splitter, fold, role) for role in ("train", "val", "test")}
+        if train_fraction < 1:  # a seeded subset, in store order (tuning trials train on it)
+            train = self.windows["train"]
+            keep = np.random.default_rng(seed).choice(len(train), max(1, round(train_fraction * len(train))), replace=False)
+            self.windows["train"] = train[np.sort(keep)]
         for role, w in self.windows.items():
             if len(w) == 0:
                 raise InputError(f"{folds_file}: no {role} windows in fold {fold} of splitter {splitter}")

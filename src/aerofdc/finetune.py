@@ -51,14 +51,16 @@ def resolve_precision(precision: str, accelerator: str) -> str:
     return "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
 
 
-def datamodule_for(cfg: Config, method: str, fold: int, score_test: bool = True) -> SdiDataModule:
-    """The SDI store as one method x fold of `cfg.cv.splitter` (test part scored unless tuning)."""
+def datamodule_for(cfg: Config, method: str, fold: int, score_test: bool = True,
+                   train_fraction: float = 1.0) -> SdiDataModule:
+    """The SDI store as one method x fold of `cfg.cv.splitter` (test part scored unless tuning;
+    `train_fraction` < 1 keeps a seeded random subset of the training part)."""
     data, t = Path(cfg.paths.data), cfg.train
     return SdiDataModule(
         data / "sdi", data / "folds" / "folds.parquet", data / "augment" / f"{method}.npy",
         image_size=cfg.augment.image_size, splitter=cfg.cv.splitter, fold=fold, batch_size=t.batch_size,
         eval_batch_size=t.eval_batch_size, mean=cfg.model.mean, std=cfg.model.std, seed=t.seed + fold,
-        score_test=score_test)
+        score_test=score_test, train_fraction=train_fraction)
 
 
 def fold_dir(cfg: Config, method: str, fold: int) -> Path:

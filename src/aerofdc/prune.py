@@ -12,8 +12,10 @@
 
 All four are structured (whole channels and neurons go), so the pruned net is smaller and
 faster with dense kernels; the paper calls its L1 "unstructured", which would shrink neither.
-Every conv and both hidden Linear layers are pruned by the same ratio; the 10-class layer never.
-Torch-Pruning's dependency graph removes each BatchNorm2d channel with its conv's.
+Every conv and both hidden Linear layers are pruned by the same ratio, but each keeps at least
+`min_channels` (a narrow net's 16-channel convs would keep 1 at ratio 0.9: a one-channel
+bottleneck); the 10-class layer is never pruned. Torch-Pruning's dependency graph removes each
+BatchNorm2d channel with its conv's.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from torch import nn
 from aerofdc.config import CRITERIA
 from aerofdc.model import conv_blocks
 
-__all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "prune"]
+__all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "layer_ratios", "prune"]
 
 
 def _scored_layers(model: nn.Module) -> dict[nn.Module, nn.Module]:
@@ -111,12 +113,23 @@ def importance_for(criterion: str) -> tp.importance.Importance:
     raise ValueError(f"prune.criteria: unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
 
 
-def prune(model: nn.Module, importance: tp.importance.Importance, ratio: float, example: torch.Tensor) -> nn.Module:
-    """Remove `ratio` of the channels of every conv and hidden Linear of `model` (in place)."""
+def layer_ratios(model: nn.Module, ratio: float, min_channels: int) -> dict[nn.Module, float]:
+    """Each pruned layer -> the share of its channels to remove: `ratio`, or less where the layer
+    would keep fewer than `min_channels` (it keeps all it has when it has no more)."""
+    layers = [m for m in model.modules() if isinstance(m, (nn.Conv2d, nn.Linear))][:-1]
+    widths = {m: m.out_channels if isinstance(m, nn.Conv2d) else m.out_features for m in layers}
+    return {m: min(ratio, max(0.0, 1 - min_channels / width)) for m, width in widths.items()}
+
+
+def prune(model: nn.Module, importance: tp.importance.Importance, ratio: float, example: torch.Tensor,
+          min_channels: int = 1) -> nn.Module:
+    """Remove `ratio` of the channels of every conv and hidden Linear of `model` (in place), each
+    keeping at least `min_channels`."""
     if not 0 <= ratio < 1:
         raise ValueError(f"pruning ratio must lie in [0, 1), got {ratio}")
     pruner = tp.pruner.BasePruner(
-        model, example, importance=importance, pruning_ratio=ratio, global_pruning=False,
+        model, example, importance=importance, pruning_ratio=ratio,
+        pruning_ratio_dict=layer_ratios(model, ratio, min_channels), global_pruning=False,
         iterative_steps=1, ignored_layers=[model.classifier[-1]],
     )
     pruner.step()

@@ -60,10 +60,10 @@ def prune_and_finetune(cfg: Config, criterion: str, ratio: float, parent: Path, 
         loader = datamodule.train_dataloader()
         importance.accumulate(net, (datamodule.images(b) for b in itertools.islice(loader, cfg.prune.taylor_batches)))
     size = cfg.augment.image_size
-    prune(net, importance, ratio, torch.zeros(1, 1, size, size))
+    prune(net, importance, ratio, torch.zeros(1, 1, size, size), cfg.prune.min_channels)
     net.train()  # Lightning keeps each submodule's mode: dropout must be on for fine-tuning
     t = cfg.train
-    module = fdc_module(net, t)
+    module = fdc_module(net, t, lr=cfg.prune.lr or t.lr)
     make_trainer(epochs, t.accelerator, resolve_precision(t.precision, t.accelerator), progress=False).fit(
         module, datamodule=datamodule)
     return net, module.history
@@ -71,7 +71,9 @@ def prune_and_finetune(cfg: Config, criterion: str, ratio: float, parent: Path, 
 
 def _study_name(cfg: Config, criterion: str, parent: Path) -> str:
     """Same parent net and settings -> same study, so a rerun only adds missing trials."""
-    settings = {"tune": as_dict(cfg.tune), "prune": {"taylor_batches": cfg.prune.taylor_batches},
+    p = cfg.prune
+    settings = {"tune": as_dict(cfg.tune),
+                "prune": {"taylor_batches": p.taylor_batches, "lr": p.lr, "min_channels": p.min_channels},
                 "train": as_dict(cfg.train), "parent": hashlib.sha256(parent.read_bytes()).hexdigest()}
     settings["tune"].pop("storage")
     settings["tune"].pop("trials")  # more trials extend the same study
@@ -83,7 +85,8 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
     """The Optuna-tuned ratio for `criterion` (fold 0's train/val split) and the trials table."""
     tu = cfg.tune
     parent = parent_file(cfg, method, 0)
-    datamodule = datamodule_for(cfg, method, 0, score_test=False)  # tuning never sees test data
+    # tuning never sees test data, and may fine-tune on a subset of the training part
+    datamodule = datamodule_for(cfg, method, 0, score_test=False, train_fraction=tu.train_fraction)
     pareto = tu.objective == "pareto"
     # n_startup_trials: Optuna's default (10 random trials) would leave a shorter study all random
     sampler = optuna.samplers.TPESampler(

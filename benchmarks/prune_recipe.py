@@ -1,0 +1,49 @@
+"""The pruned net's recipe, one factor at a time: prune fold 0's fine-tuned net of the picked
+method at one ratio and fine-tune it again, printing validation accuracy per epoch (never the
+test part). Needs `make run` first (params.yaml, models/finetune, data/).
+
+    uv run python benchmarks/prune_recipe.py                       # the profile's recipe
+    uv run python benchmarks/prune_recipe.py prune.epochs=5 prune.lr=2e-3 prune.min_channels=1
+
+Each argument list after the script name is one setting (Hydra-style overrides of params.yaml);
+`--also "..."` adds further settings to run in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import time
+
+from aerofdc.config import load_params
+from aerofdc.finetune import datamodule_for
+from aerofdc.model import count_parameters
+from aerofdc.prune_folds import parent_file, picked_method, prune_and_finetune
+
+
+def one_setting(overrides: list[str], criterion: str, ratio: float) -> None:
+    cfg = load_params("params.yaml", overrides)
+    method = picked_method(cfg)
+    datamodule = datamodule_for(cfg, method, 0, score_test=False)
+    start = time.perf_counter()
+    net, history = prune_and_finetune(cfg, criterion, ratio, parent_file(cfg, method, 0), datamodule,
+                                      cfg.prune.epochs, cfg.train.seed)
+    curve = " ".join(f"{row['val_acc']:.3f}" for row in history)
+    print(f"{' '.join(overrides) or '(profile)'} | {criterion} ratio {ratio} | {count_parameters(net):,} parameters | "
+          f"val acc {history[-1]['val_acc']:.3f} (train {history[-1]['train_acc']:.3f}) | "
+          f"{time.perf_counter() - start:.0f} s | per epoch: {curve}", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("overrides", nargs="*")
+    parser.add_argument("--also", action="append", default=[], help="another setting, e.g. 'prune.epochs=5'")
+    parser.add_argument("--criterion", default="l1")
+    parser.add_argument("--ratio", type=float, default=0.9)
+    args = parser.parse_args()
+    for overrides in [args.overrides, *(shlex.split(s) for s in args.also)]:
+        one_setting(overrides, args.criterion, args.ratio)
+
+
+if __name__ == "__main__":
+    main()
