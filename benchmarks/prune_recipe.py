@@ -4,6 +4,7 @@ test part). Needs `make run` first (params.yaml, models/finetune, data/).
 
     uv run python benchmarks/prune_recipe.py                       # the profile's recipe
     uv run python benchmarks/prune_recipe.py prune.epochs=5 prune.lr=2e-3 prune.min_channels=1
+    uv run python benchmarks/prune_recipe.py --ratio 0.8 0.85 0.9      # accuracy against size
 
 Each argument list after the script name is one setting (Hydra-style overrides of params.yaml);
 `--also "..."` adds further settings to run in the same process.
@@ -39,10 +40,11 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*")
     parser.add_argument("--also", action="append", default=[], help="another setting, e.g. 'prune.epochs=5'")
     parser.add_argument("--criterion", default="l1")
-    parser.add_argument("--ratio", type=float, default=0.9)
+    parser.add_argument("--ratio", type=float, nargs="+", default=[0.9], help="one or more ratios")
     args = parser.parse_args()
     for overrides in [args.overrides, *(shlex.split(s) for s in args.also)]:
-        one_setting(overrides, args.criterion, args.ratio)
+        for ratio in args.ratio:
+            one_setting(overrides, args.criterion, ratio)
 
 
 if __name__ == "__main__":

@@ -61,6 +61,8 @@ DATA_SETTINGS = {
     "table1x4_stride8": ("table1x4", ["sdi.stride_s=8.0"]),
     "48min_stride4": ("48min", ["sdi.stride_s=4.0"]),  # the old cpu profile's data
 }
+# The base's method, whatever the profile trains: All_Tile, the paper's Table 4 favourite.
+BASE_METHOD = "all_tile"
 # Training factors, one Hydra multirun each on the base data: key -> the values other than
 # the base's (a value equal to the base's would only find the base's row).
 TRAINING_FACTORS = {
@@ -68,9 +70,10 @@ TRAINING_FACTORS = {
     "model.arch": ["vgg16"],
     "model.dropout": [0.5],
     "train.scheduler": ["none"],
-    "model.width": [0.25],
-    "train.epochs": [24],
+    "model.width": [0.0625, 0.25],
+    "train.epochs": [6, 24],
 }
+METHODS = [BASE_METHOD, *TRAINING_FACTORS["augment"]]  # the index maps every data setting needs
 
 
 def setting(cfg: Config) -> dict[str, Any]:
@@ -152,11 +155,11 @@ def _stage(stage: str, data: Path, overrides: list[str]) -> None:
     subprocess.run(cmd, cwd=ROOT, check=True)
 
 
-def _all_maps(params: Path, data: Path) -> bool:
-    return all((data / "augment" / f"{m}.npy").is_file() for m in load_params(params).augment.methods)
+def _all_maps(data: Path) -> bool:
+    return all((data / "augment" / f"{m}.npy").is_file() for m in METHODS)
 
 
-def prepare(params: Path, names: list[str]) -> None:
+def prepare(names: list[str]) -> None:
     """Run the data stages for each data setting, skipping what is there already."""
     for name in names:
         flight_set, stride = DATA_SETTINGS[name]
@@ -165,13 +168,13 @@ def prepare(params: Path, names: list[str]) -> None:
             for stage in ("simulate", "inject"):
                 _stage(stage, flights, FLIGHT_SETS[flight_set])
         data = ABLATE_DIR / name
-        if not (ROOT / data / "folds" / "folds.parquet").is_file() or not _all_maps(params, ROOT / data):
+        if not (ROOT / data / "folds" / "folds.parquet").is_file() or not _all_maps(ROOT / data):
             (ROOT / data).mkdir(parents=True, exist_ok=True)
             link = ROOT / data / "injected"
             if not link.exists():
                 link.symlink_to(Path("..") / flights.name / "injected")  # the stride stages read paths.data/injected
             _stage("stack", data, stride)
-            _stage("augment", data, [])  # every method of the profile (the augment factor)
+            _stage("augment", data, [f"augment.methods=[{','.join(METHODS)}]"])
             _stage("folds", data, [])
 
 
@@ -190,8 +193,9 @@ def factor_of(values: dict[str, Any], base: dict[str, Any]) -> str:
 
 
 def base_setting(params: Path) -> dict[str, Any]:
-    """The base: the profile's training settings on the first data setting."""
-    return setting(load_params(params, [f"paths.data={ABLATE_DIR / next(iter(DATA_SETTINGS))}"]))
+    """The base: the profile's training settings on the first data setting, with BASE_METHOD."""
+    return setting(load_params(params, [f"paths.data={ABLATE_DIR / next(iter(DATA_SETTINGS))}",
+                                        f"augment.methods=[{BASE_METHOD}]"]))
 
 
 def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
@@ -249,15 +253,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="reports", type=Path)
     args = parser.parse_args(argv)
     if not args.report_only:
-        prepare(args.params, args.data)
+        prepare(args.data)
         cfg = load_params(args.params)
         tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
         pid = parent_run()
         base_data = f"paths.data={ABLATE_DIR / next(iter(DATA_SETTINGS))}"
+        base_method = f"augment={BASE_METHOD}"
         for name in args.data:  # every data setting with the base training
-            _sweep([f"paths.data={ABLATE_DIR / name}", f"ablate.parent_run={pid}"])
+            _sweep([f"paths.data={ABLATE_DIR / name}", base_method, f"ablate.parent_run={pid}"])
         for key in args.factors:  # one Hydra multirun per training factor on the base data
-            _sweep(["-m", base_data, f"ablate.parent_run={pid}", f"{key}={','.join(map(str, TRAINING_FACTORS[key]))}"])
+            values = f"{key}={','.join(map(str, TRAINING_FACTORS[key]))}"
+            _sweep(["-m", base_data, f"ablate.parent_run={pid}", values, *([base_method] if key != "augment" else [])])
     table = report(base_setting(args.params), Path(load_params(args.params).ablate.rows), args.out)
     print(table.drop(columns="setting").to_string(index=False))
     return 0
