@@ -209,6 +209,7 @@ generalize:
   shallow_lr: 0.001
   fresh_seed: 1
   clean_seed: 2
+  flight_scale: 0.25
 ablate:
   splitters:
   - random

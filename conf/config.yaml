@@ -114,6 +114,7 @@ generalize:           # `make generalize`: random vs grouped vs leave-one-aircra
   shallow_lr: 1.0e-3
   fresh_seed: 1       # new turbulence, noise and faults for every flight (simulate.seed is the pipeline's)
   clean_seed: 2       # every flight again without faults: false alarms per flight hour
+  flight_scale: 1.0   # the fresh and fault-free flights fly this share of each flight's duration
 
 ablate:               # `make ablate` (aerofdc.ablation): one factor at a time on fold 0
   splitters: [random, grouped]  # validation accuracy of fold 0 of each

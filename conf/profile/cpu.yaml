@@ -23,8 +23,10 @@
 #   there is one copy across, so the LR_Flip methods equal their unflipped twins, and All_Tile
 #   trailed), on fold 0 only of the five: Table 4 compares the methods on one fold, without an STD;
 # - tuning and pruning as the paper's, with 8 Optuna trials per criterion (4 of them TPE) on a
-#   quarter of the training windows, and a longer, faster re-training (prune: below; measured
-#   with benchmarks/prune_recipe.py).
+#   a quarter of the training windows, and a longer, faster re-training (prune: below; measured with
+#   benchmarks/prune_recipe.py). The budget stays the paper's 1.033 %: with this recipe l1 at
+#   ratio 0.80 / 0.85 / 0.90 (80,392 / 45,329 / 21,145 parameters) reaches 89.1 / 87.4 / 88.2 %
+#   validation accuracy, flat within a point, against the parent's 90.6 %.
 defaults:
   - override /augment: repeat_flip
 profile: cpu
@@ -56,14 +58,18 @@ prune:               # measured one at a time on fold 0 (l1 at ratio 0.9, valida
   epochs: 15          # 5 epochs: 58.3 %, 15: 71.3 %, 25: 76.2 % (still rising)
   lr: 6.0e-3          # 15 epochs at 2e-3: 71.3 %, at 6e-3: 77.0 %
   # min_channels: 4 (conf/config.yaml): 88.2 % (15 epochs, 6e-3), where Torch-Pruning's plain
-  # uniform ratio leaves the 16-channel convs 1 channel each: 77.0 %
+  # uniform ratio leaves the 16-channel convs 1 channel each: 77.0 %; then 25 epochs: 88.4 %
 tune:
   trials: 8           # per criterion (paper profile: 20)
   startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
-  train_fraction: 0.25  # a trial fine-tunes on a quarter of the windows: it only ranks ratios
+  train_fraction: 0.25  # 2 epochs on a quarter of the windows (~7 s a trial). Trials score 23-41 %:
+  # noise more than a ranking, but within the budget size matters little (below), and 4 epochs
+  # on half the windows cost 45 s a trial and still scored 29-33 %
   ratio_min: 0.89     # the 1.033 % budget (21,749 parameters) is met from ratio 0.90 on
   ratio_max: 0.95
 evaluate:
   latency_runs: 30
 generalize:
   shallow_epochs: 8   # the shallow CNN costs about what the 1/8-width VGG16 does per window
+  flight_scale: 0.25  # fresh and fault-free flights of Table 1's durations (~1,000 min each; the
+                      # full 4,000 min would take ~9 of make generalize's 30 minutes to fly twice)

@@ -66,7 +66,7 @@ BASE_METHOD = "all_tile"
 # Training factors, one Hydra multirun each on the base data: key -> the values other than
 # the base's (a value equal to the base's would only find the base's row).
 TRAINING_FACTORS = {
-    "augment": ["all_repeat", "all_flip"],  # a Hydra group: conf/augment/<name>.yaml
+    "augment": ["all_repeat"],  # a Hydra group: conf/augment/<name>.yaml (All_Flip: Table 4)
     "model.arch": ["vgg16"],
     "model.dropout": [0.5],
     "train.scheduler": ["none"],

@@ -221,6 +221,7 @@ class Generalize:
     shallow_lr: float = 1e-3
     fresh_seed: int = 1  # turbulence, noise and fault seed of the fresh flights (the pipeline uses 0)
     clean_seed: int = 2  # the fault-free flights' turbulence and noise (for false alarms per hour)
+    flight_scale: float = 1.0  # the fresh and fault-free flights fly this share of each duration
 
 
 @dataclass
@@ -416,6 +417,7 @@ def _validate_training(cfg: Config) -> None:
     _check(ge.shallow_epochs >= 1, "generalize.shallow_epochs", f"must be >= 1, got {ge.shallow_epochs}")
     _check(ge.fresh_seed != cfg.simulate.seed, "generalize.fresh_seed",
            f"must differ from simulate.seed ({cfg.simulate.seed}): fresh flights need new turbulence and noise")
+    _check(0 < ge.flight_scale <= 1, "generalize.flight_scale", f"must lie in (0, 1], got {ge.flight_scale}")
     _check(len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3, "generalize.clean_seed",
            f"must differ from simulate.seed and generalize.fresh_seed, got {ge.clean_seed}")
     _check(gc.windows_per_class >= 1, "gradcam.windows_per_class", f"must be >= 1, got {gc.windows_per_class}")

@@ -144,9 +144,12 @@ def _score_row(labels: np.ndarray, predicted: np.ndarray, covered: np.ndarray) -
 
 
 def _fly_again(cfg: Config, seed: int, what: str) -> list[tuple[str, str, pd.DataFrame]]:
-    """Every configured flight flown again with simulation seed `seed`: (flight, aircraft,
-    clean table) sorted by flight; a flight that diverges is reported and left out."""
-    again = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, seed=seed))
+    """Every configured flight flown again with simulation seed `seed` for
+    `generalize.flight_scale` of its duration: (flight, aircraft, clean table) sorted by flight;
+    a flight that diverges is reported and left out."""
+    scale = cfg.generalize.flight_scale
+    flights = {name: dataclasses.replace(f, duration_min=f.duration_min * scale) for name, f in cfg.flights.items()}
+    again = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, seed=seed), flights=flights)
     out = []
     for result in fly_all(again):
         if isinstance(result, FlightDiverged):
