@@ -36,7 +36,7 @@ generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, f
 	status=0; $(RUN) dvc repro generalize || status=$$?; \
 	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
 
-ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 45 min)
+ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
 	$(RUN) python -m aerofdc.ablation
 
 lint: install ## ruff over src, tests, pipelines and benchmarks

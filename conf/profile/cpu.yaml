@@ -12,19 +12,19 @@
 # - VGG16 at 1/8 width (2.1 M parameters), from random initialisation: no machine here can
 #   download the ImageNet weights, and only the full-width net could take them;
 # - vgg16_bn (a BatchNorm2d after every conv), no dropout, AdamW with a OneCycle schedule to
-#   lr 2e-3 over 30 % of the steps, batch 128, 12 epochs: a plain 13-conv net from random init
-#   stays at the majority rate with Adam 3e-4 (issue 11's exploratory rows: 18-19 %, with or
-#   without BN, constant lr; BN without dropout at Adam 1e-3: 53 %). The one-factor rows for
-#   arch, dropout, scheduler, width and epochs are in TRAINING_FACTORS (aerofdc.ablation) and
-#   not all measured yet: see reports/ablation.md. Batch 128 trains 1.6x the images per second
-#   of batch 32 here (make bench); at 12 epochs the table1x4_stride8 net still under-fits
-#   (train 84 %);
+#   lr 2e-3 over 30 % of the steps, batch 128, 12 epochs. Ablation rows (grouped / random):
+#   plain vgg16 63.6 / 72.4 against BN's 66.7 / 80.8; dropout 0.5 61.4 / 78.4; constant lr
+#   65.8 / 81.6 (OneCycle is kept from issue 11's exploratory rows, where Adam 3e-4 at a
+#   constant lr stayed at 18-19 %); width 1/16 64.7 / 69.7, 1/4 76.1 grouped at 2.6x the time;
+#   6 epochs 64.4 / 74.7, 24 epochs 70.7 grouped (train 99.8 %: over-fitting). Batch 128
+#   trains 1.6x the images per second of batch 32 here (make bench);
 # - two of the seven methods, All_Repeat and All_Flip (conf/augment/repeat_flip.yaml: at 32x32
 #   there is one copy across, so the LR_Flip methods equal their unflipped twins, and All_Tile
-#   trailed), on fold 0 only of the five: Table 4 compares the methods on one fold, without an STD;
-# - tuning and pruning as the paper's, with 8 Optuna trials per criterion (4 of them TPE) on a
-#   a quarter of the training windows, and a longer, faster re-training (prune: below; measured with
-#   benchmarks/prune_recipe.py). The budget stays the paper's 1.033 %: with this recipe l1 at
+#   trailed; ablation: All_Repeat 85.5 / 92.5 against All_Tile's 66.7 / 80.8), on fold 0 only
+#   of the five: Table 4 compares the methods on one fold, without an STD;
+# - tuning and pruning as the paper's, with 8 Optuna trials per criterion (4 of them TPE) on
+#   a quarter of the training windows, and a longer, faster re-training (prune: below;
+#   measured with benchmarks/prune_recipe.py). The budget stays the paper's 1.033 %: with this recipe l1 at
 #   ratio 0.80 / 0.85 / 0.90 (80,392 / 45,329 / 21,145 parameters) reaches 89.1 / 87.4 / 88.2 %
 #   validation accuracy, flat within a point, against the parent's 90.6 %.
 defaults:

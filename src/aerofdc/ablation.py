@@ -205,7 +205,9 @@ def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
         raise SystemExit(f"ablate: no rows under {rows_dir}; run `make ablate`")
     df = pd.DataFrame(rows)
     df.insert(0, "factor", [factor_of(json.loads(s), base) for s in df.setting])
-    df = df.sort_values("factor", key=lambda f: f.ne(BASE)).reset_index(drop=True)
+    # the base first, then data factors, then training factors, each alphabetical
+    order = df.factor.map(lambda f: (f != BASE, not f.startswith("data="), f))
+    df = df.loc[sorted(df.index, key=order.get)].reset_index(drop=True)
     splitters = [sp for sp in ("grouped", "random") if f"{sp}_val_acc" in df]
     numbers = [f"{sp}_{k}" for k in ("val_acc", "train_acc", "seconds") for sp in splitters]
     cols = ["factor", *numbers, *[f"{sp}_train_windows" for sp in splitters], "parameters"]
@@ -213,7 +215,9 @@ def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
     df[cols + ["setting"]].to_csv(out_dir / "ablation.csv", index=False)
     shown = df[cols].copy()
     for c in numbers:
-        shown[c] = shown[c].map((lambda v: f"{v:.0f}") if c.endswith("_seconds") else (lambda v: f"{100 * v:.1f}"))
+        shown[c] = shown[c].map(lambda v, c=c: "–" if pd.isna(v) else f"{v:.0f}" if c.endswith("_seconds") else f"{100 * v:.1f}")
+    for c in [f"{sp}_train_windows" for sp in splitters]:  # a setting run on one splitter only
+        shown[c] = shown[c].map(lambda v: "–" if pd.isna(v) else f"{v:.0f}")
     shown.columns = [c.replace("_", " ") for c in cols]
     base_text = ", ".join(f"{k}={v}" for k, v in _flat(base).items() if k != "splitters")
     (out_dir / "ablation.md").write_text(
