@@ -30,7 +30,7 @@ from torch import nn
 from aerofdc.config import CRITERIA
 from aerofdc.model import conv_blocks
 
-__all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "layer_ratios", "prune"]
+__all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "prune"]
 
 
 def _scored_layers(model: nn.Module) -> dict[nn.Module, nn.Module]:
@@ -113,11 +113,10 @@ def importance_for(criterion: str) -> tp.importance.Importance:
     raise ValueError(f"prune.criteria: unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
 
 
-def layer_ratios(model: nn.Module, ratio: float, min_channels: int) -> dict[nn.Module, float]:
+def _layer_ratios(model: nn.Module, ratio: float, min_channels: int) -> dict[nn.Module, float]:
     """Each pruned layer -> the share of its channels to remove: `ratio`, or less where the layer
     would keep fewer than `min_channels` (it keeps all it has when it has no more)."""
-    layers = [m for m in model.modules() if isinstance(m, (nn.Conv2d, nn.Linear))][:-1]
-    widths = {m: m.out_channels if isinstance(m, nn.Conv2d) else m.out_features for m in layers}
+    widths = {m: m.out_channels if isinstance(m, nn.Conv2d) else m.out_features for m in _scored_layers(model)}
     return {m: min(ratio, max(0.0, 1 - min_channels / width)) for m, width in widths.items()}
 
 
@@ -129,7 +128,7 @@ def prune(model: nn.Module, importance: tp.importance.Importance, ratio: float, 
         raise ValueError(f"pruning ratio must lie in [0, 1), got {ratio}")
     pruner = tp.pruner.BasePruner(
         model, example, importance=importance, pruning_ratio=ratio,
-        pruning_ratio_dict=layer_ratios(model, ratio, min_channels), global_pruning=False,
+        pruning_ratio_dict=_layer_ratios(model, ratio, min_channels), global_pruning=False,
         iterative_steps=1, ignored_layers=[model.classifier[-1]],
     )
     pruner.step()
