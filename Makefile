@@ -5,7 +5,7 @@ PROFILE ?= cpu
 UV ?= $(shell command -v uv 2>/dev/null || echo .tools/bin/uv)
 RUN := $(UV) run --frozen
 
-.PHONY: help install params run generalize ablate lint test bench ui clean
+.PHONY: help install params run generalize ablate lint test test-fast bench ui clean
 
 help: ## list the targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -44,6 +44,9 @@ lint: install ## ruff over src, tests, pipelines and benchmarks
 
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
 	$(RUN) pytest -q
+
+test-fast: install ## the tests that run no pipeline stage (not marked slow): the edit loop
+	$(RUN) pytest -q -m "not slow"
 
 bench: install ## print simulation, stacking, gather, training and pruned-latency numbers on this machine
 	$(RUN) python benchmarks/bench_data.py

@@ -69,6 +69,7 @@ stages:
       deps:
         - pipelines/augment.py
         - src/aerofdc/augment.py
+        - src/aerofdc/sdi.py  # augment imports the SDI's shape
         - src/aerofdc/faults.py  # class names, fault sensors
         - src/aerofdc/signals.py
         - src/aerofdc/figures.py
@@ -90,6 +91,7 @@ stages:
     deps:
       - pipelines/folds.py
       - src/aerofdc/folds.py
+      - src/aerofdc/faults.py  # folds: majority_rate
       - src/aerofdc/io.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
@@ -111,11 +113,13 @@ stages:
     deps:
       - pipelines/finetune.py
       - src/aerofdc/finetune.py
+      - src/aerofdc/io.py  # atomic writes
       - src/aerofdc/train.py
       - src/aerofdc/data.py
       - src/aerofdc/model.py
       - src/aerofdc/modelfile.py
       - src/aerofdc/augment.py
+      - src/aerofdc/sdi.py  # augment imports the SDI's shape
       - src/aerofdc/folds.py
       - src/aerofdc/tracking.py
       - src/aerofdc/faults.py  # class names
@@ -140,6 +144,7 @@ stages:
     deps:
       - pipelines/compare.py
       - src/aerofdc/compare.py
+      - src/aerofdc/io.py  # atomic writes
       - src/aerofdc/figures.py
       - src/aerofdc/tracking.py
       - src/aerofdc/config.py
@@ -217,13 +222,16 @@ stages:
     deps:
       - pipelines/evaluate.py
       - src/aerofdc/evaluate_folds.py
+      - src/aerofdc/io.py  # atomic writes
       - src/aerofdc/evaluate.py
       - src/aerofdc/registry.py
       - src/aerofdc/latency.py
       - src/aerofdc/modelfile.py
       - src/aerofdc/model.py
       - src/aerofdc/augment.py
+      - src/aerofdc/sdi.py  # augment imports the SDI's shape
       - src/aerofdc/folds.py
+      - src/aerofdc/faults.py  # folds: majority_rate
       - src/aerofdc/data.py
       - src/aerofdc/prune_folds.py  # parent_file, picked_method
       - src/aerofdc/tracking.py
@@ -264,12 +272,14 @@ stages:
     deps:
       - pipelines/gradcam.py
       - src/aerofdc/gradcam.py
+      - src/aerofdc/io.py  # atomic writes
       - src/aerofdc/gradcam_report.py
       - src/aerofdc/modelfile.py
       - src/aerofdc/model.py
       - src/aerofdc/augment.py
       - src/aerofdc/sdi.py  # fault_region
       - src/aerofdc/folds.py
+      - src/aerofdc/faults.py  # folds: majority_rate
       - src/aerofdc/data.py
       - src/aerofdc/tracking.py
       - src/aerofdc/figures.py
@@ -299,6 +309,7 @@ stages:
     deps:
       - pipelines/generalize.py
       - src/aerofdc/generalize.py
+      - src/aerofdc/io.py  # atomic writes
       - src/aerofdc/baselines.py
       - src/aerofdc/detect.py
       - src/aerofdc/persistence.py

@@ -117,6 +117,7 @@ prune:
 profile: cpu
 paths:
   data: data
+  models: models
   reports: reports
 simulate:
   seed: 0
@@ -134,7 +135,6 @@ inject:
   block_s: 60
   min_duration_s: 10
 sdi:
-  window_s: 30
   stride_s: 8.0
   min_fault_s: 2.0
   segment_s: 300

@@ -12,6 +12,7 @@ profile: ???   # set by the profile file
 
 paths:
   data: data
+  models: models
   reports: reports
 
 simulate:
@@ -32,7 +33,6 @@ inject:
   min_duration_s: 10  # shortest fault
 
 sdi:
-  window_s: 30        # paper: Delta T = 30 s
   stride_s: 5.0       # between window ends; the paper profile's 0.54 s gives ~112k SDIs
   min_fault_s: 2.0    # label rule: a fault counts when present this long in the window
   segment_s: 300      # flight blocks for leak-free folds

@@ -15,11 +15,11 @@ import numpy as np
 import pandas as pd
 import torch
 
-from aerofdc.augment import METHODS, Layout, index_map, inflate, inflate_numpy
+from aerofdc.augment import M_ROWS, METHODS, N_COLS, Layout, index_map, inflate, inflate_numpy
 from aerofdc.config import Config
 from aerofdc.faults import CLASS_NAMES
 from aerofdc.figures import plot_inflation
-from aerofdc.io import write_array
+from aerofdc.io import write_array, write_text
 from aerofdc.sdi import fault_region
 from aerofdc.stage import InputError, run_stage
 
@@ -44,8 +44,8 @@ def augment(cfg: Config) -> None:
         gathered = inflate(torch.from_numpy(sample), torch.from_numpy(index))[:, 0].numpy()
         check = {
             "method": METHODS[method], "image_size": size, "copies_down": lay.a, "copies_across": lay.b,
-            "pad_top_bottom": [lay.top, size - lay.top - lay.a * 15],
-            "pad_left_right": [lay.left, size - lay.left - lay.b * 31],
+            "pad_top_bottom": [lay.top, size - lay.top - lay.a * M_ROWS],
+            "pad_left_right": [lay.left, size - lay.left - lay.b * N_COLS],
             "every_cell_copied_a_times_b": bool((counts[:-1] == lay.a * lay.b).all()),
             "zero_cells": int(counts[-1]),
             "torch_equals_numpy": bool(np.array_equal(gathered, inflate_numpy(sample, index))),
@@ -53,7 +53,7 @@ def augment(cfg: Config) -> None:
         if not (check["every_cell_copied_a_times_b"] and check["torch_equals_numpy"]):
             raise SystemExit(f"augment: {method}: check failed: {check}")
         write_array(index, out / f"{method}.npy")
-        (reports / f"{method}.json").write_text(json.dumps(check, indent=2) + "\n")
+        write_text(reports / f"{method}.json", json.dumps(check, indent=2) + "\n")
         row = meta.iloc[example]
         region = fault_region(row)
         plot_inflation(np.asarray(sdi[example]), inflate_numpy(np.asarray(sdi[example : example + 1]), index)[0],

@@ -16,6 +16,7 @@ from aerofdc import compare, tracking
 from aerofdc.config import Config
 from aerofdc.figures import plot_method_curves
 from aerofdc.finetune import fold_dir
+from aerofdc.io import write_text
 from aerofdc.stage import InputError, run_stage
 
 
@@ -40,9 +41,9 @@ def main(cfg: Config) -> None:
     reports = Path(cfg.paths.reports)
     reports.mkdir(parents=True, exist_ok=True)
     table.to_csv(reports / "augment_comparison.csv", index=False, float_format="%.4f")
-    (reports / "augment_comparison.md").write_text(compare.markdown(table, picked, cfg.cv.splitter, header))
+    write_text(reports / "augment_comparison.md", compare.markdown(table, picked, cfg.cv.splitter, header))
     best = table[table.key == picked].iloc[0]
-    (reports / "augment_pick.json").write_text(json.dumps({
+    write_text(reports / "augment_pick.json", json.dumps({
         "method": picked, "splitter": cfg.cv.splitter, "folds": cfg.folds_to_run(),
         "val_mean": best.val_mean, "test_mean": best["mean"], "test_std": None if pd.isna(best["std"]) else best["std"],
     }, indent=2) + "\n")

@@ -31,7 +31,7 @@ def stack(cfg: Config) -> None:
     for row in flights.itertuples():
         sdi, y, meta = stack_flight(
             pd.read_parquet(source / f"{row.flight}.parquet"), faults[faults.flight == row.flight],
-            aircraft=row.aircraft, flight=row.flight, window_s=cfg.sdi.window_s, stride_s=cfg.sdi.stride_s,
+            aircraft=row.aircraft, flight=row.flight, stride_s=cfg.sdi.stride_s,
             min_fault_s=cfg.sdi.min_fault_s, segment_s=cfg.sdi.segment_s)
         images.append(sdi), labels.append(y), metas.append(meta)
     sdi, y = np.concatenate(images), np.concatenate(labels)

@@ -11,6 +11,15 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`
+# (`make test-fast` leaves those out; `make test` runs everything).
+PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated"}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if PIPELINE_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
 
 
 def stage_env() -> dict[str, str]:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from conftest import ROOT, run_pipeline_script
 
-from aerofdc.config import PROFILES, ConfigError, compose, params_yaml, validate
+from aerofdc.config import PROFILES, ConfigError, compose, load_params, params_yaml, validate
 
 
 def test_committed_params_yaml_is_the_default_composition():
@@ -66,8 +66,6 @@ def test_augment_group_picks_one_method_and_cv_fold_narrows_the_folds():
 
 
 def test_dvc_matrix_overrides_apply_to_a_params_file(tmp_path):
-    from aerofdc.config import load_params
-
     path = tmp_path / "params.yaml"
     path.write_text(params_yaml("smoke"))
     cfg = load_params(path, ["augment.methods=[all_flip]", "cv.fold=1"])
@@ -76,9 +74,16 @@ def test_dvc_matrix_overrides_apply_to_a_params_file(tmp_path):
         load_params(path, ["cv.fould=1"])
 
 
-def test_window_longer_than_a_flight_is_refused():
-    with pytest.raises(ConfigError, match="sdi.window_s: .*longer than flight B1_cruise"):
-        validate(compose("smoke", ["sdi.window_s=200", "sdi.segment_s=300"]))
+def test_a_flight_shorter_than_the_window_is_refused():
+    with pytest.raises(ConfigError, match="flights.B1_cruise.duration_min: .*shorter than the 30 s SDI window"):
+        validate(compose("smoke", ["flights.B1_cruise.duration_min=0.4"]))
+
+
+def test_the_window_is_not_a_setting(tmp_path):
+    path = tmp_path / "params.yaml"
+    path.write_text(params_yaml("smoke"))
+    with pytest.raises(ConfigError, match="^sdi.window_s: not a key"):
+        load_params(path, ["sdi.window_s=40"])
 
 
 def test_unknown_key_in_params_file_is_refused(tmp_path):

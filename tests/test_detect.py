@@ -243,3 +243,24 @@ def test_round_trip_simulated_log_detect_and_evaluate(simulated, evaluated, caps
     assert (raw_windows.declared == raw_windows.case).all()
     assert main(["detect", str(log_file), "--model", model, "--k", "3"]) == 2
     assert "--k and --n" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("content", ["text", "foreign pickle", "other widths"])
+def test_a_file_that_is_not_a_model_is_one_line_and_exit_2(capsys, good_log, tmp_path, content):
+    from aerofdc.model import build_vgg16_fdc
+    from aerofdc.modelfile import save_model_file
+
+    bad = tmp_path / "bad.pt"
+    if content == "text":
+        bad.write_text("not a model\n")
+    elif content == "foreign pickle":
+        torch.save({"weights": torch.zeros(3)}, bad)
+    else:
+        save_model_file(bad, build_vgg16_fdc(width=0.0625), {"augment_method": "all_tile", "image_size": 32})
+        payload = torch.load(bad, weights_only=True)
+        payload["conv_widths"] = [w * 2 for w in payload["conv_widths"]]
+        torch.save(payload, bad)
+    assert main(["detect", str(good_log), "--model", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"aerofdc detect: error: {bad}: ") and err.count("\n") == 1
+    assert not good_log.with_name("flight.pred.csv").exists()

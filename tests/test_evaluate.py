@@ -1,12 +1,15 @@
 """Evaluation: Table 5's arithmetic, scores, and the evaluate stage on the smoke profile."""
 
+import contextlib
 import json
 import os
+from pathlib import Path
 
 import mlflow
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from aerofdc.evaluate import scores, table5, table5_markdown
 
@@ -20,6 +23,20 @@ def rows(criterion, before_acc, after_acc):
         out.append({**common, "fold": fold, "stage": "after", "parameters": 10, "size_mib": 0.05, "size_mb": 0.052,
                     "latency_ms": 2.5, "accuracy": after_acc[fold]})
     return out
+
+
+@contextlib.contextmanager
+def mlflow_store(uri: str):
+    """Tracking and registry at `uri` for the block; set_tracking_uri exports
+    MLFLOW_TRACKING_URI, so the environment is put back as it was."""
+    saved = dict(os.environ)
+    try:
+        mlflow.set_tracking_uri(uri)
+        mlflow.set_registry_uri(uri)
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 def test_table5_gives_relative_changes_and_accuracy_in_points():
@@ -40,6 +57,17 @@ def test_scores_per_class_and_confusion():
     assert s["accuracy"] == pytest.approx(4 / 6)
     assert s["confusion"].shape == (10, 10) and s["confusion"].sum() == 6 and s["confusion"][9, 0] == 1
     assert s["per_class"].set_index("class").loc[1, "precision"] == pytest.approx(2 / 3)
+
+
+def test_macro_f1_is_the_mean_over_present_classes_as_in_training():
+    from torchmetrics.classification import MulticlassF1Score
+
+    labels = np.array([0, 0, 1, 1, 2, 9, 4])
+    predicted = np.array([0, 1, 1, 1, 2, 0, 5])  # 3, 6, 7 and 8 absent from both; 9 never predicted
+    f1 = scores(labels, predicted)["macro_f1"]
+    assert f1 == pytest.approx(np.mean([0.5, 0.8, 1.0, 0.0, 0.0, 0.0]))  # classes 0, 1, 2, 4, 5, 9
+    training = MulticlassF1Score(10, average="macro")(torch.from_numpy(predicted), torch.from_numpy(labels))
+    assert f1 == pytest.approx(float(training))
 
 
 def test_table5_has_a_block_per_criterion(evaluated):
@@ -64,16 +92,29 @@ def test_metrics_and_figures_are_written(evaluated):
 
 def test_best_pruned_net_is_registered_and_predicts(evaluated):
     best = json.loads((evaluated / "reports" / "best_model.json").read_text())
-    uri = f"sqlite:///{evaluated / 'mlflow.db'}"
-    saved = dict(os.environ)
-    try:
-        mlflow.set_tracking_uri(uri)
-        mlflow.set_registry_uri(uri)
+    with mlflow_store(f"sqlite:///{evaluated / 'mlflow.db'}"):
         model = mlflow.pyfunc.load_model(best["uri"])
-    finally:  # set_tracking_uri exports MLFLOW_TRACKING_URI: leave the environment as it was
-        os.environ.clear()
-        os.environ.update(saved)
     sdi = np.load(evaluated / "data" / "sdi" / "sdi.npy")[:5]
     probabilities = np.asarray(model.predict(sdi))
     assert probabilities.shape == (5, 10) and np.allclose(probabilities.sum(1), 1, atol=1e-5)
     assert best["parent"].endswith("/model.pt") and best["pruned"].endswith(f"{best['criterion']}/fold0.pt")
+
+
+def test_registering_the_same_net_again_reuses_its_version(evaluated, tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    from aerofdc.registry import register
+
+    best = json.loads((evaluated / "reports" / "best_model.json").read_text())
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    with mlflow_store(uri):
+        versions = []
+        for _ in range(2):  # evaluate rerun on the same net
+            with mlflow.start_run():
+                versions.append(register(Path(evaluated / best["pruned"]), "fdc", "best"))
+        with mlflow.start_run():
+            other = register(Path(evaluated / best["parent"]), "fdc", "best")
+    client = MlflowClient(uri)
+    assert versions == ["1", "1"] and other == "2"
+    assert len(client.search_model_versions("name = 'fdc'")) == 2
+    assert client.get_model_version_by_alias("fdc", "best").version == "2"

@@ -10,13 +10,18 @@ import sys
 import time
 from pathlib import Path
 
+import lightning as L
 import pandas as pd
 import pytest
 import torch
 from conftest import ROOT, mlflow_runs, run_pipeline_script, stage_env
 
+from aerofdc.config import compose, validate
 from aerofdc.faults import N_CLASSES
+from aerofdc.finetune import datamodule_for
+from aerofdc.model import build_vgg16_fdc
 from aerofdc.modelfile import load_model_file
+from aerofdc.train import EpochEnd, FdcModule, fdc_module, make_trainer
 
 FOLD = Path("models/finetune/all_tile/fold0")
 
@@ -123,3 +128,37 @@ def test_missing_folds_file_is_one_clear_error(trained, tmp_path):
     done = finetune(tmp_path)
     assert done.returncode == 2
     assert "folds.parquet: missing" in done.stderr and "Traceback" not in done.stderr
+
+
+class _StopAfter(L.Callback):
+    """Ends training after `epoch` epochs, as a kill right after that epoch's checkpoint would."""
+
+    def __init__(self, epoch: int):
+        self.epoch = epoch
+
+    def on_train_epoch_end(self, trainer, module) -> None:
+        if len(module.history) == self.epoch:
+            trainer.should_stop = True
+
+
+def test_a_resumed_fold_is_the_fold_it_replaces(smoke_run, tmp_path):
+    cfg = validate(compose("smoke", [f"paths.data={smoke_run / 'data'}", "augment=all_tile", "model.dropout=0.5"]))
+    checkpoint = tmp_path / "last.ckpt"
+
+    def fit(stop_after: int | None = None, resume: bool = False) -> FdcModule:
+        L.seed_everything(0, verbose=False)
+        module = fdc_module(build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout),
+                            cfg.train, seed=7)
+        callbacks = [EpochEnd(checkpoint, lambda history: None, {}), *([_StopAfter(stop_after)] if stop_after else [])]
+        make_trainer(4, "cpu", "32-true", callbacks, progress=False).fit(
+            module, datamodule=datamodule_for(cfg, "all_tile", 0), ckpt_path=checkpoint if resume else None,
+            weights_only=True)
+        return module
+
+    whole = fit()
+    checkpoint.unlink()
+    assert len(fit(stop_after=2).history) == 2
+    resumed = fit(resume=True)
+    assert pd.DataFrame(resumed.history).equals(pd.DataFrame(whole.history))
+    for key, value in whole.net.state_dict().items():
+        assert torch.equal(resumed.net.state_dict()[key], value), key

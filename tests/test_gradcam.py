@@ -188,3 +188,13 @@ def test_gradcam_without_evaluate_names_the_missing_file(smoke_trained, tmp_path
     assert done.returncode == 2
     assert "best_model.json: missing; run the evaluate stage first" in done.stderr
     assert not (work / "reports" / "gradcam_scores.csv").exists()
+
+
+def test_the_per_class_table_names_each_class_whatever_the_column_order():
+    from aerofdc.gradcam_report import ALL, markdown
+
+    row = {"net": "pruned", "layer": 2, "windows": 3, "relevance_mass": 0.5, "uniform": 0.25, "pointing": 0.5,
+           "sensor_mass": 0.5, "sensor_uniform": 0.1, "empty_maps": 0, "output_spread": 1.0}
+    summary = pd.DataFrame([{**row, "class": ALL}, {**row, "class": "alpha drift"}])  # "class" last
+    text = markdown(summary, "header.", last=2, resolving=2)
+    assert "| alpha drift | pruned | 3 |" in text

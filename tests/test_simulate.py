@@ -10,7 +10,7 @@ from conftest import run_pipeline_script
 
 from aerofdc import signals
 from aerofdc.config import as_dict, compose, validate
-from aerofdc.simulate import FlightDiverged, fly
+from aerofdc.simulate import FlightDiverged, control_pilot, fly
 
 FT = 0.3048
 
@@ -84,3 +84,15 @@ def test_measurement_noise_follows_table_2(smoke_run):
         if s.name == "psi":
             error = (error + 180) % 360 - 180
         assert error.std() == pytest.approx(s.noise_std, rel=0.1), s.name
+
+
+def test_stick_noise_keeps_its_time_constant_at_the_control_rate():
+    cfg = validate(compose("smoke"))
+    name = next(n for n, f in cfg.flights.items() if f.stick_noise > 0)
+    flight, sim = as_dict(cfg.flights[name]), as_dict(cfg.simulate)
+    pilot = control_pilot(flight, as_dict(cfg.aircraft[cfg.flights[name].aircraft]), sim,
+                          np.random.default_rng(0), 0.0)
+    x = np.array([pilot.noise()[0] for _ in range(20_000)])
+    lag = round(flight["stick_noise_tau_s"] * sim["control_hz"])  # one time constant, in pilot steps
+    autocorrelation = np.corrcoef(x[:-lag], x[lag:])[0, 1]
+    assert autocorrelation == pytest.approx(np.exp(-1), abs=0.05)

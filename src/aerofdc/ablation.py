@@ -7,6 +7,8 @@ is scored on that fold's validation part only: the test parts stay held out for 
 - Data factors (flight minutes, SDI stride) rerun the data stages: `prepare` calls the stage
   scripts into `data/ablate/<name>/`, one folder per data setting (flights flown once per
   flight set, the stride stages per setting).
+- Image sizes (`IMAGE_SIZES`) need index maps of their own: `prepare_sizes` runs the augment
+  stage into `data/ablate/<base>_<size>px/`, which shares the base's SDIs and folds.
 - Training factors are Hydra multiruns of `pipelines/ablate.py` over one key each, from the
   profile's own values (the base): `python pipelines/ablate.py -m model.arch=vgg16,vgg16_bn`.
 
@@ -35,6 +37,7 @@ import torch
 from aerofdc import tracking
 from aerofdc.config import Config, as_dict, load_params
 from aerofdc.finetune import datamodule_for, resolve_precision
+from aerofdc.io import write_text
 from aerofdc.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.train import fdc_module, make_trainer
 
@@ -74,12 +77,16 @@ TRAINING_FACTORS = {
     "train.epochs": [6, 24],
 }
 METHODS = [BASE_METHOD, *TRAINING_FACTORS["augment"]]  # the index maps every data setting needs
+# Image sizes other than the base's: each needs its own index maps, so each trains on a folder
+# `<base data>_<size>px` that shares the base's SDIs and folds (symlinks) and holds its maps.
+IMAGE_SIZES = [64]
 
 
 def setting(cfg: Config) -> dict[str, Any]:
     """What shapes a setting's training (its row digest and MLflow params)."""
     train = {k: v for k, v in as_dict(cfg.train).items() if k not in ("accelerator", "threads", "eval_batch_size")}
-    return {"data": Path(cfg.paths.data).name, "method": cfg.augment.methods[0],
+    # the folder the SDIs come from (an image-size folder shares the base's)
+    return {"data": (Path(cfg.paths.data) / "sdi").resolve().parent.name, "method": cfg.augment.methods[0],
             "image_size": cfg.augment.image_size, "model": as_dict(cfg.model), "train": train,
             "splitters": list(cfg.ablate.splitters)}
 
@@ -141,10 +148,7 @@ def run(cfg: Config) -> dict[str, Any]:
             print(f"ablate: {values['data']}: {splitter} val acc {row[f'{splitter}_val_acc']:.3f} "
                   f"(train {row[f'{splitter}_train_acc']:.3f}, {row[f'{splitter}_seconds']:.0f} s)", flush=True)
         mlflow.log_metrics({k: v for k, v in row.items() if isinstance(v, float)})
-    row_file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = row_file.with_suffix(".tmp")
-    tmp.write_text(json.dumps(row, indent=2))
-    tmp.replace(row_file)
+    write_text(row_file, json.dumps(row, indent=2))
     return row
 
 
@@ -176,6 +180,25 @@ def prepare(names: list[str]) -> None:
             _stage("stack", data, stride)
             _stage("augment", data, [f"augment.methods=[{','.join(METHODS)}]"])
             _stage("folds", data, [])
+
+
+def sized_data(size: int) -> Path:
+    return ABLATE_DIR / f"{next(iter(DATA_SETTINGS))}_{size}px"
+
+
+def prepare_sizes(sizes: list[int]) -> None:
+    """The base's SDIs and folds with index maps at each image size (the augment stage)."""
+    base = next(iter(DATA_SETTINGS))
+    for size in sizes:
+        data = sized_data(size)
+        if _all_maps(ROOT / data):
+            continue
+        (ROOT / data).mkdir(parents=True, exist_ok=True)
+        for part in ("sdi", "folds"):
+            link = ROOT / data / part
+            if not link.exists():
+                link.symlink_to(Path("..") / base / part)
+        _stage("augment", data, [f"augment.methods=[{','.join(METHODS)}]", f"augment.image_size={size}"])
 
 
 def _flat(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -220,7 +243,7 @@ def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
         shown[c] = shown[c].map(lambda v: "–" if pd.isna(v) else f"{v:.0f}")
     shown.columns = [c.replace("_", " ") for c in cols]
     base_text = ", ".join(f"{k}={v}" for k, v in _flat(base).items() if k != "splitters")
-    (out_dir / "ablation.md").write_text(
+    write_text(out_dir / "ablation.md",
         "# Ablation: fold-0 validation accuracy [%], one factor at a time from the base\n\n"
         f"Base: {base_text}.\n\nAccuracy of the last epoch on fold 0's validation part (never the test part); "
         "`grouped` folds hold whole 300 s flight segments out, so overlapping windows cannot leak (the number "
@@ -253,11 +276,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", default="params.yaml", type=Path, help="the base (default: the cpu profile)")
     parser.add_argument("--data", nargs="*", default=list(DATA_SETTINGS), help="data settings to run")
     parser.add_argument("--factors", nargs="*", default=list(TRAINING_FACTORS), help="training factors to sweep")
+    parser.add_argument("--sizes", nargs="*", type=int, default=IMAGE_SIZES, help="image sizes to train")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--out", default="reports", type=Path)
     args = parser.parse_args(argv)
     if not args.report_only:
         prepare(args.data)
+        prepare_sizes(args.sizes)
         cfg = load_params(args.params)
         tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
         pid = parent_run()
@@ -268,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
         for key in args.factors:  # one Hydra multirun per training factor on the base data
             values = f"{key}={','.join(map(str, TRAINING_FACTORS[key]))}"
             _sweep(["-m", base_data, f"ablate.parent_run={pid}", values, *([base_method] if key != "augment" else [])])
+        for size in args.sizes:  # the image size needs its own maps: one folder per size
+            _sweep([f"paths.data={sized_data(size)}", f"augment.image_size={size}", base_method,
+                    f"ablate.parent_run={pid}"])
     table = report(base_setting(args.params), Path(load_params(args.params).ablate.rows), args.out)
     print(table.drop(columns="setting").to_string(index=False))
     return 0

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-M_ROWS, N_COLS = 15, 31  # SDI size
+from aerofdc.sdi import N_COLUMNS, N_ROWS
+
+M_ROWS, N_COLS = N_ROWS, N_COLUMNS  # the SDI's m x n, in the paper's letters
 
 # Paper name of each method, by the config name.
 METHODS = {

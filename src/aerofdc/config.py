@@ -21,6 +21,7 @@ from omegaconf.errors import OmegaConfBaseException
 from aerofdc import jsbsim_models
 from aerofdc.augment import M_ROWS, METHODS, N_COLS
 from aerofdc.pilots import PILOTS, Gains
+from aerofdc.sdi import WINDOW_S
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_PROFILE = "cpu"
@@ -116,7 +117,8 @@ class Inject:
 
 @dataclass
 class Sdi:
-    window_s: float = 30.0
+    # The window is the paper's fixed Delta T = 30 s (aerofdc.sdi.WINDOW_S): the SDI's 31
+    # columns, the detector and every model file assume it, so it is not a setting.
     stride_s: float = 5.0
     min_fault_s: float = 2.0
     segment_s: float = 300.0
@@ -324,10 +326,9 @@ def validate(raw: DictConfig | dict) -> Config:
            f"must divide JSBSim's {SIM_HZ} Hz, got {s.control_hz}")
     _check(s.settle_s >= 0, "simulate.settle_s", f"must be >= 0, got {s.settle_s}")
     sdi, inj = cfg.sdi, cfg.inject
-    _check(sdi.window_s > 0, "sdi.window_s", f"must be > 0, got {sdi.window_s}")
     _check(sdi.stride_s > 0, "sdi.stride_s", f"must be > 0, got {sdi.stride_s}")
-    _check(0 <= sdi.min_fault_s <= sdi.window_s, "sdi.min_fault_s", f"must lie in [0, sdi.window_s={sdi.window_s}], got {sdi.min_fault_s}")
-    _check(sdi.segment_s >= sdi.window_s, "sdi.segment_s", f"must be >= sdi.window_s={sdi.window_s}, got {sdi.segment_s}")
+    _check(0 <= sdi.min_fault_s <= WINDOW_S, "sdi.min_fault_s", f"must lie in [0, {WINDOW_S:g}] s (the window), got {sdi.min_fault_s}")
+    _check(sdi.segment_s >= WINDOW_S, "sdi.segment_s", f"must be >= the {WINDOW_S:g} s window, got {sdi.segment_s}")
     _check(0 < inj.min_duration_s < inj.block_s, "inject.min_duration_s",
            f"must lie in (0, inject.block_s={inj.block_s}), got {inj.min_duration_s}")
     aug = cfg.augment
@@ -345,8 +346,8 @@ def validate(raw: DictConfig | dict) -> Config:
         _check(f.speed_mps > 0, f"{k}.speed_mps", f"must be > 0, got {f.speed_mps}")
         _check(0 <= f.turbulence.severity <= 7, f"{k}.turbulence.severity", f"must lie in 0..7, got {f.turbulence.severity}")
         seconds = f.duration_min * 60
-        _check(sdi.window_s <= seconds, "sdi.window_s",
-               f"{sdi.window_s} s is longer than flight {name} ({seconds:.0f} s)")
+        _check(WINDOW_S <= seconds, f"{k}.duration_min",
+               f"flight {name} ({seconds:.0f} s) is shorter than the {WINDOW_S:g} s SDI window")
         _check(inj.block_s <= seconds, "inject.block_s",
                f"{inj.block_s} s is longer than flight {name} ({seconds:.0f} s)")
     return cfg
@@ -454,10 +455,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: conf/ (profile {args.profile}): {e}", file=sys.stderr)
         return 2
     if args.output:
-        out = Path(args.output)
-        tmp = out.with_suffix(out.suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(out)
+        from aerofdc.io import write_text
+
+        write_text(args.output, text)
     else:
         sys.stdout.write(text)
     return 0

@@ -15,11 +15,10 @@ import lightning as L
 import numpy as np
 import pandas as pd
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from aerofdc import folds as folds_mod
 from aerofdc.augment import to_images
-from aerofdc.faults import N_CLASSES
 from aerofdc.stage import InputError
 
 VAL, TEST = 0, 1  # indices of the validation loaders
@@ -37,6 +36,24 @@ class WindowDataset(Dataset):
     def __getitem__(self, i: int):
         w = self.windows[i]
         return torch.from_numpy(np.array(self.sdi[w])), int(self.labels[w])
+
+
+class EpochShuffle(Sampler[int]):
+    """A shuffle that is a function of (seed, epoch): a fold resumed at epoch k draws epoch k's
+    order, not epoch 1's (Lightning calls `set_epoch` before every training epoch)."""
+
+    def __init__(self, n: int, seed: int):
+        self.n, self.seed, self.epoch = n, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        generator = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.randperm(self.n, generator=generator).tolist())
 
 
 def read_store(store: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -92,9 +109,12 @@ class SdiDataModule(L.LightningDataModule):
     def _loader(self, role: str, batch_size: int, shuffle: bool) -> DataLoader:
         # 0 workers: the store is small and in the page cache, and on a 2-core CPU a worker
         # process competes with training (measured: more than 2x slower).
-        generator = torch.Generator().manual_seed(self.seed) if shuffle else None
-        return DataLoader(WindowDataset(self.sdi, self.labels, self.windows[role]), batch_size=batch_size,
-                          shuffle=shuffle, generator=generator, num_workers=0)
+        windows = self.windows[role]
+        sampler = EpochShuffle(len(windows), self.seed) if shuffle else None
+        # A loader's own generator: each iterator draws a seed from it, which would otherwise
+        # come from the global generator that dropout uses (and differ on resume).
+        return DataLoader(WindowDataset(self.sdi, self.labels, windows), batch_size=batch_size,
+                          sampler=sampler, generator=torch.Generator().manual_seed(self.seed), num_workers=0)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", self.batch_size, shuffle=True)
@@ -116,6 +136,3 @@ class SdiDataModule(L.LightningDataModule):
         if self.index.device != sdi.device:
             self.index = self.index.to(sdi.device)
         return to_images(sdi, self.index, self.mean, self.std), labels
-
-    def class_counts(self, role: str) -> np.ndarray:
-        return np.bincount(self.labels[self.windows[role]], minlength=N_CLASSES)

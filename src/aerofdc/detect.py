@@ -47,9 +47,13 @@ def load_detector(model: str):
     if ":/" in model:
         import mlflow
 
+        from aerofdc.config import Tracking, load_params
         from aerofdc.tracking import setup
 
-        setup("sqlite:///mlflow.db", "aerofdc")
+        # the store the pipeline wrote: tracking.uri of ./params.yaml (else its default)
+        params = Path("params.yaml")
+        tracking = load_params(params).tracking if params.is_file() else Tracking()
+        setup(tracking.uri, tracking.experiment)
         try:
             wrapped = mlflow.pyfunc.load_model(model).unwrap_python_model()
         except mlflow.exceptions.MlflowException as err:
@@ -58,7 +62,10 @@ def load_detector(model: str):
     path = Path(model)
     if not path.is_file():
         raise InputError(f"{path}: model file not found")
-    return load_model_file(path)
+    try:
+        return load_model_file(path)
+    except ValueError as err:  # not a model file, a foreign pickle, weights of other widths
+        raise InputError(str(err)) from None
 
 
 def log_windows(log: FlightLog, window_s: float = WINDOW_S, stride_s: float = STRIDE_S) -> tuple[np.ndarray, np.ndarray]:

@@ -40,13 +40,19 @@ def predict(net: nn.Module, meta: dict[str, Any], sdi: np.ndarray, batch: int = 
 
 
 def scores(labels: np.ndarray, predicted: np.ndarray) -> dict[str, Any]:
-    """Accuracy, macro-F1, per-class precision/recall/F1/support and the confusion matrix."""
+    """Accuracy, macro-F1, per-class precision/recall/F1/support and the confusion matrix.
+
+    Macro-F1 is the project's one definition, the one torchmetrics' macro average gives in
+    training: the mean F1 over the classes present in the targets or the predictions (a class
+    present but never predicted, or predicted but absent, scores 0; one absent from both is
+    left out rather than counted as 0)."""
     classes = list(range(N_CLASSES))
     precision, recall, f1, support = precision_recall_fscore_support(labels, predicted, labels=classes,
                                                                      zero_division=0)
+    present = np.isin(classes, np.concatenate([labels, predicted]))
     return {
         "accuracy": float((labels == predicted).mean()),
-        "macro_f1": float(f1.mean()),
+        "macro_f1": float(f1[present].mean()) if present.any() else 0.0,
         "per_class": pd.DataFrame({"class": classes, "precision": precision, "recall": recall, "f1": f1,
                                    "support": support}),
         "confusion": confusion_matrix(labels, predicted, labels=classes),

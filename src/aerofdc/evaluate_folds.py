@@ -33,6 +33,7 @@ from aerofdc.evaluate import (
 )
 from aerofdc.figures import plot_confusion, plot_feature_maps
 from aerofdc.folds import windows
+from aerofdc.io import write_text
 from aerofdc.model import conv_blocks
 from aerofdc.modelfile import load_model_file
 from aerofdc.prune_folds import parent_file, picked_method
@@ -116,16 +117,16 @@ def run(cfg: Config) -> None:
                   f"in one process.")
         folds.to_csv(reports / "pruning_folds.csv", index=False, float_format="%.6g")
         t5.to_csv(reports / "pruning.csv", index=False, float_format="%.6g")
-        (reports / "pruning.md").write_text(table5_markdown(t5, header))
+        write_text(reports / "pruning.md", table5_markdown(t5, header))
         pd.concat(per_class).to_csv(reports / "per_class.csv", index=False, float_format="%.4f")
         best = _best(folds)
         metrics = _metrics(folds, best)
-        (reports / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        write_text(reports / "metrics.json", json.dumps(metrics, indent=2) + "\n")
         mlflow.log_metrics({k.replace("/", "."): v for k, v in _flat(metrics).items()})
         best_file = _pruned_file(cfg, best, cfg.folds_to_run()[0])
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
         _, best_meta = load_model_file(best_file)
-        (reports / "best_model.json").write_text(json.dumps({
+        write_text(reports / "best_model.json", json.dumps({
             "criterion": best, "pruned": str(best_file), "parent": best_meta["parent"],
             "registered_model": cfg.evaluate.registered_model, "alias": cfg.evaluate.alias, "version": version,
             "uri": f"models:/{cfg.evaluate.registered_model}@{cfg.evaluate.alias}",

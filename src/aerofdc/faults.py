@@ -75,6 +75,13 @@ CLASS_NAMES: tuple[str, ...] = (
     "accel noise",
 )
 N_CLASSES = len(CLASS_NAMES)
+
+
+def majority_rate(labels: np.ndarray) -> float:
+    """The accuracy of always answering the most frequent class (NaN for no labels): the
+    floor every accuracy is read against."""
+    labels = np.asarray(labels, dtype=np.int64)
+    return float(np.bincount(labels, minlength=N_CLASSES).max() / len(labels)) if len(labels) else float("nan")
 assert N_CLASSES == 1 + len(FAULT_CASES) == 10
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +11,7 @@ from matplotlib.figure import Figure
 
 from aerofdc import signals
 from aerofdc.faults import CLASS_NAMES, N_CLASSES
+from aerofdc.io import atomic_file
 
 
 def _example_index(labels: np.ndarray, cls: int, meta: pd.DataFrame | None) -> int | None:
@@ -37,16 +37,8 @@ def _example_index(labels: np.ndarray, cls: int, meta: pd.DataFrame | None) -> i
 
 def _save_atomic(fig: Figure, path: Path) -> None:
     # write beside the target and rename, so a crash never leaves a half-written PNG
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=150)
-        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; a figure is for everyone to read
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=150)
 
 
 def plot_sdi_examples(

@@ -16,7 +16,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -29,8 +28,9 @@ import torch
 from aerofdc import tracking
 from aerofdc.config import Config, as_dict
 from aerofdc.data import SdiDataModule
-from aerofdc.faults import CLASS_NAMES, N_CLASSES
+from aerofdc.faults import CLASS_NAMES, N_CLASSES, majority_rate
 from aerofdc.figures import plot_training_curves
+from aerofdc.io import write_text
 from aerofdc.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.modelfile import save_model_file
 from aerofdc.stage import InputError
@@ -96,12 +96,6 @@ def fingerprint(cfg: Config, method: str, fold: int) -> str:
     return h.hexdigest()
 
 
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _resumable(checkpoint: Path, expected: str) -> dict[str, Any] | None:
     if not checkpoint.is_file():
         return None
@@ -128,7 +122,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
     L.seed_everything(t.seed + fold, verbose=False)
     net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
-    module = fdc_module(net, t)
+    module = fdc_module(net, t, seed=t.seed + fold)
     tags = {"method": method, "fold": str(fold), "splitter": splitter, "weights": weights, "profile": cfg.profile}
     with tracking.child_run(f"{method}/fold{fold}", tags) as run:
         mlflow.log_params(tracking.flatten(training_config(cfg, method, fold)))
@@ -139,7 +133,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
             for row in history[logged:]:
                 mlflow.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"]))
             logged = len(history)
-            _write_text(out / "history.csv", pd.DataFrame(history).to_csv(index=False))
+            write_text(out / "history.csv", pd.DataFrame(history).to_csv(index=False))
 
         trainer = make_trainer(t.epochs, t.accelerator, resolve_precision(t.precision, t.accelerator),
                                [EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})],
@@ -152,14 +146,13 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
         history = module.history
         if len(history) != t.epochs:
             raise RuntimeError(f"finetune: {method} fold {fold}: {len(history)} of {t.epochs} epochs in the history")
-        test_counts = datamodule.class_counts("test")
         last = history[-1]
         summary = {
             "method": method, "fold": fold, "splitter": splitter, "epochs": t.epochs, "weights": weights,
             "table4_test_acc": table4_accuracy(history),
             "val_acc": last["val_acc"], "val_f1": last["val_f1"],
             "test_acc": last["test_acc"], "test_f1": last["test_f1"],
-            "test_majority_rate": float(test_counts.max() / test_counts.sum()),
+            "test_majority_rate": majority_rate(datamodule.labels[datamodule.windows["test"]]),
             "train_windows": len(datamodule.windows["train"]), "val_windows": len(datamodule.windows["val"]),
             "test_windows": len(datamodule.windows["test"]),
             "parameters": count_parameters(net), "seconds_this_run": round(seconds, 1),
@@ -170,7 +163,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
             "mean": cfg.model.mean, "std": cfg.model.std, "weights": weights, "width": cfg.model.width, "arch": cfg.model.arch,
             "splitter": splitter, "fold": fold, "criterion": None, "ratio": 0.0, "parent": None,
         })
-        _write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
         plot_training_curves(pd.DataFrame(history), f"{method}, fold {fold} ({splitter} folds, {weights} init)",
                              out / "curves.png")
         # the last epoch's numbers under their own names: the per-epoch series keep their steps

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from aerofdc.faults import majority_rate
+
 SPLITTERS = ("random", "grouped")
 ROLES = ("train", "val", "test", "dropped")
 
@@ -97,6 +99,6 @@ def summary(table: pd.DataFrame, labels: np.ndarray) -> pd.DataFrame:
     majority = {}
     for (splitter, fold), _ in counts.iterrows():
         test = labels[windows(table, splitter, fold, "test")]
-        majority[(splitter, fold)] = float(np.bincount(test).max() / len(test)) if len(test) else float("nan")
+        majority[(splitter, fold)] = majority_rate(test)
     counts["test_majority_rate"] = pd.Series(majority)
     return counts.reset_index()

@@ -37,11 +37,11 @@ from aerofdc.config import Config
 from aerofdc.data import SdiDataModule, read_folds, read_store
 from aerofdc.detect import classify_log, default_model, load_detector, log_measures
 from aerofdc.evaluate import predict, scores
-from aerofdc.faults import N_CLASSES, plan_and_inject
+from aerofdc.faults import N_CLASSES, majority_rate, plan_and_inject
 from aerofdc.finetune import resolve_precision
 from aerofdc.flightlog import FlightLog
 from aerofdc.folds import windows
-from aerofdc.io import write_table
+from aerofdc.io import write_table, write_text
 from aerofdc.model import build_vgg16_fdc, init_weights
 from aerofdc.modelfile import load_model_file
 from aerofdc.prune_folds import parent_file, picked_method
@@ -103,8 +103,14 @@ class Models:
     def train(self, name: str, splitter: str, fold: int) -> None:
         cfg, t, g = self.cfg, self.cfg.train, self.cfg.generalize
         if name == "vgg16" and splitter == "random":
-            # the paper's protocol: the fine-tuned fold-0 net of the pipeline itself
-            self.trained[name] = load_model_file(parent_file(cfg, self.method, 0))
+            # the paper's protocol: the fine-tuned fold-0 net of the pipeline itself, if it was
+            # trained on random folds (models/finetune/<method>/fold0 holds whichever cv.splitter ran)
+            path = parent_file(cfg, self.method, 0)
+            net, meta = load_model_file(path)
+            if meta.get("splitter") != "random":
+                raise InputError(f"{path}: trained on {meta.get('splitter')!r} folds; the random row needs the "
+                                 "net of cv.splitter=random (rerun finetune)")
+            self.trained[name] = net, meta
         elif name == "vgg16":
             net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
             init_weights(net, cfg.model.weights)
@@ -140,7 +146,7 @@ def _score_row(labels: np.ndarray, predicted: np.ndarray, covered: np.ndarray) -
     return {"test_windows": len(labels), "accuracy": s["accuracy"], "macro_f1": s["macro_f1"],
             "accuracy_without_fully_covered": float((labels[kept] == predicted[kept]).mean()),
             "fully_covered_windows": int(covered.sum()),
-            "majority_rate": float(np.bincount(labels, minlength=N_CLASSES).max() / len(labels))}
+            "majority_rate": majority_rate(labels)}
 
 
 def _fly_again(cfg: Config, seed: int, what: str) -> list[tuple[str, str, pd.DataFrame]]:
@@ -249,7 +255,15 @@ def run(cfg: Config) -> None:
                                            "models": ",".join(cfg.generalize.models),
                                            "fresh_seed": cfg.generalize.fresh_seed}):
         best = default_model(reports)
-        fresh_rows, fresh_sdi, flights, unseen = [], np.empty(0), [], []
+        # fresh flights, flown once up front: every split's detector rows read them
+        flights = fresh_flights(cfg)
+        fresh = [stack_flight(f, plan, aircraft=a, flight=n, stride_s=cfg.sdi.stride_s,
+                              min_fault_s=cfg.sdi.min_fault_s, segment_s=cfg.sdi.segment_s)
+                 for n, a, f, plan in flights]
+        fresh_sdi = np.concatenate([f[0] for f in fresh])
+        fresh_y = np.concatenate([f[1] for f in fresh])
+        fresh_covered = np.concatenate([f[2].fully_covered.to_numpy(dtype=bool) for f in fresh])
+        fresh_rows, unseen = [], []
         for split, splitter, fold, test_aircraft in splits:
             test = windows(table, splitter, fold, "test")
             for name in cfg.generalize.models:
@@ -265,14 +279,7 @@ def run(cfg: Config) -> None:
                 mine = [f for f in flights if f[1] == test_aircraft]
                 unseen.append(detector_rows(net, net_meta, f"vgg16 trained without {test_aircraft}", mine,
                                             cfg.sdi.min_fault_s))
-            if split == "random":
-                flights = fresh_flights(cfg)
-                fresh = [stack_flight(f, plan, aircraft=a, flight=n, window_s=cfg.sdi.window_s,
-                                      stride_s=cfg.sdi.stride_s, min_fault_s=cfg.sdi.min_fault_s,
-                                      segment_s=cfg.sdi.segment_s) for n, a, f, plan in flights]
-                fresh_sdi = np.concatenate([f[0] for f in fresh])
-                fresh_y = np.concatenate([f[1] for f in fresh])
-                fresh_covered = np.concatenate([f[2].fully_covered.to_numpy(dtype=bool) for f in fresh])
+            if split == "random":  # the fresh flights are scored by the nets of the random split
                 for name in cfg.generalize.models:
                     fresh_rows.append({"model": name, **_score_row(fresh_y, models.predict(name, fresh_sdi),
                                                                    fresh_covered)})
@@ -291,11 +298,11 @@ def run(cfg: Config) -> None:
                                                          float_format="%.4f")
         detector.to_csv(reports / "generalization_detector.csv", index=False, float_format="%.4f")
         clean.to_csv(reports / "generalization_clean.csv", index=False, float_format="%.4f")
-        (reports / "generalization.md").write_text(markdown(split_rows, fresh_table, detector, clean, header))
+        write_text(reports / "generalization.md", markdown(split_rows, fresh_table, detector, clean, header))
         metrics = _metrics(split_rows, fresh_table, detector)
         metrics["fault_free"] = {"hours": float(clean.hours.sum()), "false_alarms": int(clean.false_alarms.sum()),
                                  "false_alarms_per_hour": float(clean.false_alarms.sum() / clean.hours.sum())}
-        (reports / "generalization_metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+        write_text(reports / "generalization_metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
         mlflow.log_metrics({k: v for k, v in _flat(metrics).items()})
         for name in ("generalization.md", "generalization.csv", "generalization_fresh.csv",
                      "generalization_detector.csv", "generalization_clean.csv", "generalization_metrics.json"):

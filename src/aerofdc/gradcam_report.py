@@ -39,6 +39,7 @@ from aerofdc.gradcam import (
     relevance_mass,
     resolving_layer,
 )
+from aerofdc.io import write_text
 from aerofdc.modelfile import load_model_file
 from aerofdc.sdi import fault_region
 from aerofdc.stage import InputError
@@ -162,9 +163,9 @@ def markdown(summary: pd.DataFrame, header: str, last: int, resolving: int | Non
               "| class | net | windows | relevance mass | uniform | pointing | faulty-sensor rows | uniform |",
               "|---|---|---|---|---|---|---|---|"]
     per_class = summary[(summary["class"] != ALL) & (summary.layer == last)]
-    for r in per_class.itertuples():
-        lines.append(f"| {r[3]} | {r.net} | {r.windows} | {r.relevance_mass:.3f} | {r.uniform:.3f} | "
-                     f"{r.pointing:.3f} | {r.sensor_mass:.3f} | {r.sensor_uniform:.3f} |")
+    for r in per_class.to_dict("records"):  # by name: "class" is not a namedtuple field
+        lines.append(f"| {r['class']} | {r['net']} | {r['windows']} | {r['relevance_mass']:.3f} | {r['uniform']:.3f} | "
+                     f"{r['pointing']:.3f} | {r['sensor_mass']:.3f} | {r['sensor_uniform']:.3f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -233,11 +234,11 @@ def run(cfg: Config) -> None:
                   f"(up to {gc.windows_per_class} per fault class), profile {cfg.profile}. Empty maps "
                   f"(all zero) are left out of the means and counted.")
         summary.to_csv(reports / "gradcam_scores.csv", index=False, float_format="%.4f")
-        (reports / "gradcam_scores.md").write_text(markdown(summary, header, last, resolving))
+        write_text(reports / "gradcam_scores.md", markdown(summary, header, last, resolving))
         sensor_shares(grids, y, layers).to_csv(reports / "gradcam_sensors.csv", index=False,
                                                         float_format="%.4f")
         m = metrics(summary, last, resolving)
-        (reports / "gradcam_metrics.json").write_text(json.dumps(m, indent=2, allow_nan=False) + "\n")
+        write_text(reports / "gradcam_metrics.json", json.dumps(m, indent=2, allow_nan=False) + "\n")
         mlflow.log_metrics({k: float(v) for k, v in tracking.flatten(m).items()
                             if isinstance(v, (int, float)) and v is not None})
         for name in ("gradcam_scores.csv", "gradcam_scores.md", "gradcam_sensors.csv", "gradcam_metrics.json"):

@@ -8,13 +8,14 @@ into a rebuilt net, without Lightning or the pruning code.
 
 from __future__ import annotations
 
-import os
+import pickle
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import nn
 
+from aerofdc.io import atomic_file
 from aerofdc.model import DROPOUT, build_from_widths, dropout_of, has_batch_norm, widths_of
 
 FORMAT = "aerofdc.vgg16_fdc/1"
@@ -33,11 +34,8 @@ def save_model_file(path: str | Path, model: nn.Module, metadata: dict[str, Any]
         "metadata": metadata,
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
     }
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        torch.save(payload, tmp)
 
 
 def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
@@ -45,12 +43,15 @@ def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
     path = Path(path)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError) as err:
-        raise ValueError(f"{path}: not a readable model file ({err})") from None
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:  # torn, foreign pickle
+        raise ValueError(f"{path}: not a readable model file ({str(err).splitlines()[0]})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ValueError(f"{path}: not an aerofdc model file (format {FORMAT!r} expected)")
-    # files written before vgg16_bn existed hold neither key: plain VGG16, torchvision's dropout
-    model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"],
-                              payload.get("batch_norm", False), payload.get("dropout", DROPOUT))
-    model.load_state_dict(payload["state_dict"])
+    try:
+        # files written before vgg16_bn existed hold neither key: plain VGG16, torchvision's dropout
+        model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"],
+                                  payload.get("batch_norm", False), payload.get("dropout", DROPOUT))
+        model.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, RuntimeError) as err:  # a key missing, weights of other widths
+        raise ValueError(f"{path}: a damaged model file: {str(err).splitlines()[0]}") from None
     return model.eval(), payload["metadata"]

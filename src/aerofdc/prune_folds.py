@@ -26,7 +26,7 @@ from aerofdc.data import SdiDataModule
 from aerofdc.detect import choose_rule, validation_spans
 from aerofdc.figures import plot_tuning
 from aerofdc.finetune import datamodule_for, fold_dir, resolve_precision
-from aerofdc.io import atomic_dir
+from aerofdc.io import atomic_dir, write_text
 from aerofdc.latency import latency_ms
 from aerofdc.model import count_parameters
 from aerofdc.modelfile import load_model_file, save_model_file
@@ -190,7 +190,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                 print(f"prune: {criterion} fold {fold}: {summary['parameters']:,} parameters, "
                       f"val acc {summary['val_acc']:.3f}, test acc {summary['test_acc']:.3f}; detector rule "
                       f"{rule['k']} of {rule['n']} windows")
-        (out / "summary.json").write_text(json.dumps({
+        write_text(out / "summary.json", json.dumps({
             "criterion": criterion, "method": method, "ratio": ratio, "ratio_source": source,
             "param_budget": budget, "splitter": cfg.cv.splitter, "folds": folds,
         }, indent=2) + "\n")

@@ -3,6 +3,7 @@ project's own model file (widths + metadata + state dict) and classifies raw 15 
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import mlflow
@@ -10,6 +11,9 @@ import numpy as np
 
 from aerofdc.evaluate import predict
 from aerofdc.modelfile import load_model_file
+from aerofdc.sdi import N_COLUMNS, N_ROWS
+
+FILE_TAG = "model_sha256"  # a version's model file, so a rerun of the same net reuses it
 
 
 class FdcPyfunc(mlflow.pyfunc.PythonModel):
@@ -19,16 +23,24 @@ class FdcPyfunc(mlflow.pyfunc.PythonModel):
         self.net, self.meta = load_model_file(context.artifacts["model_file"])
 
     def predict(self, context, model_input, params=None):
-        sdi = np.asarray(model_input, dtype=np.float32).reshape(-1, 15, 31)
+        sdi = np.asarray(model_input, dtype=np.float32).reshape(-1, N_ROWS, N_COLUMNS)
         return predict(self.net, self.meta, sdi)
 
 
 def register(model_file: Path, name: str, alias: str) -> str:
-    """Log `model_file` as a pyfunc in the active run, register it as `name`, point `alias` at it."""
-    info = mlflow.pyfunc.log_model(
-        name="model", python_model=FdcPyfunc(), artifacts={"model_file": str(model_file)},
-        registered_model_name=name, pip_requirements=["torch", "torchvision", "numpy", "mlflow"],
-    )
-    version = str(info.registered_model_version)
-    mlflow.MlflowClient().set_registered_model_alias(name, alias, version)
+    """Point `alias` of registered model `name` at `model_file`: the version that already holds
+    this file (a rerun of the same net), or a new version logged as a pyfunc in the active run."""
+    client = mlflow.MlflowClient()
+    digest = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()
+    same = [v for v in client.search_model_versions(f"name = '{name}'") if v.tags.get(FILE_TAG) == digest]
+    if same:
+        version = str(max(int(v.version) for v in same))
+    else:
+        info = mlflow.pyfunc.log_model(
+            name="model", python_model=FdcPyfunc(), artifacts={"model_file": str(model_file)},
+            registered_model_name=name, pip_requirements=["torch", "torchvision", "numpy", "mlflow"],
+        )
+        version = str(info.registered_model_version)
+        client.set_model_version_tag(name, version, FILE_TAG, digest)
+    client.set_registered_model_alias(name, alias, version)
     return version

@@ -18,6 +18,7 @@ from aerofdc import signals
 from aerofdc.faults import FAULT_CASES
 
 WINDOW_S = 30.0  # the paper's Delta T
+N_ROWS = signals.N_SIGNALS  # one row per sensor signal (15)
 N_COLUMNS = 31  # 30 s at 1 Hz, both ends included
 _TIME_TOL_S = 1e-6  # query times this close outside the samples are rounding, not extrapolation
 _EXACT_TOL = 1e-9  # relative tolerance for "exactly on a block boundary"

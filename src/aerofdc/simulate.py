@@ -21,7 +21,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from aerofdc import jsbsim_models, signals
-from aerofdc.pilots import PILOTS, Gains, State
+from aerofdc.pilots import PILOTS, Gains, Pilot, State
 
 FT, KT, LB = 0.3048, 0.514444, 0.45359237
 SIM_HZ = 120  # JSBSim's default integration rate
@@ -106,6 +106,13 @@ def _check(name: str, s: State, env: dict) -> None:
             raise FlightDiverged(f"flight {name} {what} at t={s.t:.1f} s")
 
 
+def control_pilot(flight: dict, aircraft: dict, sim: dict, rng: np.random.Generator, psi0: float) -> Pilot:
+    """The flight's pilot at `sim.control_hz`: its loops and its stick noise share that step
+    (built at JSBSim's 120 Hz, the noise's time constant was 4x the configured one)."""
+    gains = Gains(**aircraft.get("gains", {}))
+    return PILOTS[flight["pilot"]](flight, gains, rng, 1.0 / int(sim["control_hz"]), psi0)
+
+
 def fly(name: str, flight: dict, aircraft: dict, sim: dict, seed: int, workdir: str | None = None) -> FlightResult:
     """Fly `flight` with `aircraft`; returns the recorded table or raises FlightDiverged."""
     import jsbsim
@@ -148,10 +155,8 @@ def fly(name: str, flight: dict, aircraft: dict, sim: dict, seed: int, workdir: 
     fdm["gear/gear-pos-norm"] = 0.0
     n_engines = fdm.get_propulsion().get_num_engines()
 
-    gains = Gains(**aircraft.get("gains", {}))
-    pilot = PILOTS[flight["pilot"]](flight, gains, rng, dt, psi0)
+    pilot = control_pilot(flight, aircraft, sim, rng, psi0)
     control_every = SIM_HZ // int(sim["control_hz"])
-    pilot.dt = pilot.loops.dt = dt * control_every
     record_every = SIM_HZ // int(aircraft["recorder_hz"])
     settle_s = float(sim["settle_s"])
     duration_s = float(flight["duration_min"]) * 60.0

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import pickle
 import warnings
 from pathlib import Path
@@ -27,6 +26,7 @@ from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
 from aerofdc.config import OPTIMIZERS, SCHEDULERS, Train
 from aerofdc.data import TEST, VAL
 from aerofdc.faults import N_CLASSES
+from aerofdc.io import atomic_file
 
 SPLITS = ("train", "val", "test")
 
@@ -39,12 +39,12 @@ warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*
 class FdcModule(L.LightningModule):
     def __init__(self, net: nn.Module, *, num_classes: int, optimizer: str, lr: float, momentum: float,
                  weight_decay: float, scheduler: str = "none", warmup_fraction: float = 0.0,
-                 label_smoothing: float = 0.0, channels_last: bool = False):
+                 label_smoothing: float = 0.0, channels_last: bool = False, seed: int = 0):
         super().__init__()
         self.net = net
         self.optimizer, self.lr, self.momentum, self.weight_decay = optimizer, lr, momentum, weight_decay
         self.scheduler, self.warmup_fraction, self.label_smoothing = scheduler, warmup_fraction, label_smoothing
-        self.channels_last = channels_last
+        self.channels_last, self.seed = channels_last, seed
         # ModuleDict keys must not shadow nn.Module attributes ("train" is a method)
         self.metrics = nn.ModuleDict({f"{split}_split": MetricCollection({
             "acc": MulticlassAccuracy(num_classes, average="micro"),
@@ -67,6 +67,11 @@ class FdcModule(L.LightningModule):
         self.losses[f"{split}_split"].update(loss.detach(), weight=len(labels))
         self.metrics[f"{split}_split"].update(logits.detach(), labels)
         return loss
+
+    def on_train_epoch_start(self) -> None:
+        # Dropout draws from the global generator: seeded per epoch, a resumed fold draws the
+        # masks the uninterrupted one would (the shuffle is per epoch too: data.EpochShuffle).
+        torch.manual_seed(self.seed * 100_003 + self.current_epoch)
 
     def training_step(self, batch, batch_idx: int) -> torch.Tensor:
         loss = self._score("train", batch)
@@ -135,7 +140,7 @@ def fdc_module(net: nn.Module, t: Train, **changes: Any) -> FdcModule:
     settings, e.g. the shallow baseline's own optimiser and lr."""
     recipe = {"optimizer": t.optimizer, "lr": t.lr, "momentum": t.momentum, "weight_decay": t.weight_decay,
               "scheduler": t.scheduler, "warmup_fraction": t.warmup_fraction,
-              "label_smoothing": t.label_smoothing, "channels_last": t.channels_last}
+              "label_smoothing": t.label_smoothing, "channels_last": t.channels_last, "seed": t.seed}
     return FdcModule(net, num_classes=N_CLASSES, **(recipe | changes))
 
 
@@ -148,9 +153,8 @@ class EpochEnd(L.Callback):
         self.checkpoint, self.on_row, self.extra = Path(checkpoint), on_row, extra
 
     def on_train_epoch_end(self, trainer: L.Trainer, module: FdcModule) -> None:
-        tmp = self.checkpoint.with_name(self.checkpoint.name + ".tmp")
-        trainer.save_checkpoint(tmp, weights_only=False)  # full state: optimiser, loops, history
-        os.replace(tmp, self.checkpoint)
+        with atomic_file(self.checkpoint) as tmp:
+            trainer.save_checkpoint(tmp, weights_only=False)  # full state: optimiser, loops, history
         self.on_row(module.history)
 
     def state_dict(self) -> dict[str, Any]:
