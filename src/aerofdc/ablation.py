@@ -201,16 +201,9 @@ def prepare_sizes(sizes: list[int]) -> None:
         _stage("augment", data, [f"augment.methods=[{','.join(METHODS)}]", f"augment.image_size={size}"])
 
 
-def _flat(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in values.items():
-        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-    return out
-
-
 def factor_of(values: dict[str, Any], base: dict[str, Any]) -> str:
     """The settings where a row differs from the base, as `key=value` (`base` if none)."""
-    own, ref = _flat(values), _flat(base)
+    own, ref = tracking.flatten(values), tracking.flatten(base)
     diff = [f"{k}={own[k]}" for k in own if own[k] != ref.get(k)]
     return ", ".join(diff) or BASE
 
@@ -242,7 +235,7 @@ def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
     for c in [f"{sp}_train_windows" for sp in splitters]:  # a setting run on one splitter only
         shown[c] = shown[c].map(lambda v: "–" if pd.isna(v) else f"{v:.0f}")
     shown.columns = [c.replace("_", " ") for c in cols]
-    base_text = ", ".join(f"{k}={v}" for k, v in _flat(base).items() if k != "splitters")
+    base_text = ", ".join(f"{k}={v}" for k, v in tracking.flatten(base).items() if k != "splitters")
     write_text(out_dir / "ablation.md",
         "# Ablation: fold-0 validation accuracy [%], one factor at a time from the base\n\n"
         f"Base: {base_text}.\n\nAccuracy of the last epoch on fold 0's validation part (never the test part); "

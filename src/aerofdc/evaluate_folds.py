@@ -122,7 +122,7 @@ def run(cfg: Config) -> None:
         best = _best(folds)
         metrics = _metrics(folds, best)
         write_text(reports / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-        mlflow.log_metrics({k.replace("/", "."): v for k, v in _flat(metrics).items()})
+        mlflow.log_metrics(tracking.metric_values(metrics))
         best_file = _pruned_file(cfg, best, cfg.folds_to_run()[0])
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
         _, best_meta = load_model_file(best_file)
@@ -158,10 +158,6 @@ def _metrics(folds: pd.DataFrame, best: str) -> dict[str, Any]:
                           "parameters": int(part.parameters.mean()), "latency_ms": part.latency_ms.mean(),
                           "size_mb": part.size_mb.mean(), "ratio": part.ratio.iloc[0]}
     return out
-
-
-def _flat(metrics: dict[str, Any]) -> dict[str, float]:
-    return {f"{k}.{m}": float(v) for k, d in metrics.items() if isinstance(d, dict) for m, v in d.items()}
 
 
 @torch.inference_mode()

@@ -303,7 +303,7 @@ def run(cfg: Config) -> None:
         metrics["fault_free"] = {"hours": float(clean.hours.sum()), "false_alarms": int(clean.false_alarms.sum()),
                                  "false_alarms_per_hour": float(clean.false_alarms.sum() / clean.hours.sum())}
         write_text(reports / "generalization_metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
-        mlflow.log_metrics({k: v for k, v in _flat(metrics).items()})
+        mlflow.log_metrics(tracking.metric_values(metrics))
         for name in ("generalization.md", "generalization.csv", "generalization_fresh.csv",
                      "generalization_detector.csv", "generalization_clean.csv", "generalization_metrics.json"):
             mlflow.log_artifact(str(reports / name))
@@ -339,5 +339,3 @@ def _metrics(split_rows: pd.DataFrame, fresh: pd.DataFrame, detector: pd.DataFra
     return out
 
 
-def _flat(metrics: dict[str, Any]) -> dict[str, float]:
-    return {f"{k.replace('/', '.')}.{m}": v for k, d in metrics.items() for m, v in d.items() if v is not None}

@@ -23,7 +23,7 @@ from pytorch_grad_cam.utils.model_targets import ClassifierOutputTarget
 from torch import nn
 
 from aerofdc.augment import M_ROWS, N_COLS
-from aerofdc.model import conv_blocks
+from aerofdc.model import conv_blocks, relus_out_of_place
 
 CAM_CLASSES = {"gradcam": GradCAM, "gradcam++": GradCAMPlusPlus}
 
@@ -60,9 +60,7 @@ def without_inplace(net: nn.Module) -> nn.Module:
     it with its rectified self and change the map (the pitfall in DESIGN.md).
     """
     net = copy.deepcopy(net)
-    for m in net.modules():
-        if isinstance(m, nn.ReLU):
-            m.inplace = False
+    relus_out_of_place(net)
     return net.eval()
 
 

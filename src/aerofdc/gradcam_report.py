@@ -239,8 +239,7 @@ def run(cfg: Config) -> None:
                                                         float_format="%.4f")
         m = metrics(summary, last, resolving)
         write_text(reports / "gradcam_metrics.json", json.dumps(m, indent=2, allow_nan=False) + "\n")
-        mlflow.log_metrics({k: float(v) for k, v in tracking.flatten(m).items()
-                            if isinstance(v, (int, float)) and v is not None})
+        mlflow.log_metrics(tracking.metric_values(m))
         for name in ("gradcam_scores.csv", "gradcam_scores.md", "gradcam_sensors.csv", "gradcam_metrics.json"):
             mlflow.log_artifact(str(reports / name))
         mlflow.log_artifacts(str(out), "gradcam")

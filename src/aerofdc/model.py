@@ -146,6 +146,15 @@ def conv_blocks(model: nn.Module) -> list[nn.Module]:
     return blocks
 
 
+def relus_out_of_place(net: nn.Module) -> list[nn.ReLU]:
+    """Turn `net`'s in-place ReLUs out of place and return them: a hook that keeps a layer's
+    output z (Grad-CAM, the Taylor criterion) would otherwise see it overwritten by relu(z)."""
+    turned = [m for m in net.modules() if isinstance(m, nn.ReLU) and m.inplace]
+    for m in turned:
+        m.inplace = False
+    return turned
+
+
 def count_parameters(model: nn.Module) -> int:
     """Number of scalar parameters (trainable or not)."""
     return sum(p.numel() for p in model.parameters())

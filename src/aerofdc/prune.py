@@ -28,7 +28,7 @@ import torch_pruning as tp
 from torch import nn
 
 from aerofdc.config import CRITERIA
-from aerofdc.model import conv_blocks
+from aerofdc.model import conv_blocks, relus_out_of_place
 
 __all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "prune"]
 
@@ -43,10 +43,7 @@ def _scored_layers(model: nn.Module) -> dict[nn.Module, nn.Module]:
 
 @contextlib.contextmanager
 def _out_of_place_relus(model: nn.Module) -> Iterator[None]:
-    # An in-place ReLU would overwrite the hooked layer output z before its gradient arrives.
-    relus = [m for m in model.modules() if isinstance(m, nn.ReLU) and m.inplace]
-    for m in relus:
-        m.inplace = False
+    relus = relus_out_of_place(model)
     try:
         yield
     finally:

@@ -46,6 +46,13 @@ def flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def metric_values(metrics: dict[str, Any]) -> dict[str, float]:
+    """A nested metrics file as MLflow metrics: {"fresh/vgg16": {"accuracy": 0.9}} ->
+    {"fresh.vgg16.accuracy": 0.9}; text, flags and missing values (None) are left out."""
+    return {key.replace("/", "."): float(value) for key, value in flatten(metrics).items()
+            if isinstance(value, (int, float)) and not isinstance(value, bool)}
+
+
 @contextlib.contextmanager
 def stage_run(stage: str, params: dict[str, Any], tags: dict[str, str] | None = None) -> Iterator[mlflow.ActiveRun]:
     """The parent run of one stage invocation, tagged with the stage and the git commit."""
