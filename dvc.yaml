@@ -13,6 +13,12 @@ stages:
       - src/aerofdc/io.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/augment.py
+      - src/aerofdc/faults.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/model.py
+      - src/aerofdc/sdi.py
     params:
       - aircraft
       - flights
@@ -33,6 +39,13 @@ stages:
       - src/aerofdc/io.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/augment.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/model.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/sdi.py
       - data/flights
     params:
       - inject
@@ -52,6 +65,12 @@ stages:
       - src/aerofdc/io.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/augment.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/model.py
+      - src/aerofdc/pilots.py
       - data/injected
     params:
       - sdi
@@ -76,6 +95,11 @@ stages:
         - src/aerofdc/io.py
         - src/aerofdc/config.py
         - src/aerofdc/stage.py
+        - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+        - src/aerofdc/folds.py
+        - src/aerofdc/jsbsim_models.py
+        - src/aerofdc/model.py
+        - src/aerofdc/pilots.py
         - data/sdi
       params:
         - augment.image_size
@@ -95,6 +119,13 @@ stages:
       - src/aerofdc/io.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/augment.py
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/model.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/sdi.py
+      - src/aerofdc/signals.py
       - data/sdi
     params:
       - cv.n_folds
@@ -126,6 +157,10 @@ stages:
       - src/aerofdc/figures.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/signals.py
       - data/sdi
       - data/folds
       - data/augment/${item.method}.npy
@@ -149,6 +184,19 @@ stages:
       - src/aerofdc/tracking.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/augment.py
+      - src/aerofdc/data.py
+      - src/aerofdc/faults.py
+      - src/aerofdc/finetune.py
+      - src/aerofdc/folds.py
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/model.py
+      - src/aerofdc/modelfile.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/sdi.py
+      - src/aerofdc/signals.py
+      - src/aerofdc/train.py
       - models/finetune
     params:
       - augment.methods
@@ -192,6 +240,9 @@ stages:
         - src/aerofdc/io.py
         - src/aerofdc/config.py
         - src/aerofdc/stage.py
+        - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+        - src/aerofdc/jsbsim_models.py
+        - src/aerofdc/pilots.py
         - reports/augment_pick.json
         - models/finetune
         - data/injected
@@ -238,6 +289,16 @@ stages:
       - src/aerofdc/figures.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/detect.py
+      - src/aerofdc/finetune.py
+      - src/aerofdc/flightlog.py
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/persistence.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/prune.py
+      - src/aerofdc/signals.py
+      - src/aerofdc/train.py
       - reports/augment_pick.json
       - models/finetune
       - models/pruned
@@ -285,6 +346,10 @@ stages:
       - src/aerofdc/figures.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/jsbsim_models.py
+      - src/aerofdc/pilots.py
+      - src/aerofdc/signals.py
       - reports/best_model.json
       - models/finetune
       - models/pruned
@@ -329,6 +394,13 @@ stages:
       - src/aerofdc/tracking.py
       - src/aerofdc/config.py
       - src/aerofdc/stage.py
+      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
+      - src/aerofdc/figures.py
+      - src/aerofdc/finetune.py
+      - src/aerofdc/latency.py
+      - src/aerofdc/prune.py
+      - src/aerofdc/prune_folds.py
+      - src/aerofdc/signals.py
       - reports/augment_pick.json
       - reports/best_model.json
       - models/finetune
