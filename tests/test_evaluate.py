@@ -108,6 +108,7 @@ def test_registering_the_same_net_again_reuses_its_version(evaluated, tmp_path):
     best = json.loads((evaluated / "reports" / "best_model.json").read_text())
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     with mlflow_store(uri):
+        mlflow.set_experiment("registry")  # not the experiment an earlier test made active elsewhere
         versions = []
         for _ in range(2):  # evaluate rerun on the same net
             with mlflow.start_run():
