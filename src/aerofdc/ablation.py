@@ -46,9 +46,10 @@ ABLATE_DIR = Path("data") / "ablate"
 BASE = "base"
 
 TABLE1_MIN = {"Y_lto": 295, "B1_cruise": 151, "B1_free": 327, "B2_lto": 67, "D_cruise": 162}
-# Flight sets, as overrides of the profile (the cpu profile flies Table 1's durations).
+# Flight sets, as overrides of the profile; each pins its durations (the profile's own may
+# change: the cpu profile now flies 4x Table 1).
 FLIGHT_SETS = {
-    "table1": [],
+    "table1": [f"flights.{f}.duration_min={m}" for f, m in TABLE1_MIN.items()],
     "table1x2": [f"flights.{f}.duration_min={2 * m}" for f, m in TABLE1_MIN.items()],
     "table1x4": [f"flights.{f}.duration_min={4 * m}" for f, m in TABLE1_MIN.items()],
     "48min": [f"flights.{f}.duration_min=48" for f in TABLE1_MIN],
@@ -62,6 +63,7 @@ DATA_SETTINGS = {
     # as many windows as the base, from two and four times the flight minutes (fault episodes)
     "table1x2_stride4": ("table1x2", ["sdi.stride_s=4.0"]),
     "table1x4_stride8": ("table1x4", ["sdi.stride_s=8.0"]),
+    "table1x4_stride2": ("table1x4", ["sdi.stride_s=2.0"]),  # the cpu flights at the base's stride
     "48min_stride4": ("48min", ["sdi.stride_s=4.0"]),  # the old cpu profile's data
 }
 # The base's method, whatever the profile trains: All_Tile, the paper's Table 4 favourite.
@@ -78,7 +80,7 @@ TRAINING_FACTORS = {
 }
 METHODS = [BASE_METHOD, *TRAINING_FACTORS["augment"]]  # the index maps every data setting needs
 # Image sizes other than the base's: each needs its own index maps, so each trains on a folder
-# `<base data>_<size>px` that shares the base's SDIs and folds (symlinks) and holds its maps.
+# `<data>_<size>px` that shares that data setting's SDIs and folds (symlinks) and holds its maps.
 IMAGE_SIZES = [64]
 
 
@@ -182,15 +184,17 @@ def prepare(names: list[str]) -> None:
             _stage("folds", data, [])
 
 
-def sized_data(size: int) -> Path:
-    return ABLATE_DIR / f"{next(iter(DATA_SETTINGS))}_{size}px"
+def sized_data(size: int, base: str) -> Path:
+    return ABLATE_DIR / f"{base}_{size}px"
 
 
-def prepare_sizes(sizes: list[int]) -> None:
-    """The base's SDIs and folds with index maps at each image size (the augment stage)."""
-    base = next(iter(DATA_SETTINGS))
+def prepare_sizes(sizes: list[int], base: str) -> None:
+    """Data setting `base`'s SDIs and folds with index maps at each image size (augment stage)."""
+    if not sizes:
+        return
+    prepare([base])
     for size in sizes:
-        data = sized_data(size)
+        data = sized_data(size, base)
         if _all_maps(ROOT / data):
             continue
         (ROOT / data).mkdir(parents=True, exist_ok=True)
@@ -270,12 +274,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", nargs="*", default=list(DATA_SETTINGS), help="data settings to run")
     parser.add_argument("--factors", nargs="*", default=list(TRAINING_FACTORS), help="training factors to sweep")
     parser.add_argument("--sizes", nargs="*", type=int, default=IMAGE_SIZES, help="image sizes to train")
+    parser.add_argument("--sizes-on", default=next(iter(DATA_SETTINGS)), help="the data setting of --sizes")
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--out", default="reports", type=Path)
     args = parser.parse_args(argv)
     if not args.report_only:
         prepare(args.data)
-        prepare_sizes(args.sizes)
+        prepare_sizes(args.sizes, args.sizes_on)
         cfg = load_params(args.params)
         tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
         pid = parent_run()
@@ -287,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
             values = f"{key}={','.join(map(str, TRAINING_FACTORS[key]))}"
             _sweep(["-m", base_data, f"ablate.parent_run={pid}", values, *([base_method] if key != "augment" else [])])
         for size in args.sizes:  # the image size needs its own maps: one folder per size
-            _sweep([f"paths.data={sized_data(size)}", f"augment.image_size={size}", base_method,
+            _sweep([f"paths.data={sized_data(size, args.sizes_on)}", f"augment.image_size={size}", base_method,
                     f"ablate.parent_run={pid}"])
     table = report(base_setting(args.params), Path(load_params(args.params).ablate.rows), args.out)
     print(table.drop(columns="setting").to_string(index=False))
