@@ -118,4 +118,4 @@ def test_registering_the_same_net_again_reuses_its_version(evaluated, tmp_path):
     client = MlflowClient(uri)
     assert versions == ["1", "1"] and other == "2"
     assert len(client.search_model_versions("name = 'fdc'")) == 2
-    assert client.get_model_version_by_alias("fdc", "best").version == "2"
+    assert str(client.get_model_version_by_alias("fdc", "best").version) == "2"
