@@ -37,7 +37,7 @@ generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, f
 	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
 
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
-	$(RUN) python -m aerofdc.ablation
+	$(RUN) python -m aerofdc.stages.ablate
 
 lint: install ## ruff over src, tests, pipelines and benchmarks
 	$(RUN) ruff check src tests pipelines benchmarks

@@ -5,20 +5,28 @@ stages:
     cmd: python pipelines/simulate.py --params params.yaml
     deps:
       - pipelines/simulate.py
-      - src/aerofdc/simulate.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/signals.py
-      - src/aerofdc/figures.py
-      - src/aerofdc/io.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/augment.py
-      - src/aerofdc/faults.py
-      - src/aerofdc/folds.py
-      - src/aerofdc/model.py
-      - src/aerofdc/sdi.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/figures.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/sim/simulate.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/runner.py
+      - src/aerofdc/stages/simulate.py
     params:
       - aircraft
       - flights
@@ -32,20 +40,28 @@ stages:
     cmd: python pipelines/inject.py --params params.yaml
     deps:
       - pipelines/inject.py
-      - src/aerofdc/faults.py
-      - src/aerofdc/simulate.py  # flight_seed
-      - src/aerofdc/signals.py
-      - src/aerofdc/figures.py
-      - src/aerofdc/io.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/augment.py
-      - src/aerofdc/folds.py
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/model.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/sdi.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/figures.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/sim/simulate.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/inject.py
+      - src/aerofdc/stages/runner.py
       - data/flights
     params:
       - inject
@@ -58,19 +74,27 @@ stages:
     cmd: python pipelines/stack.py --params params.yaml
     deps:
       - pipelines/stack.py
-      - src/aerofdc/sdi.py
-      - src/aerofdc/faults.py  # class names
-      - src/aerofdc/signals.py
-      - src/aerofdc/figures.py
-      - src/aerofdc/io.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/augment.py
-      - src/aerofdc/folds.py
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/model.py
-      - src/aerofdc/pilots.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/figures.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/runner.py
+      - src/aerofdc/stages/stack.py
       - data/injected
     params:
       - sdi
@@ -87,19 +111,27 @@ stages:
       cmd: python pipelines/augment.py --params params.yaml 'augment.methods=[${item}]'
       deps:
         - pipelines/augment.py
-        - src/aerofdc/augment.py
-        - src/aerofdc/sdi.py  # augment imports the SDI's shape
-        - src/aerofdc/faults.py  # class names, fault sensors
-        - src/aerofdc/signals.py
-        - src/aerofdc/figures.py
-        - src/aerofdc/io.py
+        - src/aerofdc/__init__.py
+        - src/aerofdc/artifacts.py
         - src/aerofdc/config.py
-        - src/aerofdc/stage.py
-        - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-        - src/aerofdc/folds.py
-        - src/aerofdc/jsbsim_models.py
-        - src/aerofdc/model.py
-        - src/aerofdc/pilots.py
+        - src/aerofdc/data/__init__.py
+        - src/aerofdc/data/augment.py
+        - src/aerofdc/data/faults.py
+        - src/aerofdc/data/folds.py
+        - src/aerofdc/data/sdi.py
+        - src/aerofdc/data/signals.py
+        - src/aerofdc/errors.py
+        - src/aerofdc/io.py
+        - src/aerofdc/nets/__init__.py
+        - src/aerofdc/nets/model.py
+        - src/aerofdc/report/__init__.py
+        - src/aerofdc/report/figures.py
+        - src/aerofdc/sim/__init__.py
+        - src/aerofdc/sim/jsbsim_models.py
+        - src/aerofdc/sim/pilots.py
+        - src/aerofdc/stages/__init__.py
+        - src/aerofdc/stages/augment.py
+        - src/aerofdc/stages/runner.py
         - data/sdi
       params:
         - augment.image_size
@@ -114,18 +146,25 @@ stages:
     cmd: python pipelines/folds.py --params params.yaml
     deps:
       - pipelines/folds.py
-      - src/aerofdc/folds.py
-      - src/aerofdc/faults.py  # folds: majority_rate
-      - src/aerofdc/io.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/augment.py
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/model.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/sdi.py
-      - src/aerofdc/signals.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/folds.py
+      - src/aerofdc/stages/runner.py
       - data/sdi
     params:
       - cv.n_folds
@@ -143,24 +182,31 @@ stages:
     cmd: python pipelines/finetune.py --params params.yaml 'augment.methods=[${item.method}]' cv.fold=${item.fold}
     deps:
       - pipelines/finetune.py
-      - src/aerofdc/finetune.py
-      - src/aerofdc/io.py  # atomic writes
-      - src/aerofdc/train.py
-      - src/aerofdc/data.py
-      - src/aerofdc/model.py
-      - src/aerofdc/modelfile.py
-      - src/aerofdc/augment.py
-      - src/aerofdc/sdi.py  # augment imports the SDI's shape
-      - src/aerofdc/folds.py
-      - src/aerofdc/tracking.py
-      - src/aerofdc/faults.py  # class names
-      - src/aerofdc/figures.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/signals.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/datamodule.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/nets/train.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/figures.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/finetune.py
+      - src/aerofdc/stages/runner.py
+      - src/aerofdc/tracking.py
       - data/sdi
       - data/folds
       - data/augment/${item.method}.npy
@@ -178,25 +224,29 @@ stages:
     cmd: python pipelines/compare.py --params params.yaml
     deps:
       - pipelines/compare.py
-      - src/aerofdc/compare.py
-      - src/aerofdc/io.py  # atomic writes
-      - src/aerofdc/figures.py
-      - src/aerofdc/tracking.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/augment.py
-      - src/aerofdc/data.py
-      - src/aerofdc/faults.py
-      - src/aerofdc/finetune.py
-      - src/aerofdc/folds.py
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/model.py
-      - src/aerofdc/modelfile.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/sdi.py
-      - src/aerofdc/signals.py
-      - src/aerofdc/train.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/compare.py
+      - src/aerofdc/report/figures.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/compare.py
+      - src/aerofdc/stages/runner.py
+      - src/aerofdc/tracking.py
       - models/finetune
     params:
       - augment.methods
@@ -218,31 +268,39 @@ stages:
       cmd: python pipelines/prune.py --params params.yaml 'prune.criteria=[${item}]'
       deps:
         - pipelines/prune.py
-        - src/aerofdc/prune_folds.py
-        - src/aerofdc/prune.py
-        - src/aerofdc/detect.py  # the persistence rule, chosen on validation segments
-        - src/aerofdc/persistence.py
-        - src/aerofdc/flightlog.py
-        - src/aerofdc/evaluate.py
-        - src/aerofdc/sdi.py
-        - src/aerofdc/signals.py
-        - src/aerofdc/faults.py
-        - src/aerofdc/latency.py
-        - src/aerofdc/train.py
-        - src/aerofdc/data.py
-        - src/aerofdc/model.py
-        - src/aerofdc/modelfile.py
-        - src/aerofdc/augment.py
-        - src/aerofdc/folds.py
-        - src/aerofdc/finetune.py  # fold_dir, resolve_precision
-        - src/aerofdc/tracking.py
-        - src/aerofdc/figures.py
-        - src/aerofdc/io.py
+        - src/aerofdc/__init__.py
+        - src/aerofdc/artifacts.py
         - src/aerofdc/config.py
-        - src/aerofdc/stage.py
-        - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-        - src/aerofdc/jsbsim_models.py
-        - src/aerofdc/pilots.py
+        - src/aerofdc/data/__init__.py
+        - src/aerofdc/data/augment.py
+        - src/aerofdc/data/datamodule.py
+        - src/aerofdc/data/faults.py
+        - src/aerofdc/data/folds.py
+        - src/aerofdc/data/sdi.py
+        - src/aerofdc/data/signals.py
+        - src/aerofdc/errors.py
+        - src/aerofdc/io.py
+        - src/aerofdc/logs/__init__.py
+        - src/aerofdc/logs/detect.py
+        - src/aerofdc/logs/flightlog.py
+        - src/aerofdc/logs/persistence.py
+        - src/aerofdc/nets/__init__.py
+        - src/aerofdc/nets/evaluate.py
+        - src/aerofdc/nets/latency.py
+        - src/aerofdc/nets/model.py
+        - src/aerofdc/nets/modelfile.py
+        - src/aerofdc/nets/train.py
+        - src/aerofdc/pruning/__init__.py
+        - src/aerofdc/pruning/prune.py
+        - src/aerofdc/report/__init__.py
+        - src/aerofdc/report/figures.py
+        - src/aerofdc/sim/__init__.py
+        - src/aerofdc/sim/jsbsim_models.py
+        - src/aerofdc/sim/pilots.py
+        - src/aerofdc/stages/__init__.py
+        - src/aerofdc/stages/prune.py
+        - src/aerofdc/stages/runner.py
+        - src/aerofdc/tracking.py
         - reports/augment_pick.json
         - models/finetune
         - data/injected
@@ -272,33 +330,33 @@ stages:
     cmd: python pipelines/evaluate.py --params params.yaml
     deps:
       - pipelines/evaluate.py
-      - src/aerofdc/evaluate_folds.py
-      - src/aerofdc/io.py  # atomic writes
-      - src/aerofdc/evaluate.py
-      - src/aerofdc/registry.py
-      - src/aerofdc/latency.py
-      - src/aerofdc/modelfile.py
-      - src/aerofdc/model.py
-      - src/aerofdc/augment.py
-      - src/aerofdc/sdi.py  # augment imports the SDI's shape
-      - src/aerofdc/folds.py
-      - src/aerofdc/faults.py  # folds: majority_rate
-      - src/aerofdc/data.py
-      - src/aerofdc/prune_folds.py  # parent_file, picked_method
-      - src/aerofdc/tracking.py
-      - src/aerofdc/figures.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/detect.py
-      - src/aerofdc/finetune.py
-      - src/aerofdc/flightlog.py
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/persistence.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/prune.py
-      - src/aerofdc/signals.py
-      - src/aerofdc/train.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/datamodule.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/evaluate.py
+      - src/aerofdc/nets/latency.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/registry.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/figures.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/evaluate.py
+      - src/aerofdc/stages/runner.py
+      - src/aerofdc/tracking.py
       - reports/augment_pick.json
       - models/finetune
       - models/pruned
@@ -332,24 +390,32 @@ stages:
     cmd: python pipelines/gradcam.py --params params.yaml
     deps:
       - pipelines/gradcam.py
-      - src/aerofdc/gradcam.py
-      - src/aerofdc/io.py  # atomic writes
-      - src/aerofdc/gradcam_report.py
-      - src/aerofdc/modelfile.py
-      - src/aerofdc/model.py
-      - src/aerofdc/augment.py
-      - src/aerofdc/sdi.py  # fault_region
-      - src/aerofdc/folds.py
-      - src/aerofdc/faults.py  # folds: majority_rate
-      - src/aerofdc/data.py
-      - src/aerofdc/tracking.py
-      - src/aerofdc/figures.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/signals.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/datamodule.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/explain/__init__.py
+      - src/aerofdc/explain/gradcam.py
+      - src/aerofdc/io.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/figures.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/gradcam.py
+      - src/aerofdc/stages/runner.py
+      - src/aerofdc/tracking.py
       - reports/best_model.json
       - models/finetune
       - models/pruned
@@ -373,34 +439,37 @@ stages:
     cmd: python pipelines/generalize.py --params params.yaml
     deps:
       - pipelines/generalize.py
-      - src/aerofdc/generalize.py
-      - src/aerofdc/io.py  # atomic writes
-      - src/aerofdc/baselines.py
-      - src/aerofdc/detect.py
-      - src/aerofdc/persistence.py
-      - src/aerofdc/flightlog.py
-      - src/aerofdc/evaluate.py
-      - src/aerofdc/simulate.py
-      - src/aerofdc/pilots.py
-      - src/aerofdc/jsbsim_models.py
-      - src/aerofdc/faults.py
-      - src/aerofdc/sdi.py
-      - src/aerofdc/train.py
-      - src/aerofdc/data.py
-      - src/aerofdc/model.py
-      - src/aerofdc/modelfile.py
-      - src/aerofdc/augment.py
-      - src/aerofdc/folds.py
-      - src/aerofdc/tracking.py
+      - src/aerofdc/__init__.py
+      - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
-      - src/aerofdc/stage.py
-      - src/aerofdc/__init__.py  # imported through the modules above (tests/test_dvc_deps.py)
-      - src/aerofdc/figures.py
-      - src/aerofdc/finetune.py
-      - src/aerofdc/latency.py
-      - src/aerofdc/prune.py
-      - src/aerofdc/prune_folds.py
-      - src/aerofdc/signals.py
+      - src/aerofdc/data/__init__.py
+      - src/aerofdc/data/augment.py
+      - src/aerofdc/data/datamodule.py
+      - src/aerofdc/data/faults.py
+      - src/aerofdc/data/folds.py
+      - src/aerofdc/data/sdi.py
+      - src/aerofdc/data/signals.py
+      - src/aerofdc/errors.py
+      - src/aerofdc/io.py
+      - src/aerofdc/logs/__init__.py
+      - src/aerofdc/logs/detect.py
+      - src/aerofdc/logs/flightlog.py
+      - src/aerofdc/logs/persistence.py
+      - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/baselines.py
+      - src/aerofdc/nets/evaluate.py
+      - src/aerofdc/nets/latency.py
+      - src/aerofdc/nets/model.py
+      - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/nets/train.py
+      - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/jsbsim_models.py
+      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/sim/simulate.py
+      - src/aerofdc/stages/__init__.py
+      - src/aerofdc/stages/generalize.py
+      - src/aerofdc/stages/runner.py
+      - src/aerofdc/tracking.py
       - reports/augment_pick.json
       - reports/best_model.json
       - models/finetune

@@ -12,9 +12,9 @@ import statistics
 import time
 
 from aerofdc.config import as_dict, compose, validate
-from aerofdc.faults import inject, plan_faults
-from aerofdc.sdi import stack_flight
-from aerofdc.simulate import flight_seed, fly
+from aerofdc.data.faults import inject, plan_faults
+from aerofdc.data.sdi import stack_flight
+from aerofdc.sim.simulate import flight_seed, fly
 
 FLIGHT_OF = {"Y": "Y_lto", "B1": "B1_cruise", "B2": "B2_lto", "D": "D_cruise"}
 

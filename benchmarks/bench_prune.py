@@ -15,10 +15,10 @@ from pathlib import Path
 
 import torch
 
-from aerofdc.evaluate import paired_latency
-from aerofdc.model import build_vgg16_fdc, count_parameters
-from aerofdc.modelfile import save_model_file
-from aerofdc.prune import CRITERIA, importance_for, prune
+from aerofdc.nets.evaluate import paired_latency
+from aerofdc.nets.model import build_vgg16_fdc, count_parameters
+from aerofdc.nets.modelfile import save_model_file
+from aerofdc.pruning.prune import CRITERIA, importance_for, prune
 
 
 def file_mib(model: torch.nn.Module, folder: Path) -> float:

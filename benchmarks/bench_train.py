@@ -15,8 +15,8 @@ import time
 
 import torch
 
-from aerofdc.augment import index_map, to_images
-from aerofdc.model import build_vgg16_fdc, count_parameters
+from aerofdc.data.augment import index_map, to_images
+from aerofdc.nets.model import build_vgg16_fdc, count_parameters
 
 
 def median_seconds(fn, repeats: int, warmup: int) -> float:

@@ -16,18 +16,19 @@ import argparse
 import shlex
 import time
 
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import load_params
-from aerofdc.finetune import datamodule_for
-from aerofdc.model import count_parameters
-from aerofdc.prune_folds import parent_file, picked_method, prune_and_finetune
+from aerofdc.data.datamodule import datamodule_for
+from aerofdc.nets.model import count_parameters
+from aerofdc.stages.prune import prune_and_finetune
 
 
 def one_setting(overrides: list[str], criterion: str, ratio: float) -> None:
     cfg = load_params("params.yaml", overrides)
-    method = picked_method(cfg)
+    method = Artifacts.of(cfg).require_picked_method()
     datamodule = datamodule_for(cfg, method, 0, score_test=False)
     start = time.perf_counter()
-    net, history = prune_and_finetune(cfg, criterion, ratio, parent_file(cfg, method, 0), datamodule,
+    net, history = prune_and_finetune(cfg, criterion, ratio, Artifacts.of(cfg).require_parent(method, 0), datamodule,
                                       cfg.prune.epochs, cfg.train.seed)
     curve = " ".join(f"{row['val_acc']:.3f}" for row in history)
     print(f"{' '.join(overrides) or '(profile)'} | {criterion} ratio {ratio} | {count_parameters(net):,} parameters | "

@@ -1,16 +1,8 @@
-"""`make ablate` runs this per setting (aerofdc.ablation): fold 0 of every splitter in
-`ablate.splitters`, scored on validation data, one nested MLflow run. As a Hydra app it
-sweeps training factors: python pipelines/ablate.py -m model.arch=vgg16,vgg16_bn
-"""
+"""DVC stage `ablate` (aerofdc.stages.ablate): `python pipelines/ablate.py --params params.yaml [key=value ...]`
+under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
 
-from aerofdc import ablation
-from aerofdc.config import Config
-from aerofdc.stage import run_stage
-
-
-def main(cfg: Config) -> None:
-    ablation.run(cfg)
-
+from aerofdc.stages import ablate
+from aerofdc.stages.runner import run_stage
 
 if __name__ == "__main__":
-    run_stage("ablate", main)
+    run_stage("ablate", ablate.run)

@@ -1,63 +1,8 @@
-"""DVC stage `compare`: the paper's Table 4 over every configured method x fold of finetune,
-and the method picked for pruning by mean validation accuracy (then lowest STD).
+"""DVC stage `compare` (aerofdc.stages.compare): `python pipelines/compare.py --params params.yaml [key=value ...]`
+under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
 
-Reads models/finetune/<method>/fold<k>/summary.json. Writes reports/augment_comparison.csv
-and .md, reports/augment_pick.json (what prune reads) and reports/finetune_curves.png; logs
-them to an MLflow run of stage compare.
-"""
-
-import json
-from pathlib import Path
-
-import mlflow
-import pandas as pd
-
-from aerofdc import compare, tracking
-from aerofdc.config import Config
-from aerofdc.figures import plot_method_curves
-from aerofdc.finetune import fold_dir
-from aerofdc.io import write_text
-from aerofdc.stage import InputError, run_stage
-
-
-def main(cfg: Config) -> None:
-    summaries, histories = [], {}
-    for method in cfg.augment.methods:
-        for fold in cfg.folds_to_run():
-            path = fold_dir(cfg, method, fold) / "summary.json"
-            if not path.is_file():
-                raise InputError(f"{path}: missing; run finetune for {method} fold {fold} first")
-            summary = json.loads(path.read_text())
-            if summary["splitter"] != cfg.cv.splitter:
-                raise InputError(f"{path}: trained on {summary['splitter']} folds, cv.splitter is {cfg.cv.splitter}")
-            summaries.append(summary)
-            histories[(method, fold)] = pd.read_csv(path.with_name("history.csv"))
-    table = compare.comparison(summaries)
-    picked = compare.pick(table)
-    s0 = summaries[0]
-    header = (f"Profile {cfg.profile}: {len(cfg.folds_to_run())} of {cfg.cv.n_folds} folds, {s0['epochs']} epochs, "
-              f"{cfg.augment.image_size}x{cfg.augment.image_size} images, VGG16 width {cfg.model.width}, "
-              f"{s0['weights']} initialisation, {s0['train_windows']} training windows per fold.")
-    reports = Path(cfg.paths.reports)
-    reports.mkdir(parents=True, exist_ok=True)
-    table.to_csv(reports / "augment_comparison.csv", index=False, float_format="%.4f")
-    write_text(reports / "augment_comparison.md", compare.markdown(table, picked, cfg.cv.splitter, header))
-    best = table[table.key == picked].iloc[0]
-    write_text(reports / "augment_pick.json", json.dumps({
-        "method": picked, "splitter": cfg.cv.splitter, "folds": cfg.folds_to_run(),
-        "val_mean": best.val_mean, "test_mean": best["mean"], "test_std": None if pd.isna(best["std"]) else best["std"],
-    }, indent=2) + "\n")
-    plot_method_curves(histories, reports / "finetune_curves.png")
-    print(table.drop(columns="key").to_string(index=False, float_format="%.2f"))
-    print(f"compare: picked {picked} (mean val acc {best.val_mean:.2f}%); test macro-F1 {best.test_macro_f1:.3f} "
-          f"beside a majority-class rate of {best.majority_rate:.1f}%")
-    tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
-    with tracking.stage_run("compare", {"profile": cfg.profile, "splitter": cfg.cv.splitter}, {"picked": picked}):
-        mlflow.log_metrics({"picked_val_mean": best.val_mean, "picked_test_mean": best["mean"],
-                            "picked_test_macro_f1": best.test_macro_f1})
-        for name in ("augment_comparison.csv", "augment_comparison.md", "augment_pick.json", "finetune_curves.png"):
-            mlflow.log_artifact(str(reports / name))
-
+from aerofdc.stages import compare
+from aerofdc.stages.runner import run_stage
 
 if __name__ == "__main__":
-    run_stage("compare", main)
+    run_stage("compare", compare.run)

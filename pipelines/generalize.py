@@ -1,17 +1,8 @@
-"""DVC stage `generalize` (`make generalize`; `make run` stops before it): the same recipe under
-random vs grouped folds and leave-one-aircraft-out, beside the prior art's shallow CNN and
-gradient boosting, with and without fully covered drift windows, and on fresh flights with the
-flight-log detector's measures (aerofdc.generalize).
-"""
+"""DVC stage `generalize` (aerofdc.stages.generalize): `python pipelines/generalize.py --params params.yaml [key=value ...]`
+under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
 
-from aerofdc import generalize
-from aerofdc.config import Config
-from aerofdc.stage import run_stage
-
-
-def main(cfg: Config) -> None:
-    generalize.run(cfg)
-
+from aerofdc.stages import generalize
+from aerofdc.stages.runner import run_stage
 
 if __name__ == "__main__":
-    run_stage("generalize", main)
+    run_stage("generalize", generalize.run)

@@ -1,16 +1,8 @@
-"""DVC stage `gradcam`: Grad-CAM of the best pruned net and its unpruned parent on fold-0
-test windows of every fault class, figures like the paper's Figs. 7-8, and scores of how much
-of each map falls on the injected fault (aerofdc.gradcam_report).
-"""
+"""DVC stage `gradcam` (aerofdc.stages.gradcam): `python pipelines/gradcam.py --params params.yaml [key=value ...]`
+under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
 
-from aerofdc import gradcam_report
-from aerofdc.config import Config
-from aerofdc.stage import run_stage
-
-
-def main(cfg: Config) -> None:
-    gradcam_report.run(cfg)
-
+from aerofdc.stages import gradcam
+from aerofdc.stages.runner import run_stage
 
 if __name__ == "__main__":
-    run_stage("gradcam", main)
+    run_stage("gradcam", gradcam.run)

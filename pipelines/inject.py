@@ -1,43 +1,8 @@
-"""DVC stage `inject`: add Table 3's sensor faults to every simulated flight (aerofdc.faults).
+"""DVC stage `inject` (aerofdc.stages.inject): `python pipelines/inject.py --params params.yaml [key=value ...]`
+under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
 
-Writes data/injected/<flight>.parquet (time_s, measured signals with faults, per-sample
-`case` and `fault_id`), data/injected/faults.parquet (one row per fault: flight, case,
-start_s, end_s, magnitudes), data/injected/flights.csv, and reports/injection.png.
-"""
-
-from pathlib import Path
-
-import pandas as pd
-
-from aerofdc import signals
-from aerofdc.config import Config
-from aerofdc.faults import plan_and_inject
-from aerofdc.figures import plot_injection
-from aerofdc.io import atomic_dir, write_table
-from aerofdc.simulate import flight_seed
-from aerofdc.stage import InputError, run_stage
-
-
-def inject_faults(cfg: Config) -> None:
-    source = Path(cfg.paths.data) / "flights"
-    summary_path = source / "flights.csv"
-    if not summary_path.is_file():
-        raise InputError(f"{summary_path}: missing; run the simulate stage first")
-    flights = pd.read_csv(summary_path)
-    plans = []
-    with atomic_dir(Path(cfg.paths.data) / "injected") as out:
-        for row in flights.itertuples():
-            clean = pd.read_parquet(source / f"{row.flight}.parquet", columns=[signals.TIME_COLUMN, *signals.COLUMNS])
-            rng = flight_seed(cfg.inject.seed, row.flight)
-            faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s, rng)
-            write_table(faulty, out / f"{row.flight}.parquet")
-            plans.append(plan.assign(flight=row.flight, aircraft=row.aircraft))
-            if row.Index == 0:
-                plot_injection(clean, faulty, plan, Path(cfg.paths.reports) / "injection.png")
-            print(f"inject: {row.flight}: {len(plan)} faults, cases {plan.case.value_counts().sort_index().to_dict()}")
-        write_table(pd.concat(plans, ignore_index=True), out / "faults.parquet")
-        flights.to_csv(out / "flights.csv", index=False)
-
+from aerofdc.stages import inject
+from aerofdc.stages.runner import run_stage
 
 if __name__ == "__main__":
-    run_stage("inject", inject_faults)
+    run_stage("inject", inject.run)

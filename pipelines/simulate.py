@@ -1,47 +1,8 @@
-"""DVC stage `simulate`: fly the flights of Table 1 in JSBSim (see aerofdc.simulate).
+"""DVC stage `simulate` (aerofdc.stages.simulate): `python pipelines/simulate.py --params params.yaml [key=value ...]`
+under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
 
-Writes data/flights/<flight>.parquet (time_s, measured and true_ signals, h_agl_m),
-data/flights/flights.csv (one row per flight) and a trace figure per flight under
-reports/flights/. A diverged flight is reported and written nowhere; the stage then fails.
-"""
-
-import sys
-from pathlib import Path
-
-import pandas as pd
-
-from aerofdc.config import Config
-from aerofdc.figures import plot_flight_trace
-from aerofdc.io import atomic_dir, write_table
-from aerofdc.simulate import FlightDiverged, fly_all
-from aerofdc.stage import run_stage
-
-
-def simulate(cfg: Config) -> None:
-    rows, failures = [], []
-    with atomic_dir(Path(cfg.paths.data) / "flights") as out, atomic_dir(Path(cfg.paths.reports) / "flights") as figs:
-        for result in fly_all(cfg):
-            if isinstance(result, FlightDiverged):
-                failures.append(str(result))
-                print(f"simulate: {result}", file=sys.stderr)
-                continue
-            flight = cfg.flights[result.name]
-            write_table(result.table, out / f"{result.name}.parquet")
-            plot_flight_trace(result.table, f"{result.name}: {flight.aircraft} ({cfg.aircraft[flight.aircraft].model}), "
-                              f"{flight.condition}", figs / f"{result.name}.png")
-            speed = result.sim_s / result.wall_s
-            print(f"simulate: {result.name}: {result.sim_s:.0f} sim-s in {result.wall_s:.1f} s "
-                  f"({speed:.0f} sim-s per wall-s), mass {result.mass_kg / 1000:.1f} t")
-            rows.append({"flight": result.name, "aircraft": flight.aircraft, "model": cfg.aircraft[flight.aircraft].model,
-                         "condition": flight.condition, "duration_s": float(result.table.time_s.iloc[-1]),
-                         "recorder_hz": cfg.aircraft[flight.aircraft].recorder_hz, "mass_kg": round(result.mass_kg),
-                         "sim_s_per_wall_s": round(speed)})
-        if failures:
-            raise SystemExit(f"simulate: {len(failures)} flight(s) diverged; nothing was written")
-        summary = pd.DataFrame(rows).sort_values("flight").drop(columns="sim_s_per_wall_s")
-        summary.to_csv(out / "flights.csv", index=False)
-    print(pd.DataFrame(rows).sort_values("flight").to_string(index=False))
-
+from aerofdc.stages import simulate
+from aerofdc.stages.runner import run_stage
 
 if __name__ == "__main__":
-    run_stage("simulate", simulate)
+    run_stage("simulate", simulate.run)

@@ -1,56 +1,8 @@
-"""DVC stage `stack`: cut every injected flight into 30 s windows and stack 15x31 SDIs.
+"""DVC stage `stack` (aerofdc.stages.stack): `python pipelines/stack.py --params params.yaml [key=value ...]`
+under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
 
-Writes the SDI store that every later stage reads (format fixed, see README):
-data/sdi/sdi.npy float32 [N,15,31], data/sdi/labels.npy int64 [N], data/sdi/meta.parquet
-(one row per window), plus reports/sdi_examples.png (cf. paper Fig. 4) and
-reports/sdi_classes.csv (windows per class and flight).
-"""
-
-import time
-from pathlib import Path
-
-import numpy as np
-import pandas as pd
-
-from aerofdc.config import Config
-from aerofdc.faults import CLASS_NAMES
-from aerofdc.figures import plot_sdi_examples
-from aerofdc.io import atomic_dir, write_array, write_table
-from aerofdc.sdi import stack_flight
-from aerofdc.stage import InputError, run_stage
-
-
-def stack(cfg: Config) -> None:
-    source = Path(cfg.paths.data) / "injected"
-    if not (source / "flights.csv").is_file():
-        raise InputError(f"{source / 'flights.csv'}: missing; run the inject stage first")
-    flights = pd.read_csv(source / "flights.csv")
-    faults = pd.read_parquet(source / "faults.parquet")
-    images, labels, metas = [], [], []
-    started = time.perf_counter()
-    for row in flights.itertuples():
-        sdi, y, meta = stack_flight(
-            pd.read_parquet(source / f"{row.flight}.parquet"), faults[faults.flight == row.flight],
-            aircraft=row.aircraft, flight=row.flight, stride_s=cfg.sdi.stride_s,
-            min_fault_s=cfg.sdi.min_fault_s, segment_s=cfg.sdi.segment_s)
-        images.append(sdi), labels.append(y), metas.append(meta)
-    sdi, y = np.concatenate(images), np.concatenate(labels)
-    meta = pd.concat(metas, ignore_index=True)
-    elapsed = time.perf_counter() - started
-    with atomic_dir(Path(cfg.paths.data) / "sdi") as out:
-        write_array(sdi, out / "sdi.npy")
-        write_array(y, out / "labels.npy")
-        write_table(meta, out / "meta.parquet")
-    reports = Path(cfg.paths.reports)
-    plot_sdi_examples(sdi, y, reports / "sdi_examples.png", meta)
-    counts = pd.crosstab(meta["flight"], meta["case"]).reindex(columns=range(len(CLASS_NAMES)), fill_value=0)
-    counts.columns = [f"{c}:{CLASS_NAMES[c]}" for c in counts.columns]
-    counts.loc["total"] = counts.sum()
-    counts.to_csv(reports / "sdi_classes.csv")
-    print(f"stack: {len(y)} SDIs from {len(flights)} flights in {elapsed:.1f} s "
-          f"({len(y) / max(elapsed, 1e-9):.0f} SDIs/s); {int(meta.fully_covered.sum())} fully covered by a drift")
-    print(counts.to_string())
-
+from aerofdc.stages import stack
+from aerofdc.stages.runner import run_stage
 
 if __name__ == "__main__":
-    run_stage("stack", stack)
+    run_stage("stack", stack.run)

@@ -11,8 +11,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-# Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`
-# (`make test-fast` leaves those out; `make test` runs everything).
+# Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`, as is
+# one marked so that runs the pipeline itself (`make test-fast` leaves those out; `make test`
+# runs everything).
 PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated"}
 
 

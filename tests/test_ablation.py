@@ -8,8 +8,8 @@ import json
 import mlflow
 import pytest
 
-from aerofdc import ablation
 from aerofdc.config import compose, validate
+from aerofdc.stages import ablate
 
 
 @pytest.fixture
@@ -25,7 +25,7 @@ def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, mo
     with mlflow.start_run(run_name="ablation") as parent:
         pass
     cfg.ablate.parent_run = parent.info.run_id
-    row = ablation.run(cfg)
+    row = ablate.run(cfg)
     for splitter in ("random", "grouped"):
         assert 0 <= row[f"{splitter}_val_acc"] <= 1 and row[f"{splitter}_seconds"] > 0
     assert row["random_train_windows"] != row["grouped_train_windows"]  # two different splits
@@ -35,12 +35,12 @@ def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, mo
     def no_training(*_args):
         raise AssertionError("a setting that is done must not train again")
 
-    monkeypatch.setattr(ablation, "train_fold0", no_training)
-    assert ablation.run(cfg) == row  # read from its row file
+    monkeypatch.setattr(ablate, "train_fold0", no_training)
+    assert ablate.run(cfg) == row  # read from its row file
 
 
 def test_the_report_names_each_rows_factor_against_the_base(tmp_path):
-    base = ablation.setting(validate(compose("smoke")))
+    base = ablate.setting(validate(compose("smoke")))
     rows = tmp_path / "rows"
     rows.mkdir()
     other = json.loads(json.dumps(base))
@@ -50,7 +50,7 @@ def test_the_report_names_each_rows_factor_against_the_base(tmp_path):
             "data": values["data"], "setting": json.dumps(values), "random_val_acc": acc, "grouped_val_acc": acc / 2,
             "random_train_acc": 0.9, "grouped_train_acc": 0.9, "random_seconds": 3.0, "grouped_seconds": 4.0,
             "random_train_windows": 80, "grouped_train_windows": 70, "parameters": 100}))
-    table = ablation.report(base, rows, tmp_path / "reports")
+    table = ablate.report(base, rows, tmp_path / "reports")
     assert table.factor.tolist() == ["base", "model.dropout=0.25, train.epochs=7"]
     md = (tmp_path / "reports" / "ablation.md").read_text()
     assert "| base" in md and "12.5" in md  # grouped 0.25 / 2 in %

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from aerofdc.augment import METHODS, Layout, index_map, inflate, inflate_numpy
+from aerofdc.data.augment import METHODS, Layout, index_map, inflate, inflate_numpy
 
 
 def _alternate(first: np.ndarray, second: np.ndarray, count: int, axis: int) -> np.ndarray:

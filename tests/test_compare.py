@@ -2,7 +2,7 @@
 
 import pytest
 
-from aerofdc.compare import comparison, markdown, pick
+from aerofdc.report.compare import comparison, markdown, pick
 
 
 def summary(method, fold, test, val, f1=0.5, majority=0.25):

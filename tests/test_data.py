@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 
-from aerofdc.data import SdiDataModule
+from aerofdc.data.datamodule import SdiDataModule
 
 
 def tiny_store(tmp_path):

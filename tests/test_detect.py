@@ -11,12 +11,12 @@ import pytest
 import torch
 import yaml
 
-from aerofdc import signals
 from aerofdc.cli import main
-from aerofdc.detect import episodes, log_measures, log_windows
-from aerofdc.flightlog import LOG_COLUMNS, read_log, write_log
-from aerofdc.persistence import choose, declare, runs
-from aerofdc.sdi import normalise_rows, sample_windows
+from aerofdc.data import signals
+from aerofdc.data.sdi import normalise_rows, sample_windows
+from aerofdc.logs.detect import episodes, log_measures, log_windows
+from aerofdc.logs.flightlog import LOG_COLUMNS, read_log, write_log
+from aerofdc.logs.persistence import choose, declare, runs
 
 
 def flight_table(seconds=120.0, hz=10.0, seed=0) -> pd.DataFrame:
@@ -247,8 +247,8 @@ def test_round_trip_simulated_log_detect_and_evaluate(simulated, evaluated, caps
 
 @pytest.mark.parametrize("content", ["text", "foreign pickle", "other widths"])
 def test_a_file_that_is_not_a_model_is_one_line_and_exit_2(capsys, good_log, tmp_path, content):
-    from aerofdc.model import build_vgg16_fdc
-    from aerofdc.modelfile import save_model_file
+    from aerofdc.nets.model import build_vgg16_fdc
+    from aerofdc.nets.modelfile import save_model_file
 
     bad = tmp_path / "bad.pt"
     if content == "text":

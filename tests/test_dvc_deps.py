@@ -38,10 +38,12 @@ def import_closure(entry: Path) -> set[Path]:
     todo = [entry]
     while todo:
         for name in _imported(todo.pop()):
-            path = _module_file(name)
-            if path is not None and path.is_file() and path not in seen:
-                seen.add(path)
-                todo.append(path)
+            parts = name.split(".")
+            for depth in range(1, len(parts) + 1):  # importing a.b.c runs a/__init__ and a/b/__init__
+                path = _module_file(".".join(parts[:depth]))
+                if path is not None and path.is_file() and path not in seen:
+                    seen.add(path)
+                    todo.append(path)
     return seen
 
 

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 import torch
 
-from aerofdc.evaluate import scores, table5, table5_markdown
+from aerofdc.nets.evaluate import scores, table5, table5_markdown
 
 
 def rows(criterion, before_acc, after_acc):

@@ -1,4 +1,4 @@
-"""Table 3 and fault injection (aerofdc.faults), on a synthetic smooth flight."""
+"""Table 3 and fault injection (aerofdc.data.faults), on a synthetic smooth flight."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from aerofdc import signals
-from aerofdc.faults import (
+from aerofdc.data import signals
+from aerofdc.data.faults import (
     CLASS_NAMES,
     FAULT_CASES,
     MAG_COLUMNS,

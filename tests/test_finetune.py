@@ -17,11 +17,11 @@ import torch
 from conftest import ROOT, mlflow_runs, run_pipeline_script, stage_env
 
 from aerofdc.config import compose, validate
-from aerofdc.faults import N_CLASSES
-from aerofdc.finetune import datamodule_for
-from aerofdc.model import build_vgg16_fdc
-from aerofdc.modelfile import load_model_file
-from aerofdc.train import EpochEnd, FdcModule, fdc_module, make_trainer
+from aerofdc.data.datamodule import datamodule_for
+from aerofdc.data.faults import N_CLASSES
+from aerofdc.nets.model import build_vgg16_fdc
+from aerofdc.nets.modelfile import load_model_file
+from aerofdc.nets.train import EpochEnd, FdcModule, fdc_module, make_trainer
 
 FOLD = Path("models/finetune/all_tile/fold0")
 

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from aerofdc.folds import make_folds, summary, windows
+from aerofdc.data.folds import make_folds, summary, windows
 
 
 def fake_meta(n_flights: int = 4, windows_per_flight: int = 97, segment_every: int = 20) -> pd.DataFrame:

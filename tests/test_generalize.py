@@ -7,14 +7,14 @@ import pandas as pd
 import pytest
 from conftest import run_stage_on_copy
 
-from aerofdc.baselines import ShallowSdiCnn, row_features
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import compose, validate
-from aerofdc.faults import N_CLASSES
-from aerofdc.finetune import fold_dir
-from aerofdc.generalize import Models, split_table
-from aerofdc.model import build_vgg16_fdc
-from aerofdc.modelfile import save_model_file
-from aerofdc.stage import InputError
+from aerofdc.data.faults import N_CLASSES
+from aerofdc.nets.baselines import ShallowSdiCnn, row_features
+from aerofdc.nets.model import build_vgg16_fdc
+from aerofdc.nets.modelfile import save_model_file
+from aerofdc.stages.generalize import Models, split_table
+from aerofdc.stages.runner import InputError
 
 
 def test_shallow_cnn_takes_the_raw_sdi_with_2x2_valid_convolutions():
@@ -82,7 +82,7 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
 
 def test_the_random_row_refuses_a_fold0_net_trained_on_other_folds(smoke_run, tmp_path):
     cfg = validate(compose("smoke", [f"paths.data={smoke_run / 'data'}", f"paths.models={tmp_path / 'models'}"]))
-    path = fold_dir(cfg, "all_tile", 0) / "model.pt"
+    path = Artifacts.of(cfg).finetuned("all_tile", 0) / "model.pt"
     path.parent.mkdir(parents=True)
     save_model_file(path, build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch), {
         "augment_method": "all_tile", "image_size": 32, "mean": 0.5, "std": 0.25, "splitter": "grouped"})

@@ -11,9 +11,9 @@ from conftest import copy_run, mlflow_runs, run_pipeline_script, run_stage_on_co
 from pytorch_grad_cam.utils.image import scale_cam_image
 from torch import nn
 
-from aerofdc.augment import index_map, to_images
 from aerofdc.config import CAM_METHODS, ConfigError, compose, validate
-from aerofdc.gradcam import (
+from aerofdc.data.augment import index_map, to_images
+from aerofdc.explain.gradcam import (
     CAM_CLASSES,
     back_project,
     conv_layers,
@@ -23,7 +23,7 @@ from aerofdc.gradcam import (
     relevance_mass,
     resolving_layer,
 )
-from aerofdc.model import build_from_widths, build_vgg16_fdc
+from aerofdc.nets.model import build_from_widths, build_vgg16_fdc
 
 LAYERS = [1, 2, 6, 10, 13]
 
@@ -191,7 +191,7 @@ def test_gradcam_without_evaluate_names_the_missing_file(smoke_trained, tmp_path
 
 
 def test_the_per_class_table_names_each_class_whatever_the_column_order():
-    from aerofdc.gradcam_report import ALL, markdown
+    from aerofdc.stages.gradcam import ALL, markdown
 
     row = {"net": "pruned", "layer": 2, "windows": 3, "relevance_mass": 0.5, "uniform": 0.25, "pointing": 0.5,
            "sensor_mass": 0.5, "sensor_uniform": 0.1, "empty_maps": 0, "output_spread": 1.0}

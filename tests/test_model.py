@@ -9,7 +9,7 @@ import pytest
 import torch
 import torchvision
 
-from aerofdc.model import (
+from aerofdc.nets.model import (
     WeightsUnavailable,
     build_vgg16_fdc,
     count_parameters,
@@ -113,7 +113,7 @@ def test_imagenet_without_the_file_raises_one_line(full_net, hub_dir):
 
 
 def test_auto_without_the_file_falls_back_to_random(full_net, hub_dir, caplog):
-    with caplog.at_level(logging.WARNING, logger="aerofdc.model"):
+    with caplog.at_level(logging.WARNING, logger="aerofdc.nets.model"):
         assert init_weights(full_net, "auto") == "random"
     assert "could not be loaded" in caplog.text
 

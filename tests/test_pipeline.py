@@ -15,7 +15,7 @@ from conftest import ROOT, run_pipeline_script, stage_env
 from omegaconf import OmegaConf
 
 from aerofdc.config import params_yaml
-from aerofdc.faults import N_CLASSES
+from aerofdc.data.faults import N_CLASSES
 
 
 def _hashes(folder: Path) -> dict[str, str]:
@@ -57,6 +57,7 @@ def _dvc(work: Path, *args: str) -> str:
     return done.stdout
 
 
+@pytest.mark.slow  # runs the whole smoke pipeline under DVC, twice
 def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     work = tmp_path / "repo"
     work.mkdir()

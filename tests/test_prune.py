@@ -5,8 +5,8 @@ import pytest
 import torch
 from torch import nn
 
-from aerofdc.model import build_vgg16_fdc, count_parameters, widths_of
-from aerofdc.prune import CRITERIA, ActivationTaylorImportance, importance_for, prune
+from aerofdc.nets.model import build_vgg16_fdc, count_parameters, widths_of
+from aerofdc.pruning.prune import CRITERIA, ActivationTaylorImportance, importance_for, prune
 
 
 def eq17_by_retained_gradients(model, batches):
@@ -119,7 +119,7 @@ def test_zero_gradients_are_an_error():
 
 @pytest.mark.parametrize("arch", ["vgg16", "vgg16_bn"])
 def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_path, arch):
-    from aerofdc.modelfile import load_model_file, save_model_file
+    from aerofdc.nets.modelfile import load_model_file, save_model_file
 
     torch.manual_seed(3)
     model = build_vgg16_fdc(width=0.125, arch=arch, dropout=0.2)

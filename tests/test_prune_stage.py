@@ -8,8 +8,8 @@ import pytest
 import torch
 from conftest import copy_run, mlflow_runs, run_pipeline_script
 
-from aerofdc.model import count_parameters
-from aerofdc.modelfile import load_model_file
+from aerofdc.nets.model import count_parameters
+from aerofdc.nets.modelfile import load_model_file
 
 
 def _stage(work, stage, *overrides):

@@ -1,4 +1,4 @@
-"""SDI stacking (aerofdc.sdi) and the example figure, on synthetic flights."""
+"""SDI stacking (aerofdc.data.sdi) and the example figure, on synthetic flights."""
 
 from __future__ import annotations
 
@@ -6,10 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from aerofdc import signals
-from aerofdc.faults import PLAN_COLUMNS, inject, plan_faults
-from aerofdc.figures import plot_sdi_examples
-from aerofdc.sdi import (
+from aerofdc.data import signals
+from aerofdc.data.faults import PLAN_COLUMNS, inject, plan_faults
+from aerofdc.data.sdi import (
     META_COLUMNS,
     column_times,
     label_windows,
@@ -19,6 +18,7 @@ from aerofdc.sdi import (
     stack_flight,
     window_ends,
 )
+from aerofdc.report.figures import plot_sdi_examples
 
 RATE_HZ = 20.0
 PSI = signals.HEADING_ROW

@@ -8,9 +8,9 @@ import pandas as pd
 import pytest
 from conftest import run_pipeline_script
 
-from aerofdc import signals
 from aerofdc.config import as_dict, compose, validate
-from aerofdc.simulate import FlightDiverged, control_pilot, fly
+from aerofdc.data import signals
+from aerofdc.sim.simulate import FlightDiverged, control_pilot, fly
 
 FT = 0.3048
 

@@ -17,11 +17,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from aerofdc import signals
-from aerofdc.config import ConfigError
-from aerofdc.flightlog import MAX_GAP_S, FlightLog, read_log, write_log
+from aerofdc.data import signals
+from aerofdc.errors import ConfigError, InputError
 from aerofdc.io import atomic_file
-from aerofdc.stage import InputError
+from aerofdc.logs.flightlog import MAX_GAP_S, FlightLog, read_log, write_log
 
 
 def _read(args) -> FlightLog:
@@ -29,7 +28,7 @@ def _read(args) -> FlightLog:
 
 
 def _classify(args):
-    from aerofdc.detect import classify_log, default_model, load_detector
+    from aerofdc.logs.detect import classify_log, default_model, load_detector
 
     log = _read(args)
     model = args.model or default_model()
@@ -46,7 +45,7 @@ def _classify(args):
 
 
 def detect(args) -> None:
-    from aerofdc.detect import episodes
+    from aerofdc.logs.detect import episodes
 
     log, model, windows, rate = _classify(args)
     out = Path(args.out) if args.out else log.path.with_name(f"{log.path.stem}.pred.csv")
@@ -65,8 +64,8 @@ def detect(args) -> None:
 
 def simulate_log(args) -> None:
     from aerofdc.config import as_dict, compose, validate
-    from aerofdc.faults import plan_and_inject
-    from aerofdc.simulate import FlightDiverged, flight_seed, fly
+    from aerofdc.data.faults import plan_and_inject
+    from aerofdc.sim.simulate import FlightDiverged, flight_seed, fly
 
     overrides = [f"flights.{args.flight}.duration_min={args.minutes}"] if args.minutes else []
     cfg = validate(compose(args.profile, overrides))
@@ -91,7 +90,7 @@ def simulate_log(args) -> None:
 
 
 def evaluate_log(args) -> None:
-    from aerofdc.detect import log_measures, read_labels
+    from aerofdc.logs.detect import log_measures, read_labels
 
     faults = read_labels(Path(args.labels))
     log, model, windows, rate = _classify(args)

@@ -18,26 +18,23 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from aerofdc import jsbsim_models
-from aerofdc.augment import M_ROWS, METHODS, N_COLS
-from aerofdc.pilots import PILOTS, Gains
-from aerofdc.sdi import WINDOW_S
+from aerofdc.data.augment import M_ROWS, METHODS, N_COLS
+from aerofdc.data.sdi import WINDOW_S
+from aerofdc.errors import ConfigError
+from aerofdc.sim import jsbsim_models
+from aerofdc.sim.pilots import PILOTS, Gains
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
 SIM_HZ = 120
 OPTIMIZERS = ("sgd", "adam")
-SCHEDULERS = ("none", "onecycle", "cosine")  # per-step lr schedules (aerofdc.train)
-CRITERIA = ("random", "l1", "l2", "taylor")  # pruning criteria (aerofdc.prune)
+SCHEDULERS = ("none", "onecycle", "cosine")  # per-step lr schedules (aerofdc.nets.train)
+CRITERIA = ("random", "l1", "l2", "taylor")  # pruning criteria (aerofdc.pruning.prune)
 TUNE_OBJECTIVES = ("accuracy", "pareto")
 CAM_METHODS = ("gradcam", "gradcam++")  # pytorch_grad_cam.GradCAM, GradCAMPlusPlus
 CAM_TARGETS = ("label", "predicted")
 GENERALIZE_MODELS = ("vgg16", "shallow_cnn", "boosting")
-
-
-class ConfigError(ValueError):
-    """A config value that cannot work; the message names the key."""
 
 
 @dataclass
@@ -117,7 +114,7 @@ class Inject:
 
 @dataclass
 class Sdi:
-    # The window is the paper's fixed Delta T = 30 s (aerofdc.sdi.WINDOW_S): the SDI's 31
+    # The window is the paper's fixed Delta T = 30 s (aerofdc.data.sdi.WINDOW_S): the SDI's 31
     # columns, the detector and every model file assume it, so it is not a setting.
     stride_s: float = 5.0
     min_fault_s: float = 2.0
@@ -354,8 +351,8 @@ def validate(raw: DictConfig | dict) -> Config:
 
 
 def _validate_training(cfg: Config) -> None:
-    from aerofdc.folds import SPLITTERS
-    from aerofdc.model import ARCHS, WEIGHT_SOURCES
+    from aerofdc.data.folds import SPLITTERS
+    from aerofdc.nets.model import ARCHS, WEIGHT_SOURCES
 
     m, t, cv = cfg.model, cfg.train, cfg.cv
     _check(m.arch in ARCHS, "model.arch", f"unknown {m.arch!r}; known: {', '.join(ARCHS)}")

@@ -9,9 +9,9 @@ from pathlib import Path
 import mlflow
 import numpy as np
 
-from aerofdc.evaluate import predict
-from aerofdc.modelfile import load_model_file
-from aerofdc.sdi import N_COLUMNS, N_ROWS
+from aerofdc.data.sdi import N_COLUMNS, N_ROWS
+from aerofdc.nets.evaluate import predict
+from aerofdc.nets.modelfile import load_model_file
 
 FILE_TAG = "model_sha256"  # a version's model file, so a rerun of the same net reuses it
 

@@ -1,0 +1,100 @@
+"""Every path a stage reads or writes, spelt once (dvc.yaml, the one other place, lists the same).
+
+`Artifacts.of(cfg)` roots them at the config's `paths` section (data/, models/, reports/ by
+default; tests and `make ablate` point them elsewhere). The `require_*` helpers read what an
+earlier stage wrote and name that stage when it is missing.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from aerofdc.errors import InputError
+
+
+@dataclass(frozen=True)
+class Artifacts:
+    data: Path
+    models: Path
+    reports: Path
+
+    @classmethod
+    def of(cls, cfg: Any) -> Artifacts:
+        """The artifacts of a Config (anything with `paths.data`, `.models`, `.reports`)."""
+        return cls(Path(cfg.paths.data), Path(cfg.paths.models), Path(cfg.paths.reports))
+
+    @classmethod
+    def default(cls) -> Artifacts:
+        """What `make run` writes, seen from the repository root (conf/config.yaml's `paths`)."""
+        return cls(Path("data"), Path("models"), Path("reports"))
+
+    # data stages: simulate -> inject -> stack -> augment, folds
+    @property
+    def flights(self) -> Path:
+        return self.data / "flights"
+
+    @property
+    def injected(self) -> Path:
+        return self.data / "injected"
+
+    @property
+    def sdi(self) -> Path:
+        return self.data / "sdi"
+
+    @property
+    def folds_dir(self) -> Path:
+        return self.data / "folds"
+
+    @property
+    def folds(self) -> Path:
+        return self.folds_dir / "folds.parquet"
+
+    @property
+    def index_maps(self) -> Path:
+        return self.data / "augment"
+
+    def index_map(self, method: str) -> Path:
+        return self.index_maps / f"{method}.npy"
+
+    @property
+    def generalize(self) -> Path:
+        return self.data / "generalize"
+
+    # nets: finetune -> compare -> prune -> evaluate
+    def finetuned(self, method: str, fold: int) -> Path:
+        """A fine-tuned fold's directory (last.ckpt, history.csv, model.pt, summary.json)."""
+        return self.models / "finetune" / method / f"fold{fold}"
+
+    def pruned(self, criterion: str) -> Path:
+        return self.models / "pruned" / criterion
+
+    def pruned_model(self, criterion: str, fold: int) -> Path:
+        return self.pruned(criterion) / f"fold{fold}.pt"
+
+    @property
+    def augment_pick(self) -> Path:
+        return self.reports / "augment_pick.json"
+
+    @property
+    def best_model(self) -> Path:
+        return self.reports / "best_model.json"
+
+    def require(self, path: Path, stage: str) -> Path:
+        """`path`, or an InputError naming the stage that writes it."""
+        if not path.exists():
+            raise InputError(f"{path}: missing; run the {stage} stage first")
+        return path
+
+    def require_picked_method(self) -> str:
+        """The augmentation method compare picked for pruning."""
+        return json.loads(self.require(self.augment_pick, "compare").read_text())["method"]
+
+    def require_parent(self, method: str, fold: int) -> Path:
+        """The fine-tuned model file of `method` x `fold`, the parent a pruned net starts from."""
+        path = self.finetuned(method, fold) / "model.pt"
+        if not path.is_file():
+            raise InputError(f"{path}: missing; run finetune for {method} fold {fold} first")
+        return path

@@ -1,0 +1,151 @@
+"""The SDI store as a LightningDataModule: one cross-validation fold, inflated on the device.
+
+Batches leave the DataLoader as raw 15 x 31 SDIs read from the memory-mapped store; after
+they reach the training device, `on_after_batch_transfer` gathers them through the method's
+index map into S x S images. Nothing inflated is ever stored (at 224^2 the paper's 112k SDIs
+would be 22 GB). Validation loaders are [val, test]: the paper scores the test part at the
+end of every epoch, and both parts are seen together after each training epoch.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import pandas as pd
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from aerofdc.artifacts import Artifacts
+from aerofdc.data import folds as folds_mod
+from aerofdc.data.augment import to_images
+from aerofdc.errors import InputError
+
+VAL, TEST = 0, 1  # indices of the validation loaders
+
+
+class WindowDataset(Dataset):
+    """(SDI [15, 31] float32, label) for the chosen window indices of the store."""
+
+    def __init__(self, sdi: np.ndarray, labels: np.ndarray, windows: np.ndarray):
+        self.sdi, self.labels, self.windows = sdi, labels, windows
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, i: int):
+        w = self.windows[i]
+        return torch.from_numpy(np.array(self.sdi[w])), int(self.labels[w])
+
+
+class EpochShuffle(Sampler[int]):
+    """A shuffle that is a function of (seed, epoch): a fold resumed at epoch k draws epoch k's
+    order, not epoch 1's (Lightning calls `set_epoch` before every training epoch)."""
+
+    def __init__(self, n: int, seed: int):
+        self.n, self.seed, self.epoch = n, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        generator = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.randperm(self.n, generator=generator).tolist())
+
+
+def read_store(store: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The memory-mapped SDIs and their labels; InputError names a missing or mismatched file."""
+    for name in ("sdi.npy", "labels.npy"):
+        if not (store / name).is_file():
+            raise InputError(f"{store / name}: missing; run the stack stage first")
+    sdi, labels = np.load(store / "sdi.npy", mmap_mode="r"), np.load(store / "labels.npy")
+    if sdi.ndim != 3 or len(sdi) != len(labels):
+        raise InputError(f"{store / 'sdi.npy'}: shape {sdi.shape} does not match {len(labels)} labels")
+    return sdi, labels
+
+
+def read_index_map(path: Path, image_size: int) -> np.ndarray:
+    if not path.is_file():
+        raise InputError(f"{path}: missing; run the augment stage for this method first")
+    index = np.load(path)
+    if index.shape != (image_size, image_size):
+        raise InputError(f"{path}: a {index.shape} map, but augment.image_size is {image_size}; rerun augment")
+    return index
+
+
+def read_folds(path: Path, n_windows: int) -> pd.DataFrame:
+    if not path.is_file():
+        raise InputError(f"{path}: missing; run the folds stage first")
+    table = pd.read_parquet(path)
+    if table.window.max() + 1 != n_windows:
+        raise InputError(f"{path}: made for {table.window.max() + 1} windows, the SDI store has {n_windows}; rerun folds")
+    return table
+
+
+class SdiDataModule(L.LightningDataModule):
+    def __init__(self, store: Path, folds_file: Path, index_map_file: Path | None, *, image_size: int, splitter: str,
+                 fold: int, batch_size: int, eval_batch_size: int, mean: float, std: float, seed: int,
+                 score_test: bool = True, train_fraction: float = 1.0):
+        super().__init__()
+        self.sdi, self.labels = read_store(Path(store))
+        table = read_folds(Path(folds_file), len(self.labels))
+        self.windows = {role: folds_mod.windows(table, splitter, fold, role) for role in ("train", "val", "test")}
+        if train_fraction < 1:  # a seeded subset, in store order (tuning trials train on it)
+            train = self.windows["train"]
+            keep = np.random.default_rng(seed).choice(len(train), max(1, round(train_fraction * len(train))), replace=False)
+            self.windows["train"] = train[np.sort(keep)]
+        for role, w in self.windows.items():
+            if len(w) == 0:
+                raise InputError(f"{folds_file}: no {role} windows in fold {fold} of splitter {splitter}")
+        # no index map: the raw 15 x 31 SDI is the input (the shallow-CNN baseline)
+        self.index = None if index_map_file is None else torch.from_numpy(read_index_map(Path(index_map_file), image_size))
+        self.batch_size, self.eval_batch_size = batch_size, eval_batch_size
+        self.mean, self.std, self.seed = mean, std, seed
+        self.score_test = score_test  # False for tuning: validation only
+
+    def _loader(self, role: str, batch_size: int, shuffle: bool) -> DataLoader:
+        # 0 workers: the store is small and in the page cache, and on a 2-core CPU a worker
+        # process competes with training (measured: more than 2x slower).
+        windows = self.windows[role]
+        sampler = EpochShuffle(len(windows), self.seed) if shuffle else None
+        # A loader's own generator: each iterator draws a seed from it, which would otherwise
+        # come from the global generator that dropout uses (and differ on resume).
+        return DataLoader(WindowDataset(self.sdi, self.labels, windows), batch_size=batch_size,
+                          sampler=sampler, generator=torch.Generator().manual_seed(self.seed), num_workers=0)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", self.batch_size, shuffle=True)
+
+    def val_dataloader(self) -> list[DataLoader]:
+        loaders = [self._loader("val", self.eval_batch_size, False)]
+        if self.score_test:
+            loaders.append(self._loader("test", self.eval_batch_size, False))
+        return loaders
+
+    def images(self, batch):
+        """A (SDIs, labels) batch from a loader as network input, on the SDIs' device."""
+        return self.on_after_batch_transfer(batch, 0)
+
+    def on_after_batch_transfer(self, batch, dataloader_idx: int):
+        sdi, labels = batch
+        if self.index is None:
+            return ((sdi - self.mean) / self.std)[:, None], labels
+        if self.index.device != sdi.device:
+            self.index = self.index.to(sdi.device)
+        return to_images(sdi, self.index, self.mean, self.std), labels
+
+
+def datamodule_for(cfg, method: str, fold: int, score_test: bool = True,
+                   train_fraction: float = 1.0) -> SdiDataModule:
+    """The SDI store of a Config (`cfg`) as one method x fold of `cfg.cv.splitter` (test part
+    scored unless tuning; `train_fraction` < 1 keeps a seeded random subset of the training part)."""
+    art, t = Artifacts.of(cfg), cfg.train
+    return SdiDataModule(
+        art.sdi, art.folds, art.index_map(method),
+        image_size=cfg.augment.image_size, splitter=cfg.cv.splitter, fold=fold, batch_size=t.batch_size,
+        eval_batch_size=t.eval_batch_size, mean=cfg.model.mean, std=cfg.model.std, seed=t.seed + fold,
+        score_test=score_test, train_fraction=train_fraction)

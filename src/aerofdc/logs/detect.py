@@ -1,0 +1,223 @@
+"""Sensor faults on a flight log: which sensor failed, when, and how soon we would have known.
+
+`classify_log` slides the 30 s window every second over a checked log (aerofdc.logs.flightlog),
+stacks and normalises each window with the stack stage's own functions (`sample_windows`
+interpolates at the 1 Hz column times, i.e. resamples to 1 Hz; `normalise_rows`) and
+classifies it with a model file or an MLflow model; the persistence rule (aerofdc.logs.persistence,
+k of n windows) turns window answers (`case`) into declared faults (`declared`). `episodes`
+turns declared faults into fault episodes; `log_measures` scores them against a log's true
+per-sample labels.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from aerofdc.artifacts import Artifacts
+from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
+from aerofdc.data.sdi import WINDOW_S, label_windows, normalise_rows, sample_windows, window_ends
+from aerofdc.errors import InputError
+from aerofdc.logs.flightlog import FlightLog
+from aerofdc.logs.persistence import choose, declare, rule_of, runs
+from aerofdc.nets.evaluate import predict, scores
+from aerofdc.nets.modelfile import load_model_file
+
+STRIDE_S = 1.0
+PROB_COLUMNS = tuple(f"p{c}" for c in range(N_CLASSES))
+
+
+def default_model(art: Artifacts | None = None) -> str:
+    """The best pruned net's file, as evaluate named it (the file its MLflow registry entry carries)."""
+    best = (art or Artifacts.default()).best_model
+    if not best.is_file():
+        raise InputError(f"{best}: missing, so there is no default model; pass --model FILE or URI, "
+                         "or run the pipeline (make run)")
+    return json.loads(best.read_text())["pruned"]
+
+
+def load_detector(model: str):
+    """(net, metadata) from a model file (aerofdc.nets.modelfile) or an MLflow model URI
+    (`models:/aerofdc-vgg16-fdc@best`, `runs:/<id>/model`) of the registry's pyfunc."""
+    if ":/" in model:
+        import mlflow
+
+        from aerofdc.config import Tracking, load_params
+        from aerofdc.tracking import setup
+
+        # the store the pipeline wrote: tracking.uri of ./params.yaml (else its default)
+        params = Path("params.yaml")
+        tracking = load_params(params).tracking if params.is_file() else Tracking()
+        setup(tracking.uri, tracking.experiment)
+        try:
+            wrapped = mlflow.pyfunc.load_model(model).unwrap_python_model()
+        except mlflow.exceptions.MlflowException as err:
+            raise InputError(f"{model}: cannot be loaded from MLflow: {str(err).splitlines()[0]}") from None
+        return wrapped.net, wrapped.meta
+    path = Path(model)
+    if not path.is_file():
+        raise InputError(f"{path}: model file not found")
+    try:
+        return load_model_file(path)
+    except ValueError as err:  # not a model file, a foreign pickle, weights of other widths
+        raise InputError(str(err)) from None
+
+
+def log_windows(log: FlightLog, window_s: float = WINDOW_S, stride_s: float = STRIDE_S) -> tuple[np.ndarray, np.ndarray]:
+    """(t_end [N], SDIs [N, 15, 31]) of every window, except those containing a reported gap."""
+    t_end = window_ends(log.time_s[0], log.time_s[-1], window_s, stride_s)
+    keep = np.ones(len(t_end), dtype=bool)
+    for start, end in log.gaps:
+        keep &= ~((t_end - window_s < end) & (t_end > start))
+    t_end = t_end[keep]
+    if len(t_end) == 0:
+        raise InputError(f"{log.path}: no {window_s:g} s window without a gap")
+    return t_end, normalise_rows(sample_windows(log.time_s, log.values, t_end, window_s))
+
+
+def classify_log(log: FlightLog, net, meta: dict[str, Any], rule: tuple[int, int] | None = None,
+                 ) -> tuple[pd.DataFrame, float]:
+    """One row per window (t_end_s, case: the window's answer, declared: after the persistence
+    rule `rule` = (k, n), by default the model's; p0..p9) and the windows per second processed
+    (stacking and classification together, on this machine)."""
+    started = time.perf_counter()
+    t_end, sdi = log_windows(log)
+    with torch.inference_mode():
+        probs = predict(net, meta, sdi)
+    rate = len(t_end) / (time.perf_counter() - started)
+    k, n = rule or rule_of(meta)
+    case = probs.argmax(1)
+    table = pd.DataFrame({"t_end_s": t_end, "case": case, "declared": declare(case, runs(t_end, STRIDE_S), k, n)})
+    for c, name in enumerate(PROB_COLUMNS):
+        table[name] = probs[:, c]
+    return table, rate
+
+
+def declared(windows: pd.DataFrame) -> np.ndarray:
+    """The declared fault per window (the window answers where no rule was applied)."""
+    return (windows.declared if "declared" in windows else windows.case).to_numpy()
+
+
+def episodes(windows: pd.DataFrame) -> pd.DataFrame:
+    """Runs of consecutive windows declaring the same fault: case, name, sensors, the end times
+    of the first and last window of the run (start_s, end_s), and its length in windows."""
+    case = declared(windows)
+    t = windows.t_end_s.to_numpy()
+    new_run = np.ones(len(case), dtype=bool)
+    new_run[1:] = (case[1:] != case[:-1]) | (np.diff(t) > STRIDE_S * 1.5)
+    run = np.cumsum(new_run)
+    rows = []
+    for _, idx in pd.Series(np.arange(len(case))).groupby(run):
+        c = int(case[idx.iloc[0]])
+        if c:
+            rows.append({"case": c, "name": CLASS_NAMES[c], "sensors": ",".join(FAULT_CASES[c].sensors),
+                         "start_s": float(t[idx.iloc[0]]), "end_s": float(t[idx.iloc[-1]]), "windows": len(idx)})
+    return pd.DataFrame(rows, columns=["case", "name", "sensors", "start_s", "end_s", "windows"])
+
+
+def read_labels(path: Path) -> pd.DataFrame:
+    """The fault table (fault_id, case, start_s, end_s) of a per-sample labels file
+    (time_s, case, fault_id; as `aerofdc simulate-log` writes it); end_s is exclusive."""
+    if not path.is_file():
+        raise InputError(f"{path}: labels file not found")
+    labels = pd.read_csv(path)
+    for column in ("time_s", "case", "fault_id"):
+        if column not in labels:
+            raise InputError(f"{path}: column {column} missing; a labels file has time_s, case, fault_id")
+    t = labels.time_s.to_numpy(dtype=np.float64)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    faulty = labels[labels.fault_id >= 0]
+    grouped = faulty.groupby("fault_id")
+    return pd.DataFrame({"fault_id": grouped.size().index, "case": grouped.case.first().to_numpy(),
+                         "start_s": grouped.time_s.min().to_numpy(), "end_s": grouped.time_s.max().to_numpy() + dt})
+
+
+def _sensor_set(case: int) -> tuple[str, ...]:
+    return FAULT_CASES[case].sensors if case else ()
+
+
+def log_measures(windows: pd.DataFrame, faults: pd.DataFrame, *, window_s: float = WINDOW_S,
+                 min_fault_s: float = 2.0) -> tuple[dict[str, Any], pd.DataFrame]:
+    """Measures of a log's window answers against its fault table.
+
+    Truth per window is the stack stage's label rule (`label_windows`). Returns the summary
+    (window accuracy, macro-F1, per-class F1 and isolation accuracy of the window answers;
+    episodes detected, median and max detection delay, false alarms per fault-free flight hour
+    of the declared faults) and one row per fault episode (detected, delay_s from onset to the
+    first window declaring the right case).
+    """
+    t_end = windows.t_end_s.to_numpy()
+    predicted = windows.case.to_numpy()
+    alarms = declared(windows)
+    truth = label_windows(t_end, faults, window_s, min_fault_s)
+    s = scores(truth.case.to_numpy(), predicted)
+    rows = []
+    for f in faults.itertuples():
+        near = (t_end >= f.start_s) & (t_end - window_s < f.end_s)
+        hits = np.flatnonzero(near & (alarms == f.case))
+        rows.append({"fault_id": f.fault_id, "case": int(f.case), "name": CLASS_NAMES[int(f.case)],
+                     "start_s": f.start_s, "end_s": f.end_s, "detected": len(hits) > 0,
+                     "delay_s": float(t_end[hits[0]] - f.start_s) if len(hits) else float("nan")})
+    per_fault = pd.DataFrame(rows, columns=["fault_id", "case", "name", "start_s", "end_s", "detected", "delay_s"])
+    clean = (truth.case.to_numpy() == 0) & ~truth.faulty_unlabelled.to_numpy()
+    alarm = clean & (alarms != 0)
+    alarm_starts = alarm & ~np.concatenate([[False], alarm[:-1] & clean[:-1]])
+    clean_hours = clean.sum() * STRIDE_S / 3600.0
+    named_fault = (truth.case.to_numpy() > 0) & (predicted > 0)
+    isolated = [_sensor_set(int(a)) == _sensor_set(int(b))
+                for a, b in zip(truth.case.to_numpy()[named_fault], predicted[named_fault])]
+    summary = {
+        "windows": len(t_end), "window_accuracy": s["accuracy"], "macro_f1": s["macro_f1"],
+        "per_class_f1": {CLASS_NAMES[r.cls]: float(r.f1) for r in s["per_class"].rename(columns={"class": "cls"}).itertuples()},
+        "faults": len(per_fault), "detected": int(per_fault.detected.sum()),
+        "detection_rate": float(per_fault.detected.mean()) if len(per_fault) else float("nan"),
+        "median_delay_s": float(per_fault.delay_s.median()) if per_fault.detected.any() else float("nan"),
+        "max_delay_s": float(per_fault.delay_s.max()) if per_fault.detected.any() else float("nan"),
+        "fault_free_hours": clean_hours,
+        "false_alarms": int(alarm_starts.sum()),
+        "false_alarms_per_hour": float(alarm_starts.sum() / clean_hours) if clean_hours else float("nan"),
+        "isolation_accuracy": float(np.mean(isolated)) if isolated else float("nan"),
+    }
+    return summary, per_fault
+
+
+def validation_spans(art: Artifacts, splitter: str = "grouped", fold: int = 0) -> list[tuple[FlightLog, pd.DataFrame]]:
+    """The validation part of fold `fold` of `splitter` (whole 300 s segments for `grouped`) as
+    flight-log stretches of the training flights, each with the flight's faults overlapping
+    it: what a detector's persistence rule is chosen on, never the flights it is scored on."""
+    from aerofdc.data.datamodule import read_folds
+    from aerofdc.data.folds import windows as fold_windows
+    from aerofdc.data.signals import COLUMNS, TIME_COLUMN
+
+    meta = pd.read_parquet(art.sdi / "meta.parquet")
+    table = read_folds(art.folds, len(meta))
+    val = meta.iloc[fold_windows(table, splitter, fold, "val")]
+    injected = art.injected
+    faults = pd.read_parquet(injected / "faults.parquet")
+    out = []
+    for flight, part in val.groupby("flight"):
+        if not (injected / f"{flight}.parquet").is_file():
+            raise InputError(f"{injected / f'{flight}.parquet'}: missing; run the inject stage")
+        samples = pd.read_parquet(injected / f"{flight}.parquet")
+        t, values = samples[TIME_COLUMN].to_numpy(), samples[list(COLUMNS)].to_numpy()
+        mine = faults[faults.flight == flight]
+        for _, seg in part.groupby("segment"):
+            first, last = seg.t_end.min(), seg.t_end.max()
+            inside = (t >= first - WINDOW_S) & (t <= last + 1e-9)
+            log = FlightLog(Path(f"{flight}@{first:g}s"), t[inside], values[inside], [])
+            overlapping = mine[(mine.end_s > first - WINDOW_S) & (mine.start_s < last)]
+            out.append((log, overlapping[["fault_id", "case", "start_s", "end_s"]]))
+    return out
+
+
+def choose_rule(net, meta: dict[str, Any], spans: list[tuple[FlightLog, pd.DataFrame]],
+                min_fault_s: float) -> tuple[dict[str, int], pd.DataFrame]:
+    """The persistence rule for `net` on validation `spans` (aerofdc.logs.persistence.choose)."""
+    scored = [(classify_log(log, net, meta, rule=(1, 1))[0], faults) for log, faults in spans]
+    return choose(scored, lambda w, f: log_measures(w, f, min_fault_s=min_fault_s), STRIDE_S)

@@ -1,0 +1,57 @@
+"""Model files: a VGG16-FDC (pruned or not) as its widths, its metadata and a plain state dict.
+
+A pruned VGG16-FDC is fully described by its 13 conv and 2 hidden widths, its layout
+(batch norm or not) and its dropout, so a file holds those, the metadata later stages and `detect` need (augmentation method, image size, class
+names, normalisation, ...) and the state dict: it loads with `torch.load(weights_only=True)`
+into a rebuilt net, without Lightning or the pruning code.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from aerofdc.io import atomic_file
+from aerofdc.nets.model import DROPOUT, build_from_widths, dropout_of, has_batch_norm, widths_of
+
+FORMAT = "aerofdc.vgg16_fdc/1"
+
+
+def save_model_file(path: str | Path, model: nn.Module, metadata: dict[str, Any]) -> None:
+    """Write `model` and `metadata` (plain str/int/float/bool/list/dict values) atomically."""
+    convs, hidden = widths_of(model)
+    payload = {
+        "format": FORMAT,
+        "conv_widths": convs,
+        "hidden_widths": hidden,
+        "batch_norm": has_batch_norm(model),
+        "dropout": dropout_of(model),
+        "num_classes": model.classifier[-1].out_features,
+        "metadata": metadata,
+        "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+    }
+    with atomic_file(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
+    """The rebuilt net (eval mode, CPU) and its metadata; ValueError names a file that is not one."""
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:  # torn, foreign pickle
+        raise ValueError(f"{path}: not a readable model file ({str(err).splitlines()[0]})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{path}: not an aerofdc model file (format {FORMAT!r} expected)")
+    try:
+        # files written before vgg16_bn existed hold neither key: plain VGG16, torchvision's dropout
+        model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"],
+                                  payload.get("batch_norm", False), payload.get("dropout", DROPOUT))
+        model.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, RuntimeError) as err:  # a key missing, weights of other widths
+        raise ValueError(f"{path}: a damaged model file: {str(err).splitlines()[0]}") from None
+    return model.eval(), payload["metadata"]

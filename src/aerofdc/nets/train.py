@@ -1,0 +1,199 @@
+"""Fine-tuning VGG16-FDC on one cross-validation fold with PyTorch Lightning.
+
+`FdcModule` is the paper's recipe (SGD, momentum 0.9, constant lr, cross-entropy, no early
+stopping) with the optimiser, a per-step lr schedule (none | onecycle | cosine with linear
+warm-up) and label smoothing as config. After every training epoch it scores the validation
+and the test part (the paper's protocol: the test part is scored at the end of every epoch)
+and appends one row to its history, which travels inside the checkpoint: a resumed fold
+keeps every epoch it already trained.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import pickle
+import warnings
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from torch import nn
+from torchmetrics import MeanMetric, MetricCollection
+from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
+
+from aerofdc.config import OPTIMIZERS, SCHEDULERS, Train
+from aerofdc.data.datamodule import TEST, VAL
+from aerofdc.data.faults import N_CLASSES
+from aerofdc.io import atomic_file
+
+SPLITS = ("train", "val", "test")
+
+# Lightning's start-up banner (accelerators, a cloud-logger tip) and a torch-internal
+# deprecation repeat in every fold's log; our own lines say what ran.
+logging.getLogger("lightning.pytorch.utilities.rank_zero").setLevel(logging.WARNING)
+warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
+
+
+class FdcModule(L.LightningModule):
+    def __init__(self, net: nn.Module, *, num_classes: int, optimizer: str, lr: float, momentum: float,
+                 weight_decay: float, scheduler: str = "none", warmup_fraction: float = 0.0,
+                 label_smoothing: float = 0.0, channels_last: bool = False, seed: int = 0):
+        super().__init__()
+        self.net = net
+        self.optimizer, self.lr, self.momentum, self.weight_decay = optimizer, lr, momentum, weight_decay
+        self.scheduler, self.warmup_fraction, self.label_smoothing = scheduler, warmup_fraction, label_smoothing
+        self.channels_last, self.seed = channels_last, seed
+        # ModuleDict keys must not shadow nn.Module attributes ("train" is a method)
+        self.metrics = nn.ModuleDict({f"{split}_split": MetricCollection({
+            "acc": MulticlassAccuracy(num_classes, average="micro"),
+            "f1": MulticlassF1Score(num_classes, average="macro"),
+        }) for split in SPLITS})
+        self.losses = nn.ModuleDict({f"{split}_split": MeanMetric() for split in SPLITS})
+        self.history: list[dict[str, float]] = []
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if self.channels_last:
+            images = images.contiguous(memory_format=torch.channels_last)
+        return self.net(images)
+
+    def _score(self, split: str, batch) -> torch.Tensor:
+        images, labels = batch
+        logits = self(images)
+        # label smoothing shapes the training loss only; val/test losses stay plain cross-entropy
+        smoothing = self.label_smoothing if split == "train" else 0.0
+        loss = nn.functional.cross_entropy(logits, labels, label_smoothing=smoothing)
+        self.losses[f"{split}_split"].update(loss.detach(), weight=len(labels))
+        self.metrics[f"{split}_split"].update(logits.detach(), labels)
+        return loss
+
+    def on_train_epoch_start(self) -> None:
+        # Dropout draws from the global generator: seeded per epoch, a resumed fold draws the
+        # masks the uninterrupted one would (the shuffle is per epoch too: data.EpochShuffle).
+        torch.manual_seed(self.seed * 100_003 + self.current_epoch)
+
+    def training_step(self, batch, batch_idx: int) -> torch.Tensor:
+        loss = self._score("train", batch)
+        self.log("loss", loss.detach(), prog_bar=True, on_step=True, on_epoch=False)
+        return loss
+
+    def validation_step(self, batch, batch_idx: int, dataloader_idx: int = 0) -> None:
+        self._score({VAL: "val", TEST: "test"}[dataloader_idx], batch)
+
+    def on_validation_epoch_end(self) -> None:
+        # Runs after the epoch's last training batch, so the train metrics cover the whole epoch.
+        if self.trainer.sanity_checking:
+            return
+        row: dict[str, float] = {"epoch": self.current_epoch + 1}
+        for split in SPLITS:
+            loss, metrics = self.losses[f"{split}_split"], self.metrics[f"{split}_split"]
+            if loss.update_count == 0:  # e.g. no test loader: tuning never sees test data
+                continue
+            row[f"{split}_loss"] = float(loss.compute())
+            for name, value in metrics.compute().items():
+                row[f"{split}_{name}"] = float(value)
+            loss.reset()
+            metrics.reset()
+        self.history.append(row)
+        self.log_dict({k: row[k] for k in ("val_acc", "test_acc") if k in row}, prog_bar=True)
+
+    def _optimizer(self) -> torch.optim.Optimizer:
+        params = self.net.parameters()
+        if self.optimizer == "sgd":
+            return torch.optim.SGD(params, lr=self.lr, momentum=self.momentum, weight_decay=self.weight_decay)
+        if self.optimizer == "adam":  # decoupled weight decay (AdamW); equal to Adam at weight_decay 0
+            return torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
+        raise ValueError(f"train.optimizer: unknown {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+
+    def configure_optimizers(self):
+        optimizer = self._optimizer()
+        if self.scheduler == "none":
+            return optimizer
+        steps = max(1, int(self.trainer.estimated_stepping_batches))
+        warmup = self.warmup_fraction
+        if self.scheduler == "onecycle":  # lr rises to train.lr over the warm-up share, then anneals
+            schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=self.lr, total_steps=steps,
+                                                           pct_start=max(warmup, 1e-3))
+        elif self.scheduler == "cosine":  # linear warm-up, then cosine decay to zero
+            rise = max(1, round(warmup * steps))
+
+            def factor(step: int) -> float:
+                if step < rise:
+                    return (step + 1) / rise
+                return 0.5 * (1 + math.cos(math.pi * min(1.0, (step - rise) / max(1, steps - rise))))
+
+            schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+        else:
+            raise ValueError(f"train.scheduler: unknown {self.scheduler!r}; known: {', '.join(SCHEDULERS)}")
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["aerofdc_history"] = list(self.history)
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self.history = list(checkpoint.get("aerofdc_history", []))
+
+
+def fdc_module(net: nn.Module, t: Train, **changes: Any) -> FdcModule:
+    """An FdcModule with the recipe of `t` (train config section); `changes` override single
+    settings, e.g. the shallow baseline's own optimiser and lr."""
+    recipe = {"optimizer": t.optimizer, "lr": t.lr, "momentum": t.momentum, "weight_decay": t.weight_decay,
+              "scheduler": t.scheduler, "warmup_fraction": t.warmup_fraction,
+              "label_smoothing": t.label_smoothing, "channels_last": t.channels_last, "seed": t.seed}
+    return FdcModule(net, num_classes=N_CLASSES, **(recipe | changes))
+
+
+class EpochEnd(L.Callback):
+    """After each epoch: save `last.ckpt` atomically (write, then rename, so a kill mid-write
+    leaves the previous checkpoint intact; Lightning's ModelCheckpoint writes in place), then
+    hand the epoch's history row to `on_row` (history.csv, MLflow)."""
+
+    def __init__(self, checkpoint: Path, on_row, extra: dict[str, Any]):
+        self.checkpoint, self.on_row, self.extra = Path(checkpoint), on_row, extra
+
+    def on_train_epoch_end(self, trainer: L.Trainer, module: FdcModule) -> None:
+        with atomic_file(self.checkpoint) as tmp:
+            trainer.save_checkpoint(tmp, weights_only=False)  # full state: optimiser, loops, history
+        self.on_row(module.history)
+
+    def state_dict(self) -> dict[str, Any]:
+        return dict(self.extra)  # e.g. the config fingerprint, checked before resuming
+
+
+def read_checkpoint_extra(path: Path) -> dict[str, Any] | None:
+    """The EpochEnd state saved in a checkpoint, or None when the file is unreadable."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError):  # torn or foreign file
+        return None
+    for key, state in ckpt.get("callbacks", {}).items():
+        if key.startswith("EpochEnd"):
+            return state
+    return None
+
+
+def table4_accuracy(history: list[dict[str, float]], last: int = 5) -> float:
+    """The paper's fold number: mean test accuracy of the last min(`last`, epochs) epochs."""
+    tail = history[-min(last, len(history)):]
+    return sum(row["test_acc"] for row in tail) / len(tail)
+
+
+def make_trainer(epochs: int, accelerator: str, precision: str, callbacks=(), progress: bool = True,
+                 root: Path | None = None) -> L.Trainer:
+    """A Trainer as every stage uses it: no logger (MLflow is written by the stages), no
+    Lightning checkpoints (EpochEnd writes them), no sanity validation (it would add a history row)."""
+    return L.Trainer(
+        max_epochs=epochs, accelerator=accelerator, devices=1, precision=precision, logger=False,
+        enable_checkpointing=False, enable_model_summary=False, num_sanity_val_steps=0,
+        enable_progress_bar=progress, callbacks=list(callbacks), default_root_dir=root,
+    )
+
+
+def resolve_precision(precision: str, accelerator: str) -> str:
+    """`auto`: bf16-mixed on a CUDA GPU with bf16 units, else fp32 (bf16 is 10-130x slower on
+    CPUs without bf16 units, measured here)."""
+    if precision != "auto":
+        return precision
+    gpu = accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
+    return "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"

@@ -1,0 +1,132 @@
+"""Structured channel pruning of VGG16-FDC with Torch-Pruning, by four criteria.
+
+- `random`: Torch-Pruning's RandomImportance;
+- `l1`, `l2`: the L1 / L2 norm of each filter's own weights (MagnitudeImportance with
+  group_reduction "first": the layer whose channels go, not the whole dependency group);
+- `taylor`: the paper's Eq. 14-17 (Molchanov et al. 2016), `ActivationTaylorImportance` below:
+  per output channel k of layer l, |1/M sum_m dC/dz_{l,m}^(k) z_{l,m}^(k)| over the M positions
+  of its feature map, averaged over the samples of several training batches. Torch-Pruning's
+  own TaylorImportance scores weight x gradient products over a group: another estimate.
+  In vgg16_bn, z is the BatchNorm2d output (the feature map the ReLU sees): the conv's own
+  output has an arbitrary per-channel scale and offset that BN removes.
+
+All four are structured (whole channels and neurons go), so the pruned net is smaller and
+faster with dense kernels; the paper calls its L1 "unstructured", which would shrink neither.
+Every conv and both hidden Linear layers are pruned by the same ratio, but each keeps at least
+`min_channels` (a narrow net's 16-channel convs would keep 1 at ratio 0.9: a one-channel
+bottleneck); the 10-class layer is never pruned. Torch-Pruning's dependency graph removes each
+BatchNorm2d channel with its conv's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterable, Iterator
+
+import torch
+import torch_pruning as tp
+from torch import nn
+
+from aerofdc.config import CRITERIA
+from aerofdc.nets.model import conv_blocks, relus_out_of_place
+
+__all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "prune"]
+
+
+def _scored_layers(model: nn.Module) -> dict[nn.Module, nn.Module]:
+    """Each pruned layer (every conv, every Linear but the head) -> the module whose output
+    is its z: the layer itself, or a conv's BatchNorm2d in vgg16_bn."""
+    convs = [m for m in model.features if isinstance(m, nn.Conv2d)]
+    linears = [m for m in model.modules() if isinstance(m, nn.Linear)]
+    return dict(zip(convs, conv_blocks(model), strict=True)) | {m: m for m in linears[:-1]}
+
+
+@contextlib.contextmanager
+def _out_of_place_relus(model: nn.Module) -> Iterator[None]:
+    relus = relus_out_of_place(model)
+    try:
+        yield
+    finally:
+        for m in relus:
+            m.inplace = True
+
+
+class ActivationTaylorImportance(tp.importance.Importance):
+    """The paper's Taylor criterion (Eq. 17), accumulated by `accumulate` before pruning."""
+
+    def __init__(self) -> None:
+        self.sums: dict[nn.Module, torch.Tensor] = {}
+        self.samples = 0
+
+    def accumulate(self, model: nn.Module, batches: Iterable[tuple[torch.Tensor, torch.Tensor]]) -> None:
+        """Add the per-sample |mean_m dC/dz z| of every pruned layer for each (images, labels) batch;
+        C is the cross-entropy of the batch."""
+        layers = _scored_layers(model)
+
+        def keep_output(module, output):
+            def on_grad(grad):
+                per_sample = (grad * output).flatten(2).mean(2) if output.dim() == 4 else grad * output
+                total = per_sample.detach().abs().sum(0)
+                self.sums[module] = self.sums.get(module, 0) + total
+            output.register_hook(on_grad)
+
+        was_training = model.training
+        model.eval()  # dropout off: score the net that will be pruned, not a random thinning of it
+        hooks = [z.register_forward_hook(lambda _m, _i, out, layer=layer: keep_output(layer, out))
+                 for layer, z in layers.items()]
+        try:
+            with _out_of_place_relus(model):
+                for images, labels in batches:
+                    model.zero_grad(set_to_none=True)
+                    nn.functional.cross_entropy(model(images), labels).backward()
+                    self.samples += len(labels)
+        finally:
+            for h in hooks:
+                h.remove()
+            model.zero_grad(set_to_none=True)
+            model.train(was_training)
+        if self.sums and all(not bool(s.any()) for s in self.sums.values()):
+            raise RuntimeError("ActivationTaylorImportance: every Taylor score is zero (zero gradients: a dead "
+                               "net or a zero loss); it cannot rank channels")
+
+    def scores(self, module: nn.Module) -> torch.Tensor:
+        if module not in self.sums:
+            raise RuntimeError("ActivationTaylorImportance: call accumulate() before pruning")
+        return self.sums[module] / self.samples
+
+    @torch.no_grad()
+    def __call__(self, group) -> torch.Tensor:
+        dep, idxs = group[0]  # the root: the layer whose output channels the group removes
+        return self.scores(dep.target.module)[list(idxs)]
+
+
+def importance_for(criterion: str) -> tp.importance.Importance:
+    if criterion == "random":
+        return tp.importance.RandomImportance()
+    if criterion in ("l1", "l2"):
+        return tp.importance.MagnitudeImportance(p=int(criterion[1]), group_reduction="first", normalizer=None)
+    if criterion == "taylor":
+        return ActivationTaylorImportance()
+    raise ValueError(f"prune.criteria: unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
+
+
+def _layer_ratios(model: nn.Module, ratio: float, min_channels: int) -> dict[nn.Module, float]:
+    """Each pruned layer -> the share of its channels to remove: `ratio`, or less where the layer
+    would keep fewer than `min_channels` (it keeps all it has when it has no more)."""
+    widths = {m: m.out_channels if isinstance(m, nn.Conv2d) else m.out_features for m in _scored_layers(model)}
+    return {m: min(ratio, max(0.0, 1 - min_channels / width)) for m, width in widths.items()}
+
+
+def prune(model: nn.Module, importance: tp.importance.Importance, ratio: float, example: torch.Tensor,
+          min_channels: int = 1) -> nn.Module:
+    """Remove `ratio` of the channels of every conv and hidden Linear of `model` (in place), each
+    keeping at least `min_channels`."""
+    if not 0 <= ratio < 1:
+        raise ValueError(f"pruning ratio must lie in [0, 1), got {ratio}")
+    pruner = tp.pruner.BasePruner(
+        model, example, importance=importance, pruning_ratio=ratio,
+        pruning_ratio_dict=_layer_ratios(model, ratio, min_channels), global_pruning=False,
+        iterative_steps=1, ignored_layers=[model.classifier[-1]],
+    )
+    pruner.step()
+    return model

@@ -1,0 +1,175 @@
+"""Fine-tune VGG16-FDC on one augmentation method x cross-validation fold, resumably.
+
+A fold's directory (models/finetune/<method>/fold<k>/) holds:
+- `last.ckpt`: Lightning checkpoint after the latest epoch, with the per-epoch history and a
+  fingerprint of everything that shapes training (config, SDI store, folds, index map);
+- `history.csv`: one row per epoch (train/val/test loss, accuracy, macro-F1);
+- `model.pt`: the last epoch's net as a model file (aerofdc.nets.modelfile), what later stages use;
+- `summary.json`: the fold's numbers (the paper's Table 4 accuracy among them);
+- `curves.png`: the training curves.
+An interrupted fold resumes from `last.ckpt` with its history, but only when the fingerprint
+matches; after a config change it starts afresh.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import mlflow
+import pandas as pd
+import torch
+
+from aerofdc import tracking
+from aerofdc.artifacts import Artifacts
+from aerofdc.config import Config, as_dict
+from aerofdc.data.datamodule import datamodule_for
+from aerofdc.data.faults import CLASS_NAMES, N_CLASSES, majority_rate
+from aerofdc.errors import InputError
+from aerofdc.io import write_text
+from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
+from aerofdc.nets.modelfile import save_model_file
+from aerofdc.nets.train import (
+    EpochEnd,
+    fdc_module,
+    make_trainer,
+    read_checkpoint_extra,
+    resolve_precision,
+    table4_accuracy,
+)
+from aerofdc.report.figures import plot_training_curves
+
+log = logging.getLogger(__name__)
+
+# Settings that change how fast a fold trains, not what it learns: they may change on resume.
+_RUNTIME_KEYS = ("accelerator", "threads", "eval_batch_size")
+
+
+def input_files(cfg: Config, method: str) -> list[Path]:
+    art = Artifacts.of(cfg)
+    return [art.sdi / "sdi.npy", art.sdi / "labels.npy", art.folds, art.index_map(method)]
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def training_config(cfg: Config, method: str, fold: int) -> dict[str, Any]:
+    """Everything that shapes what a fold learns (logged to MLflow, fingerprinted)."""
+    train = {k: v for k, v in as_dict(cfg.train).items() if k not in _RUNTIME_KEYS}
+    cv = {k: v for k, v in as_dict(cfg.cv).items() if k not in ("folds", "fold")}
+    return {"method": method, "fold": fold, "image_size": cfg.augment.image_size,
+            "model": as_dict(cfg.model), "train": train, "cv": cv}
+
+
+def fingerprint(cfg: Config, method: str, fold: int) -> str:
+    h = hashlib.sha256(json.dumps(training_config(cfg, method, fold), sort_keys=True).encode())
+    for path in input_files(cfg, method):
+        h.update(_sha256(path).encode() if path.is_file() else b"missing")
+    return h.hexdigest()
+
+
+def _resumable(checkpoint: Path, expected: str) -> dict[str, Any] | None:
+    if not checkpoint.is_file():
+        return None
+    extra = read_checkpoint_extra(checkpoint)
+    if extra and extra.get("fingerprint") == expected:
+        return extra
+    print(f"finetune: {checkpoint}: made with another config or data; this fold starts afresh")
+    checkpoint.unlink()
+    return None
+
+
+def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
+    """Train (or resume) one fold; returns its summary. Call inside a parent MLflow run."""
+    out = Artifacts.of(cfg).finetuned(method, fold)
+    out.mkdir(parents=True, exist_ok=True)
+    checkpoint = out / "last.ckpt"
+    for path in input_files(cfg, method):
+        if not path.is_file():
+            raise InputError(f"{path}: missing; run the stages before finetune (dvc repro)")
+    splitter, t = cfg.cv.splitter, cfg.train
+    datamodule = datamodule_for(cfg, method, fold)
+    expected = fingerprint(cfg, method, fold)
+    resumed = _resumable(checkpoint, expected)
+    L.seed_everything(t.seed + fold, verbose=False)
+    net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
+    weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
+    module = fdc_module(net, t, seed=t.seed + fold)
+    tags = {"method": method, "fold": str(fold), "splitter": splitter, "weights": weights, "profile": cfg.profile}
+    with tracking.child_run(f"{method}/fold{fold}", tags) as run:
+        mlflow.log_params(tracking.flatten(training_config(cfg, method, fold)))
+        logged = 0
+
+        def on_epoch(history: list[dict[str, float]]) -> None:
+            nonlocal logged  # a resumed fold replays its earlier epochs into the new run
+            for row in history[logged:]:
+                mlflow.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"]))
+            logged = len(history)
+            write_text(out / "history.csv", pd.DataFrame(history).to_csv(index=False))
+
+        trainer = make_trainer(t.epochs, t.accelerator, resolve_precision(t.precision, t.accelerator),
+                               [EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})],
+                               root=out)
+        if resumed:
+            print(f"finetune: {method} fold {fold}: resuming from {checkpoint}")
+        started = time.perf_counter()
+        trainer.fit(module, datamodule=datamodule, ckpt_path=checkpoint if resumed else None, weights_only=True)
+        seconds = time.perf_counter() - started
+        history = module.history
+        if len(history) != t.epochs:
+            raise RuntimeError(f"finetune: {method} fold {fold}: {len(history)} of {t.epochs} epochs in the history")
+        last = history[-1]
+        summary = {
+            "method": method, "fold": fold, "splitter": splitter, "epochs": t.epochs, "weights": weights,
+            "table4_test_acc": table4_accuracy(history),
+            "val_acc": last["val_acc"], "val_f1": last["val_f1"],
+            "test_acc": last["test_acc"], "test_f1": last["test_f1"],
+            "test_majority_rate": majority_rate(datamodule.labels[datamodule.windows["test"]]),
+            "train_windows": len(datamodule.windows["train"]), "val_windows": len(datamodule.windows["val"]),
+            "test_windows": len(datamodule.windows["test"]),
+            "parameters": count_parameters(net), "seconds_this_run": round(seconds, 1),
+            "mlflow_run_id": run.info.run_id,
+        }
+        save_model_file(out / "model.pt", module.net, {
+            "augment_method": method, "image_size": cfg.augment.image_size, "class_names": list(CLASS_NAMES),
+            "mean": cfg.model.mean, "std": cfg.model.std, "weights": weights, "width": cfg.model.width, "arch": cfg.model.arch,
+            "splitter": splitter, "fold": fold, "criterion": None, "ratio": 0.0, "parent": None,
+        })
+        write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        plot_training_curves(pd.DataFrame(history), f"{method}, fold {fold} ({splitter} folds, {weights} init)",
+                             out / "curves.png")
+        # the last epoch's numbers under their own names: the per-epoch series keep their steps
+        mlflow.log_metrics({"table4_test_acc": summary["table4_test_acc"], "parameters": summary["parameters"],
+                            "test_majority_rate": summary["test_majority_rate"],
+                            **{f"last_{k}": summary[k] for k in ("val_acc", "val_f1", "test_acc", "test_f1")}})
+        for name in ("summary.json", "history.csv", "curves.png"):
+            mlflow.log_artifact(str(out / name))
+    return summary
+
+
+def run(cfg: Config) -> list[dict[str, Any]]:
+    """Every configured method x fold, under one parent MLflow run."""
+    if cfg.train.threads:
+        torch.set_num_threads(cfg.train.threads)
+    tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
+    summaries = []
+    with tracking.stage_run("finetune", {"profile": cfg.profile, "methods": ",".join(cfg.augment.methods),
+                                         "folds": ",".join(map(str, cfg.folds_to_run()))}):
+        for method in cfg.augment.methods:
+            for fold in cfg.folds_to_run():
+                s = finetune_fold(cfg, method, fold)
+                print(f"finetune: {method} fold {fold}: Table 4 test acc {s['table4_test_acc']:.3f}, "
+                      f"last epoch test acc {s['test_acc']:.3f}, macro-F1 {s['test_f1']:.3f} "
+                      f"(majority class {s['test_majority_rate']:.3f}), val acc {s['val_acc']:.3f}")
+                summaries.append(s)
+    return summaries
