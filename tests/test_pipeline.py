@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from conftest import ROOT, run_pipeline_script, stage_env
 from omegaconf import OmegaConf
 

@@ -190,7 +190,7 @@ def metrics(summary: pd.DataFrame, last: int, resolving: int | None) -> dict[str
 def run(cfg: Config) -> None:
     gc = cfg.gradcam
     art = Artifacts.of(cfg)
-    data, reports = art.data, art.reports
+    reports = art.reports
     best = read_best(art)
     nets = {"unpruned": load_model_file(Path(best["parent"])), "pruned": load_model_file(Path(best["pruned"]))}
     model_meta = nets["pruned"][1]
