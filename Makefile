@@ -21,20 +21,20 @@ help: ## list the targets
 install: .venv/.installed ## install uv and every dependency from uv.lock into .venv
 
 params: install ## regenerate params.yaml from conf/ (the default profile, cpu)
-	$(RUN) python -m aerofdc.config --profile cpu -o params.yaml
+	$(RUN) python -m aerofdc.params --profile cpu -o params.yaml
 
 # A profile other than cpu reaches DVC through params.yaml for the length of the run only:
 # it is composed from conf/, dvc repro runs, and the default composition is put back, so the
 # committed params.yaml always stays the cpu profile's (dvc.lock records what really ran).
 run: install ## run the pipeline through gradcam (dvc repro gradcam) on PROFILE (default cpu)
-	$(RUN) python -m aerofdc.config --profile $(PROFILE) -o params.yaml
+	$(RUN) python -m aerofdc.params --profile $(PROFILE) -o params.yaml
 	status=0; $(RUN) dvc repro gradcam || status=$$?; \
-	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
+	  $(RUN) python -m aerofdc.params --profile cpu -o params.yaml; exit $$status
 
 generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, fresh flights (after make run)
-	$(RUN) python -m aerofdc.config --profile $(PROFILE) -o params.yaml
+	$(RUN) python -m aerofdc.params --profile $(PROFILE) -o params.yaml
 	status=0; $(RUN) dvc repro generalize || status=$$?; \
-	  $(RUN) python -m aerofdc.config --profile cpu -o params.yaml; exit $$status
+	  $(RUN) python -m aerofdc.params --profile cpu -o params.yaml; exit $$status
 
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
 	$(RUN) python -m aerofdc.stages.ablate

@@ -9,17 +9,13 @@ stages:
       - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
       - src/aerofdc/data/__init__.py
-      - src/aerofdc/data/augment.py
       - src/aerofdc/data/faults.py
-      - src/aerofdc/data/folds.py
-      - src/aerofdc/data/sdi.py
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
-      - src/aerofdc/nets/__init__.py
-      - src/aerofdc/nets/model.py
       - src/aerofdc/report/__init__.py
-      - src/aerofdc/report/figures.py
+      - src/aerofdc/report/figure.py
+      - src/aerofdc/report/flight_figures.py
       - src/aerofdc/sim/__init__.py
       - src/aerofdc/sim/jsbsim_models.py
       - src/aerofdc/sim/pilots.py
@@ -44,17 +40,13 @@ stages:
       - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
       - src/aerofdc/data/__init__.py
-      - src/aerofdc/data/augment.py
       - src/aerofdc/data/faults.py
-      - src/aerofdc/data/folds.py
-      - src/aerofdc/data/sdi.py
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
-      - src/aerofdc/nets/__init__.py
-      - src/aerofdc/nets/model.py
       - src/aerofdc/report/__init__.py
-      - src/aerofdc/report/figures.py
+      - src/aerofdc/report/figure.py
+      - src/aerofdc/report/flight_figures.py
       - src/aerofdc/sim/__init__.py
       - src/aerofdc/sim/jsbsim_models.py
       - src/aerofdc/sim/pilots.py
@@ -78,20 +70,14 @@ stages:
       - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
       - src/aerofdc/data/__init__.py
-      - src/aerofdc/data/augment.py
       - src/aerofdc/data/faults.py
-      - src/aerofdc/data/folds.py
       - src/aerofdc/data/sdi.py
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
-      - src/aerofdc/nets/__init__.py
-      - src/aerofdc/nets/model.py
       - src/aerofdc/report/__init__.py
-      - src/aerofdc/report/figures.py
-      - src/aerofdc/sim/__init__.py
-      - src/aerofdc/sim/jsbsim_models.py
-      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/report/figure.py
+      - src/aerofdc/report/sdi_figures.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/runner.py
       - src/aerofdc/stages/stack.py
@@ -117,18 +103,13 @@ stages:
         - src/aerofdc/data/__init__.py
         - src/aerofdc/data/augment.py
         - src/aerofdc/data/faults.py
-        - src/aerofdc/data/folds.py
         - src/aerofdc/data/sdi.py
         - src/aerofdc/data/signals.py
         - src/aerofdc/errors.py
         - src/aerofdc/io.py
-        - src/aerofdc/nets/__init__.py
-        - src/aerofdc/nets/model.py
         - src/aerofdc/report/__init__.py
-        - src/aerofdc/report/figures.py
-        - src/aerofdc/sim/__init__.py
-        - src/aerofdc/sim/jsbsim_models.py
-        - src/aerofdc/sim/pilots.py
+        - src/aerofdc/report/figure.py
+        - src/aerofdc/report/sdi_figures.py
         - src/aerofdc/stages/__init__.py
         - src/aerofdc/stages/augment.py
         - src/aerofdc/stages/runner.py
@@ -150,18 +131,11 @@ stages:
       - src/aerofdc/artifacts.py
       - src/aerofdc/config.py
       - src/aerofdc/data/__init__.py
-      - src/aerofdc/data/augment.py
       - src/aerofdc/data/faults.py
       - src/aerofdc/data/folds.py
-      - src/aerofdc/data/sdi.py
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
-      - src/aerofdc/nets/__init__.py
-      - src/aerofdc/nets/model.py
-      - src/aerofdc/sim/__init__.py
-      - src/aerofdc/sim/jsbsim_models.py
-      - src/aerofdc/sim/pilots.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/folds.py
       - src/aerofdc/stages/runner.py
@@ -199,10 +173,8 @@ stages:
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/nets/train.py
       - src/aerofdc/report/__init__.py
-      - src/aerofdc/report/figures.py
-      - src/aerofdc/sim/__init__.py
-      - src/aerofdc/sim/jsbsim_models.py
-      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/report/figure.py
+      - src/aerofdc/report/training_figures.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/finetune.py
       - src/aerofdc/stages/runner.py
@@ -230,19 +202,14 @@ stages:
       - src/aerofdc/data/__init__.py
       - src/aerofdc/data/augment.py
       - src/aerofdc/data/faults.py
-      - src/aerofdc/data/folds.py
       - src/aerofdc/data/sdi.py
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
-      - src/aerofdc/nets/__init__.py
-      - src/aerofdc/nets/model.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/compare.py
-      - src/aerofdc/report/figures.py
-      - src/aerofdc/sim/__init__.py
-      - src/aerofdc/sim/jsbsim_models.py
-      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/report/figure.py
+      - src/aerofdc/report/training_figures.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/compare.py
       - src/aerofdc/stages/runner.py
@@ -293,10 +260,8 @@ stages:
         - src/aerofdc/pruning/__init__.py
         - src/aerofdc/pruning/prune.py
         - src/aerofdc/report/__init__.py
-        - src/aerofdc/report/figures.py
-        - src/aerofdc/sim/__init__.py
-        - src/aerofdc/sim/jsbsim_models.py
-        - src/aerofdc/sim/pilots.py
+        - src/aerofdc/report/figure.py
+        - src/aerofdc/report/training_figures.py
         - src/aerofdc/stages/__init__.py
         - src/aerofdc/stages/prune.py
         - src/aerofdc/stages/runner.py
@@ -347,12 +312,12 @@ stages:
       - src/aerofdc/nets/latency.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/pruning/__init__.py
+      - src/aerofdc/pruning/prune.py
       - src/aerofdc/registry.py
       - src/aerofdc/report/__init__.py
-      - src/aerofdc/report/figures.py
-      - src/aerofdc/sim/__init__.py
-      - src/aerofdc/sim/jsbsim_models.py
-      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/report/evaluation_figures.py
+      - src/aerofdc/report/figure.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/evaluate.py
       - src/aerofdc/stages/runner.py
@@ -408,10 +373,8 @@ stages:
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/report/__init__.py
-      - src/aerofdc/report/figures.py
-      - src/aerofdc/sim/__init__.py
-      - src/aerofdc/sim/jsbsim_models.py
-      - src/aerofdc/sim/pilots.py
+      - src/aerofdc/report/figure.py
+      - src/aerofdc/report/gradcam_figures.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/gradcam.py
       - src/aerofdc/stages/runner.py

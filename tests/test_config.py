@@ -7,6 +7,7 @@ import pytest
 from conftest import ROOT, run_pipeline_script
 
 from aerofdc.config import PROFILES, ConfigError, compose, load_params, params_yaml, validate
+from aerofdc.params import check_all
 
 
 def test_committed_params_yaml_is_the_default_composition():
@@ -16,7 +17,7 @@ def test_committed_params_yaml_is_the_default_composition():
 
 @pytest.mark.parametrize("profile", PROFILES)
 def test_every_profile_composes_and_validates(profile):
-    cfg = validate(compose(profile))
+    cfg = check_all(validate(compose(profile)))
     assert cfg.profile == profile
     assert set(cfg.flights) == {"Y_lto", "B1_cruise", "B1_free", "B2_lto", "D_cruise"}
 
@@ -56,7 +57,7 @@ def test_paper_profile_keeps_table_1_durations():
 )
 def test_bad_values_name_their_key(override, key):
     with pytest.raises(ConfigError, match=f"^{key}: "):
-        validate(compose("smoke", [override]))
+        check_all(validate(compose("smoke", [override])))
 
 
 def test_augment_group_picks_one_method_and_cv_fold_narrows_the_folds():
@@ -76,7 +77,9 @@ def test_dvc_matrix_overrides_apply_to_a_params_file(tmp_path):
 
 def test_a_flight_shorter_than_the_window_is_refused():
     with pytest.raises(ConfigError, match="flights.B1_cruise.duration_min: .*shorter than the 30 s SDI window"):
-        validate(compose("smoke", ["flights.B1_cruise.duration_min=0.4"]))
+        # 24 s: longer than a 20 s fault block (config's own check), shorter than the window (sdi's)
+        check_all(validate(compose("smoke", ["flights.B1_cruise.duration_min=0.4", "inject.block_s=20",
+                                             "inject.min_duration_s=5"])))
 
 
 def test_the_window_is_not_a_setting(tmp_path):

@@ -18,7 +18,7 @@ from aerofdc.data.sdi import (
     stack_flight,
     window_ends,
 )
-from aerofdc.report.figures import plot_sdi_examples
+from aerofdc.report.sdi_figures import plot_sdi_examples
 
 RATE_HZ = 20.0
 PSI = signals.HEADING_ROW

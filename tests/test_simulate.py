@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from conftest import run_pipeline_script
 
-from aerofdc.config import as_dict, compose, validate
+from aerofdc.config import compose, validate
 from aerofdc.data import signals
 from aerofdc.sim.simulate import FlightDiverged, control_pilot, fly
 
@@ -52,7 +52,7 @@ def _fly_short(name: str, severity: int, seconds: float = 90.0):
     cfg = validate(compose("smoke", [f"flights.{name}.turbulence.severity={severity}",
                                      f"flights.{name}.duration_min={seconds / 60}"]))
     f = cfg.flights[name]
-    return fly(name, as_dict(f), as_dict(cfg.aircraft[f.aircraft]), as_dict(cfg.simulate), seed=3).table
+    return fly(name, f, cfg.aircraft[f.aircraft], cfg.simulate, seed=3).table
 
 
 def test_turbulence_raises_alpha_and_beta_variance():
@@ -66,7 +66,7 @@ def test_a_diverging_flight_raises_a_message_naming_it():
     cfg = validate(compose("smoke", ["simulate.envelope.alpha_max_deg=0.5"]))
     f = cfg.flights["B1_cruise"]
     with pytest.raises(FlightDiverged, match=r"^flight B1_cruise stalled: alpha .* at t=.* s$"):
-        fly("B1_cruise", as_dict(f), as_dict(cfg.aircraft["B1"]), as_dict(cfg.simulate), seed=0)
+        fly("B1_cruise", f, cfg.aircraft["B1"], cfg.simulate, seed=0)
 
 
 def test_simulate_stage_fails_on_divergence_and_writes_nothing(tmp_path):
@@ -89,10 +89,9 @@ def test_measurement_noise_follows_table_2(smoke_run):
 def test_stick_noise_keeps_its_time_constant_at_the_control_rate():
     cfg = validate(compose("smoke"))
     name = next(n for n, f in cfg.flights.items() if f.stick_noise > 0)
-    flight, sim = as_dict(cfg.flights[name]), as_dict(cfg.simulate)
-    pilot = control_pilot(flight, as_dict(cfg.aircraft[cfg.flights[name].aircraft]), sim,
-                          np.random.default_rng(0), 0.0)
+    flight, sim = cfg.flights[name], cfg.simulate
+    pilot = control_pilot(flight, cfg.aircraft[flight.aircraft], sim, np.random.default_rng(0), 0.0)
     x = np.array([pilot.noise()[0] for _ in range(20_000)])
-    lag = round(flight["stick_noise_tau_s"] * sim["control_hz"])  # one time constant, in pilot steps
+    lag = round(flight.stick_noise_tau_s * sim.control_hz)  # one time constant, in pilot steps
     autocorrelation = np.corrcoef(x[:-lag], x[lag:])[0, 1]
     assert autocorrelation == pytest.approx(np.exp(-1), abs=0.05)

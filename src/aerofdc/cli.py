@@ -63,23 +63,21 @@ def detect(args) -> None:
 
 
 def simulate_log(args) -> None:
-    from aerofdc.config import as_dict, compose, validate
-    from aerofdc.data.faults import plan_and_inject
-    from aerofdc.sim.simulate import FlightDiverged, flight_seed, fly
+    from aerofdc.config import compose, validate
+    from aerofdc.sim.simulate import FlightDiverged, check_flights, fly, inject_seeded
 
     overrides = [f"flights.{args.flight}.duration_min={args.minutes}"] if args.minutes else []
     cfg = validate(compose(args.profile, overrides))
+    check_flights(cfg)
     if args.flight not in cfg.flights:
         raise InputError(f"--flight {args.flight}: unknown flight; known: {', '.join(cfg.flights)}")
     flight = cfg.flights[args.flight]
     try:
-        result = fly(args.flight, as_dict(flight), as_dict(cfg.aircraft[flight.aircraft]), as_dict(cfg.simulate),
-                     args.seed)
+        result = fly(args.flight, flight, cfg.aircraft[flight.aircraft], cfg.simulate, args.seed)
     except FlightDiverged as err:
         raise InputError(f"--flight {args.flight} --seed {args.seed}: {err}") from None
-    rng = flight_seed(args.seed, f"{args.flight}:faults")
     clean = result.table[[signals.TIME_COLUMN, *signals.COLUMNS]]
-    faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s, rng)
+    faulty, plan = inject_seeded(clean, cfg.inject, args.seed, args.flight)
     out = Path(args.out)
     labels = Path(args.labels) if args.labels else out.with_name(f"{out.stem}.labels.csv")
     write_log(faulty, out)

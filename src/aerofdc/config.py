@@ -1,16 +1,19 @@
-"""Configuration: compose conf/ with Hydra, check it against the schema, write params.yaml.
+"""Configuration: compose conf/ with Hydra and type it against the schema below.
 
 `conf/` is the single source of truth. DVC stages read `params.yaml`, its composition for
-the default profile (`python -m aerofdc.config -o params.yaml`, i.e. `make params`).
-Every config is checked before any work: an unknown key or name, an impossible number or a
-window longer than a flight raises `ConfigError` with one line naming the key.
+the default profile (aerofdc.params, i.e. `make params`). `validate` checks what the schema
+alone can tell (unknown keys, types, impossible numbers); the names and limits that belong to
+one part of the code (JSBSim models, pilots, augmentation methods, splitters, archs,
+optimisers, criteria, the SDI window) are checked by the module that owns them, with `check`,
+when a stage that uses them starts, and all of them by `make params`. Either way a bad value
+raises `ConfigError` with one line naming the key.
+
+This module imports no other part of aerofdc but its errors: every layer may import it.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,19 +21,11 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from aerofdc.data.augment import M_ROWS, METHODS, N_COLS
-from aerofdc.data.sdi import WINDOW_S
 from aerofdc.errors import ConfigError
-from aerofdc.sim import jsbsim_models
-from aerofdc.sim.pilots import PILOTS, Gains
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
-SIM_HZ = 120
-OPTIMIZERS = ("sgd", "adam")
-SCHEDULERS = ("none", "onecycle", "cosine")  # per-step lr schedules (aerofdc.nets.train)
-CRITERIA = ("random", "l1", "l2", "taylor")  # pruning criteria (aerofdc.pruning.prune)
 TUNE_OBJECTIVES = ("accuracy", "pareto")
 CAM_METHODS = ("gradcam", "gradcam++")  # pytorch_grad_cam.GradCAM, GradCAMPlusPlus
 CAM_TARGETS = ("label", "predicted")
@@ -59,7 +54,7 @@ class Aircraft:
 class Flight:
     aircraft: str
     condition: str
-    pilot: str  # one of pilots.PILOTS
+    pilot: str  # one of aerofdc.sim.pilots.PILOTS
     duration_min: float
     altitude_m: float  # above ground; cruise/hold altitude, band centre or circuit height
     speed_mps: float
@@ -123,7 +118,7 @@ class Sdi:
 
 @dataclass
 class Augment:
-    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    methods: list[str] = field(default_factory=list)  # names of aerofdc.data.augment.METHODS
     image_size: int = 224  # the paper's VGG16 input
 
 
@@ -284,7 +279,9 @@ def params_yaml(profile: str = DEFAULT_PROFILE) -> str:
     return header + OmegaConf.to_yaml(compose(profile), resolve=True)
 
 
-def _check(ok: bool, key: str, message: str) -> None:
+def check(ok: bool, key: str, message: str) -> None:
+    """Raise ConfigError `key: message` unless `ok` (every config check, here and in the
+    modules that own a section)."""
     if not ok:
         raise ConfigError(f"{key}: {message}")
 
@@ -300,125 +297,91 @@ def validate(raw: DictConfig | dict) -> Config:
         key = getattr(e, "full_key", None) or "config"
         reason = str(e).splitlines()[0]
         raise ConfigError(f"{key}: {reason}") from None
-    _check(cfg.profile in PROFILES, "profile", f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}")
-    _check(len(cfg.flights) > 0, "flights", "no flights configured")
-    gain_names = {f.name for f in dataclasses.fields(Gains)}
+    check(cfg.profile in PROFILES, "profile", f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}")
+    check(len(cfg.flights) > 0, "flights", "no flights configured")
     envelope_names = {f.name for f in dataclasses.fields(Envelope)}
     for name, a in cfg.aircraft.items():
         k = f"aircraft.{name}"
-        _check((jsbsim_models.installed_root() / "aircraft" / a.model / f"{a.model}.xml").is_file(),
-               f"{k}.model", f"no JSBSim model {a.model!r} in the installed jsbsim package")
-        for p in a.patches:
-            _check(p in jsbsim_models.PATCHES, f"{k}.patches", f"unknown patch {p!r}; known: {', '.join(jsbsim_models.PATCHES)}")
-        _check(a.mass_kg > 0, f"{k}.mass_kg", f"must be > 0, got {a.mass_kg}")
-        _check(0 < a.recorder_hz <= SIM_HZ and SIM_HZ % a.recorder_hz == 0, f"{k}.recorder_hz",
-               f"must divide JSBSim's {SIM_HZ} Hz, got {a.recorder_hz}")
-        for g in a.gains:
-            _check(g in gain_names, f"{k}.gains.{g}", f"unknown gain; known: {', '.join(sorted(gain_names))}")
+        check(a.mass_kg > 0, f"{k}.mass_kg", f"must be > 0, got {a.mass_kg}")
         for e in a.envelope:
-            _check(e in envelope_names, f"{k}.envelope.{e}", f"unknown limit; known: {', '.join(sorted(envelope_names))}")
+            check(e in envelope_names, f"{k}.envelope.{e}", f"unknown limit; known: {', '.join(sorted(envelope_names))}")
     s = cfg.simulate
-    _check(s.workers >= 1, "simulate.workers", f"must be >= 1, got {s.workers}")
-    _check(0 < s.control_hz <= SIM_HZ and SIM_HZ % s.control_hz == 0, "simulate.control_hz",
-           f"must divide JSBSim's {SIM_HZ} Hz, got {s.control_hz}")
-    _check(s.settle_s >= 0, "simulate.settle_s", f"must be >= 0, got {s.settle_s}")
+    check(s.workers >= 1, "simulate.workers", f"must be >= 1, got {s.workers}")
+    check(s.settle_s >= 0, "simulate.settle_s", f"must be >= 0, got {s.settle_s}")
     sdi, inj = cfg.sdi, cfg.inject
-    _check(sdi.stride_s > 0, "sdi.stride_s", f"must be > 0, got {sdi.stride_s}")
-    _check(0 <= sdi.min_fault_s <= WINDOW_S, "sdi.min_fault_s", f"must lie in [0, {WINDOW_S:g}] s (the window), got {sdi.min_fault_s}")
-    _check(sdi.segment_s >= WINDOW_S, "sdi.segment_s", f"must be >= the {WINDOW_S:g} s window, got {sdi.segment_s}")
-    _check(0 < inj.min_duration_s < inj.block_s, "inject.min_duration_s",
+    check(sdi.stride_s > 0, "sdi.stride_s", f"must be > 0, got {sdi.stride_s}")
+    check(0 < inj.min_duration_s < inj.block_s, "inject.min_duration_s",
            f"must lie in (0, inject.block_s={inj.block_s}), got {inj.min_duration_s}")
     aug = cfg.augment
-    _check(len(aug.methods) > 0, "augment.methods", "no augmentation method configured")
-    for m in aug.methods:
-        _check(m in METHODS, "augment.methods", f"unknown method {m!r}; known: {', '.join(METHODS)}")
-    _check(aug.image_size >= max(M_ROWS, N_COLS), "augment.image_size",
-           f"must be >= {max(M_ROWS, N_COLS)} (the SDI is {M_ROWS}x{N_COLS}), got {aug.image_size}")
+    check(len(aug.methods) > 0, "augment.methods", "no augmentation method configured")
     _validate_training(cfg)
     for name, f in cfg.flights.items():
         k = f"flights.{name}"
-        _check(f.aircraft in cfg.aircraft, f"{k}.aircraft", f"unknown aircraft {f.aircraft!r}; known: {', '.join(cfg.aircraft)}")
-        _check(f.pilot in PILOTS, f"{k}.pilot", f"unknown pilot {f.pilot!r}; known: {', '.join(PILOTS)}")
-        _check(f.duration_min > 0, f"{k}.duration_min", f"must be > 0, got {f.duration_min}")
-        _check(f.speed_mps > 0, f"{k}.speed_mps", f"must be > 0, got {f.speed_mps}")
-        _check(0 <= f.turbulence.severity <= 7, f"{k}.turbulence.severity", f"must lie in 0..7, got {f.turbulence.severity}")
+        check(f.aircraft in cfg.aircraft, f"{k}.aircraft", f"unknown aircraft {f.aircraft!r}; known: {', '.join(cfg.aircraft)}")
+        check(f.duration_min > 0, f"{k}.duration_min", f"must be > 0, got {f.duration_min}")
+        check(f.speed_mps > 0, f"{k}.speed_mps", f"must be > 0, got {f.speed_mps}")
+        check(0 <= f.turbulence.severity <= 7, f"{k}.turbulence.severity", f"must lie in 0..7, got {f.turbulence.severity}")
         seconds = f.duration_min * 60
-        _check(WINDOW_S <= seconds, f"{k}.duration_min",
-               f"flight {name} ({seconds:.0f} s) is shorter than the {WINDOW_S:g} s SDI window")
-        _check(inj.block_s <= seconds, "inject.block_s",
+        check(inj.block_s <= seconds, "inject.block_s",
                f"{inj.block_s} s is longer than flight {name} ({seconds:.0f} s)")
     return cfg
 
 
 def _validate_training(cfg: Config) -> None:
-    from aerofdc.data.folds import SPLITTERS
-    from aerofdc.nets.model import ARCHS, WEIGHT_SOURCES
-
     m, t, cv = cfg.model, cfg.train, cfg.cv
-    _check(m.arch in ARCHS, "model.arch", f"unknown {m.arch!r}; known: {', '.join(ARCHS)}")
-    _check(0 <= m.dropout < 1, "model.dropout", f"must lie in [0, 1), got {m.dropout}")
-    _check(t.scheduler in SCHEDULERS, "train.scheduler", f"unknown {t.scheduler!r}; known: {', '.join(SCHEDULERS)}")
-    _check(0 <= t.warmup_fraction < 1, "train.warmup_fraction", f"must lie in [0, 1), got {t.warmup_fraction}")
-    _check(0 <= t.label_smoothing < 1, "train.label_smoothing", f"must lie in [0, 1), got {t.label_smoothing}")
-    _check(t.weight_decay >= 0, "train.weight_decay", f"must be >= 0, got {t.weight_decay}")
-    _check(0 < m.width <= 1, "model.width", f"must lie in (0, 1], got {m.width}")
-    _check(m.weights in WEIGHT_SOURCES, "model.weights", f"unknown {m.weights!r}; known: {', '.join(WEIGHT_SOURCES)}")
-    _check(m.weights == "random" or m.width == 1, "model.weights",
-           f"ImageNet weights fit only model.width 1.0, got {m.width}; use model.weights: random")
-    _check(m.std > 0, "model.std", f"must be > 0, got {m.std}")
-    _check(t.optimizer in OPTIMIZERS, "train.optimizer", f"unknown {t.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
-    _check(t.lr > 0, "train.lr", f"must be > 0, got {t.lr}")
+    check(0 <= m.dropout < 1, "model.dropout", f"must lie in [0, 1), got {m.dropout}")
+    check(0 <= t.warmup_fraction < 1, "train.warmup_fraction", f"must lie in [0, 1), got {t.warmup_fraction}")
+    check(0 <= t.label_smoothing < 1, "train.label_smoothing", f"must lie in [0, 1), got {t.label_smoothing}")
+    check(t.weight_decay >= 0, "train.weight_decay", f"must be >= 0, got {t.weight_decay}")
+    check(0 < m.width <= 1, "model.width", f"must lie in (0, 1], got {m.width}")
+    check(m.std > 0, "model.std", f"must be > 0, got {m.std}")
+    check(t.lr > 0, "train.lr", f"must be > 0, got {t.lr}")
     for key in ("batch_size", "epochs", "eval_batch_size"):
-        _check(getattr(t, key) >= 1, f"train.{key}", f"must be >= 1, got {getattr(t, key)}")
-    _check(t.threads >= 0, "train.threads", f"must be >= 0, got {t.threads}")
-    _check(cv.splitter in SPLITTERS, "cv.splitter", f"unknown {cv.splitter!r}; known: {', '.join(SPLITTERS)}")
-    _check(cv.n_folds >= 2, "cv.n_folds", f"must be >= 2, got {cv.n_folds}")
+        check(getattr(t, key) >= 1, f"train.{key}", f"must be >= 1, got {getattr(t, key)}")
+    check(t.threads >= 0, "train.threads", f"must be >= 0, got {t.threads}")
+    check(cv.n_folds >= 2, "cv.n_folds", f"must be >= 2, got {cv.n_folds}")
     for k in cfg.folds_to_run():
-        _check(0 <= k < cv.n_folds, "cv.fold" if cv.fold is not None else "cv.folds",
+        check(0 <= k < cv.n_folds, "cv.fold" if cv.fold is not None else "cv.folds",
                f"fold {k} outside 0..{cv.n_folds - 1}")
-    _check(len(cfg.folds_to_run()) > 0, "cv.folds", "no fold configured")
-    _check(0 < cv.val_fraction < 1, "cv.val_fraction", f"must lie in (0, 1), got {cv.val_fraction}")
+    check(len(cfg.folds_to_run()) > 0, "cv.folds", "no fold configured")
+    check(0 < cv.val_fraction < 1, "cv.val_fraction", f"must lie in (0, 1), got {cv.val_fraction}")
     p, tu = cfg.prune, cfg.tune
-    _check(len(p.criteria) > 0, "prune.criteria", "no pruning criterion configured")
-    for c in p.criteria:
-        _check(c in CRITERIA, "prune.criteria", f"unknown criterion {c!r}; known: {', '.join(CRITERIA)}")
-    _check(p.ratio is None or 0 <= p.ratio < 1, "prune.ratio", f"must lie in [0, 1) or be null, got {p.ratio}")
+    check(len(p.criteria) > 0, "prune.criteria", "no pruning criterion configured")
+    check(p.ratio is None or 0 <= p.ratio < 1, "prune.ratio", f"must lie in [0, 1) or be null, got {p.ratio}")
     for key in ("taylor_batches", "epochs", "min_channels"):
-        _check(getattr(p, key) >= 1, f"prune.{key}", f"must be >= 1, got {getattr(p, key)}")
-    _check(p.lr is None or p.lr > 0, "prune.lr", f"must be > 0 or null, got {p.lr}")
-    _check(0 < tu.train_fraction <= 1, "tune.train_fraction", f"must lie in (0, 1], got {tu.train_fraction}")
-    _check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
-    _check(1 <= tu.startup_trials, "tune.startup_trials", f"must be >= 1, got {tu.startup_trials}")
-    _check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")
-    _check(0 <= tu.ratio_min < tu.ratio_max < 1, "tune.ratio_min",
+        check(getattr(p, key) >= 1, f"prune.{key}", f"must be >= 1, got {getattr(p, key)}")
+    check(p.lr is None or p.lr > 0, "prune.lr", f"must be > 0 or null, got {p.lr}")
+    check(0 < tu.train_fraction <= 1, "tune.train_fraction", f"must lie in (0, 1], got {tu.train_fraction}")
+    check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
+    check(1 <= tu.startup_trials, "tune.startup_trials", f"must be >= 1, got {tu.startup_trials}")
+    check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")
+    check(0 <= tu.ratio_min < tu.ratio_max < 1, "tune.ratio_min",
            f"need 0 <= tune.ratio_min < tune.ratio_max < 1, got {tu.ratio_min}, {tu.ratio_max}")
-    _check(0 < tu.param_budget_fraction <= 1, "tune.param_budget_fraction",
+    check(0 < tu.param_budget_fraction <= 1, "tune.param_budget_fraction",
            f"must lie in (0, 1], got {tu.param_budget_fraction}")
     ev = cfg.evaluate
-    _check(ev.latency_runs >= 1, "evaluate.latency_runs", f"must be >= 1, got {ev.latency_runs}")
-    _check(ev.latency_warmup >= 0, "evaluate.latency_warmup", f"must be >= 0, got {ev.latency_warmup}")
+    check(ev.latency_runs >= 1, "evaluate.latency_runs", f"must be >= 1, got {ev.latency_runs}")
+    check(ev.latency_warmup >= 0, "evaluate.latency_warmup", f"must be >= 0, got {ev.latency_warmup}")
     for size in ev.latency_sizes:
-        _check(size >= 32, "evaluate.latency_sizes", f"sizes must be >= 32 (VGG16 halves it 5 times), got {size}")
-    _check(tu.objective in TUNE_OBJECTIVES, "tune.objective",
+        check(size >= 32, "evaluate.latency_sizes", f"sizes must be >= 32 (VGG16 halves it 5 times), got {size}")
+    check(tu.objective in TUNE_OBJECTIVES, "tune.objective",
            f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}")
     gc = cfg.gradcam
-    _check(gc.method in CAM_METHODS, "gradcam.method", f"unknown {gc.method!r}; known: {', '.join(CAM_METHODS)}")
-    _check(gc.target in CAM_TARGETS, "gradcam.target", f"unknown {gc.target!r}; known: {', '.join(CAM_TARGETS)}")
-    _check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
+    check(gc.method in CAM_METHODS, "gradcam.method", f"unknown {gc.method!r}; known: {', '.join(CAM_METHODS)}")
+    check(gc.target in CAM_TARGETS, "gradcam.target", f"unknown {gc.target!r}; known: {', '.join(CAM_TARGETS)}")
+    check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
     for layer in gc.layers:
-        _check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
-    for sp in cfg.ablate.splitters:
-        _check(sp in SPLITTERS, "ablate.splitters", f"unknown {sp!r}; known: {', '.join(SPLITTERS)}")
+        check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
     ge = cfg.generalize
     for m in ge.models:
-        _check(m in GENERALIZE_MODELS, "generalize.models", f"unknown model {m!r}; known: {', '.join(GENERALIZE_MODELS)}")
-    _check(ge.shallow_epochs >= 1, "generalize.shallow_epochs", f"must be >= 1, got {ge.shallow_epochs}")
-    _check(ge.fresh_seed != cfg.simulate.seed, "generalize.fresh_seed",
+        check(m in GENERALIZE_MODELS, "generalize.models", f"unknown model {m!r}; known: {', '.join(GENERALIZE_MODELS)}")
+    check(ge.shallow_epochs >= 1, "generalize.shallow_epochs", f"must be >= 1, got {ge.shallow_epochs}")
+    check(ge.fresh_seed != cfg.simulate.seed, "generalize.fresh_seed",
            f"must differ from simulate.seed ({cfg.simulate.seed}): fresh flights need new turbulence and noise")
-    _check(0 < ge.flight_scale <= 1, "generalize.flight_scale", f"must lie in (0, 1], got {ge.flight_scale}")
-    _check(len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3, "generalize.clean_seed",
+    check(0 < ge.flight_scale <= 1, "generalize.flight_scale", f"must lie in (0, 1], got {ge.flight_scale}")
+    check(len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3, "generalize.clean_seed",
            f"must differ from simulate.seed and generalize.fresh_seed, got {ge.clean_seed}")
-    _check(gc.windows_per_class >= 1, "gradcam.windows_per_class", f"must be >= 1, got {gc.windows_per_class}")
+    check(gc.windows_per_class >= 1, "gradcam.windows_per_class", f"must be >= 1, got {gc.windows_per_class}")
 
 
 def as_dict(obj: Any) -> Any:
@@ -438,27 +401,3 @@ def load_params(path: str | Path, overrides: list[str] | None = None) -> Config:
         if not sep or OmegaConf.select(raw, key, default=absent) is absent:
             raise ConfigError(f"{key}: not a key of {path} (override {item!r})")
     return validate(OmegaConf.merge(raw, OmegaConf.from_dotlist(list(overrides or []))))
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Write the composition of conf/ (params.yaml).")
-    parser.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
-    parser.add_argument("-o", "--output", help="file to write (default: stdout)")
-    args = parser.parse_args(argv)
-    text = params_yaml(args.profile)
-    try:
-        validate(OmegaConf.create(text))
-    except ConfigError as e:
-        print(f"error: conf/ (profile {args.profile}): {e}", file=sys.stderr)
-        return 2
-    if args.output:
-        from aerofdc.io import write_text
-
-        write_text(args.output, text)
-    else:
-        sys.stdout.write(text)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerofdc.config import Config, check
 from aerofdc.data.sdi import N_COLUMNS, N_ROWS
 
 M_ROWS, N_COLS = N_ROWS, N_COLUMNS  # the SDI's m x n, in the paper's letters
@@ -125,3 +126,12 @@ def to_images(sdi, index, mean: float, std: float):
     Zero padding becomes (0 - mean) / std, exactly as a black border of a normalised photo.
     Training, evaluation and `detect` all call this, so the three see the same images."""
     return (inflate(sdi, index) - mean) / std
+
+
+def check_augment(cfg: Config) -> None:
+    """`augment`: known methods and an image that holds the SDI; ConfigError naming the key."""
+    aug = cfg.augment
+    for m in aug.methods:
+        check(m in METHODS, "augment.methods", f"unknown method {m!r}; known: {', '.join(METHODS)}")
+    check(aug.image_size >= max(M_ROWS, N_COLS), "augment.image_size",
+          f"must be >= {max(M_ROWS, N_COLS)} (the SDI is {M_ROWS}x{N_COLS}), got {aug.image_size}")

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from aerofdc.config import Config, check
 from aerofdc.data.faults import majority_rate
 
 SPLITTERS = ("random", "grouped")
@@ -102,3 +103,10 @@ def summary(table: pd.DataFrame, labels: np.ndarray) -> pd.DataFrame:
         majority[(splitter, fold)] = majority_rate(test)
     counts["test_majority_rate"] = pd.Series(majority)
     return counts.reset_index()
+
+
+def check_splitters(cfg: Config) -> None:
+    """`cv.splitter` and `ablate.splitters` name splitters of this module; ConfigError naming the key."""
+    check(cfg.cv.splitter in SPLITTERS, "cv.splitter", f"unknown {cfg.cv.splitter!r}; known: {', '.join(SPLITTERS)}")
+    for sp in cfg.ablate.splitters:
+        check(sp in SPLITTERS, "ablate.splitters", f"unknown {sp!r}; known: {', '.join(SPLITTERS)}")

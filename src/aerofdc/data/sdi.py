@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from aerofdc.config import Config, check
 from aerofdc.data import signals
 from aerofdc.data.faults import FAULT_CASES
 
@@ -278,3 +279,15 @@ def stack_flight(
     })
     meta = pd.concat([meta, labels], axis=1)[list(META_COLUMNS)]
     return sdi, meta["case"].to_numpy(dtype=np.int64), meta
+
+
+def check_sdi(cfg: Config) -> None:
+    """`sdi` and the flights against the fixed window; ConfigError naming the key."""
+    sdi = cfg.sdi
+    check(0 <= sdi.min_fault_s <= WINDOW_S, "sdi.min_fault_s",
+          f"must lie in [0, {WINDOW_S:g}] s (the window), got {sdi.min_fault_s}")
+    check(sdi.segment_s >= WINDOW_S, "sdi.segment_s", f"must be >= the {WINDOW_S:g} s window, got {sdi.segment_s}")
+    for name, f in cfg.flights.items():
+        seconds = f.duration_min * 60
+        check(WINDOW_S <= seconds, f"flights.{name}.duration_min",
+              f"flight {name} ({seconds:.0f} s) is shorter than the {WINDOW_S:g} s SDI window")

@@ -22,6 +22,8 @@ from torch import nn
 from torchvision.models import VGG16_BN_Weights, VGG16_Weights
 from torchvision.models.vgg import cfgs, make_layers
 
+from aerofdc.config import Config, check
+
 log = logging.getLogger(__name__)
 
 WEIGHT_SOURCES = ("imagenet", "random", "auto")
@@ -238,3 +240,12 @@ def init_weights(model: nn.Module, source: str) -> str:
     except WeightsUnavailable as err:
         log.warning("%s", err)
         return "random"
+
+
+def check_model(cfg: Config) -> None:
+    """`model`: a known layout and a weight source that fits the width; ConfigError naming the key."""
+    m = cfg.model
+    check(m.arch in ARCHS, "model.arch", f"unknown {m.arch!r}; known: {', '.join(ARCHS)}")
+    check(m.weights in WEIGHT_SOURCES, "model.weights", f"unknown {m.weights!r}; known: {', '.join(WEIGHT_SOURCES)}")
+    check(m.weights == "random" or m.width == 1, "model.weights",
+          f"ImageNet weights fit only model.width 1.0, got {m.width}; use model.weights: random")

@@ -23,10 +23,13 @@ from torch import nn
 from torchmetrics import MeanMetric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
 
-from aerofdc.config import OPTIMIZERS, SCHEDULERS, Train
+from aerofdc.config import Config, Train, check
 from aerofdc.data.datamodule import TEST, VAL
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.io import atomic_file
+
+OPTIMIZERS = ("sgd", "adam")
+SCHEDULERS = ("none", "onecycle", "cosine")  # per-step lr schedules (FdcModule.configure_optimizers)
 
 SPLITS = ("train", "val", "test")
 
@@ -197,3 +200,10 @@ def resolve_precision(precision: str, accelerator: str) -> str:
         return precision
     gpu = accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
     return "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
+
+
+def check_train(cfg: Config) -> None:
+    """`train`: a known optimiser and schedule; ConfigError naming the key."""
+    t = cfg.train
+    check(t.optimizer in OPTIMIZERS, "train.optimizer", f"unknown {t.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+    check(t.scheduler in SCHEDULERS, "train.scheduler", f"unknown {t.scheduler!r}; known: {', '.join(SCHEDULERS)}")

@@ -27,10 +27,12 @@ import torch
 import torch_pruning as tp
 from torch import nn
 
-from aerofdc.config import CRITERIA
+from aerofdc.config import Config, check
 from aerofdc.nets.model import conv_blocks, relus_out_of_place
 
-__all__ = ["CRITERIA", "ActivationTaylorImportance", "importance_for", "prune"]
+CRITERIA = ("random", "l1", "l2", "taylor")  # the importance of each name: importance_for
+
+__all__ = ["CRITERIA", "ActivationTaylorImportance", "check_pruning", "importance_for", "prune"]
 
 
 def _scored_layers(model: nn.Module) -> dict[nn.Module, nn.Module]:
@@ -130,3 +132,9 @@ def prune(model: nn.Module, importance: tp.importance.Importance, ratio: float, 
     )
     pruner.step()
     return model
+
+
+def check_pruning(cfg: Config) -> None:
+    """`prune.criteria` name criteria of this module; ConfigError naming the key."""
+    for c in cfg.prune.criteria:
+        check(c in CRITERIA, "prune.criteria", f"unknown criterion {c!r}; known: {', '.join(CRITERIA)}")

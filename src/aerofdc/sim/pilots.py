@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerofdc.config import Flight
+
 FT = 0.3048
 
 
@@ -127,14 +129,14 @@ class StickNoise:
 class Pilot:
     """Base: targets -> inner loops -> commands; subclasses choose the targets."""
 
-    def __init__(self, cfg: dict, gains: Gains, rng: np.random.Generator, dt: float, psi0: float):
+    def __init__(self, cfg: Flight, gains: Gains, rng: np.random.Generator, dt: float, psi0: float):
         self.cfg, self.rng, self.dt = cfg, rng, dt
         self.loops = InnerLoops(gains, dt)
-        self.noise = StickNoise(rng, cfg.get("stick_noise", 0.0), cfg.get("stick_noise_tau_s", 0.5), dt)
-        self.altitude = float(cfg["altitude_m"])
+        self.noise = StickNoise(rng, cfg.stick_noise, cfg.stick_noise_tau_s, dt)
+        self.altitude = float(cfg.altitude_m)
         self.heading = psi0
-        self.speed = float(cfg["speed_mps"])
-        self.max_bank = float(cfg.get("max_bank_deg", 25.0))
+        self.speed = float(cfg.speed_mps)
+        self.max_bank = float(cfg.max_bank_deg)
 
     def targets(self, s: State) -> tuple[float, float, float]:
         raise NotImplementedError
@@ -164,17 +166,17 @@ class Autopilot(Pilot):
         self.next_change = self._interval()
 
     def _interval(self) -> float:
-        lo, hi = self.cfg.get("change_every_s", [120, 300])
+        lo, hi = self.cfg.change_every_s
         return float(self.rng.uniform(lo, hi))
 
     def targets(self, s: State) -> tuple[float, float, float]:
         if s.t >= self.next_change:
             self.next_change = s.t + self._interval()
-            step = float(self.cfg.get("altitude_step_m", 300))
+            step = float(self.cfg.altitude_step_m)
             self.altitude = self.base_altitude + step * float(self.rng.integers(-2, 3))
             self.heading = (self.heading + float(self.rng.uniform(-90, 90))) % 360
             self.speed = self.base_speed * float(self.rng.uniform(0.92, 1.08))
-        theta, phi = self._hold(s, self.altitude, self.heading, vs_max=float(self.cfg.get("vs_max_mps", 8)))
+        theta, phi = self._hold(s, self.altitude, self.heading, vs_max=float(self.cfg.vs_max_mps))
         return theta, phi, self.speed
 
 
@@ -188,17 +190,17 @@ class ManualPilot(Pilot):
 
     def targets(self, s: State) -> tuple[float, float, float]:
         if s.t >= self.next_change:
-            lo, hi = self.cfg.get("hold_s", [5, 20])
+            lo, hi = self.cfg.hold_s
             self.next_change = s.t + float(self.rng.uniform(lo, hi))
-            self.theta_offset = float(self.rng.uniform(-1, 1)) * self.cfg.get("pitch_amp_deg", 4.0)
+            self.theta_offset = float(self.rng.uniform(-1, 1)) * self.cfg.pitch_amp_deg
             self.phi_target = float(self.rng.uniform(-1, 1)) * self.max_bank
             if self.rng.uniform() < 0.05:
-                self.speed = float(self.cfg["speed_mps"]) * float(self.rng.uniform(0.9, 1.1))
-        band = float(self.cfg.get("altitude_band_m", 300))
+                self.speed = float(self.cfg.speed_mps) * float(self.rng.uniform(0.9, 1.1))
+        band = float(self.cfg.altitude_band_m)
         # Pull back towards the band's middle: a pilot keeps away from the ground and ceiling.
         vs_cmd = _clip(0.02 * (self.altitude - s.h_agl), -5, 5) * (1 + abs(self.altitude - s.h_agl) / band)
         theta_trim = self.loops.theta_for_climb(s, vs_cmd)
-        lag = self.dt / float(self.cfg.get("pilot_lag_s", 1.0))
+        lag = self.dt / float(self.cfg.pilot_lag_s)
         self.theta_cmd += lag * (_clip(theta_trim + self.theta_offset, -10, 15) - self.theta_cmd)
         self.phi_cmd += lag * (self.phi_target - self.phi_cmd)
         return self.theta_cmd, self.phi_cmd, self.speed
@@ -217,10 +219,10 @@ class CircuitPilot(ManualPilot):
 
     def targets(self, s: State) -> tuple[float, float, float]:
         pattern = self.altitude
-        decision = float(self.cfg.get("go_around_ft", 50)) * FT
+        decision = float(self.cfg.go_around_ft) * FT
         if self.phase == "climb" and s.h_agl > pattern - 15:
             self._set("downwind", s.t)
-        elif self.phase == "downwind" and s.t - self.phase_t > self.cfg.get("downwind_s", 60) and (
+        elif self.phase == "downwind" and s.t - self.phase_t > self.cfg.downwind_s and (
             abs(heading_error((self.runway + 180) % 360, s.psi)) < 5
         ):
             self._set("base", s.t)
@@ -230,21 +232,21 @@ class CircuitPilot(ManualPilot):
             # Go around with the sink rate in mind, so the lowest point is near `decision`.
             self._set("climb", s.t)
         if self.phase == "climb":
-            altitude, heading, vs_max = pattern, self.runway, float(self.cfg.get("climb_mps", 6))
+            altitude, heading, vs_max = pattern, self.runway, float(self.cfg.climb_mps)
         elif self.phase == "downwind":
             altitude, heading, vs_max = pattern, (self.runway + 180) % 360, 3.0
         elif self.phase == "base":
             altitude, heading, vs_max = pattern, self.runway, 3.0
         else:  # approach: a 3 degree path towards the ground, aimed below the decision height
             altitude, heading = 0.0, self.runway
-            vs_max = s.V * math.tan(math.radians(float(self.cfg.get("glide_deg", 3.0))))
+            vs_max = s.V * math.tan(math.radians(float(self.cfg.glide_deg)))
         if self.phase == "approach":
             vs_cmd = -vs_max
             theta = _clip(self.loops.theta_for_climb(s, vs_cmd), -10, 15)
             phi = _clip(1.2 * heading_error(heading, s.psi), -self.max_bank, self.max_bank)
         else:
             theta, phi = self._hold(s, altitude, heading, vs_max)
-        lag = self.dt / float(self.cfg.get("pilot_lag_s", 1.0))
+        lag = self.dt / float(self.cfg.pilot_lag_s)
         self.theta_cmd += lag * (theta - self.theta_cmd)
         self.phi_cmd += lag * (phi - self.phi_cmd)
         return self.theta_cmd, self.phi_cmd, self.speed

@@ -14,13 +14,15 @@ import sys
 import time
 import zlib
 from collections.abc import Iterator
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from aerofdc.config import Aircraft, Config, Flight, Inject, Simulate, check
 from aerofdc.data import signals
+from aerofdc.data.faults import plan_and_inject
 from aerofdc.sim import jsbsim_models
 from aerofdc.sim.pilots import PILOTS, Gains, Pilot, State
 
@@ -45,6 +47,13 @@ class FlightResult:
 def flight_seed(seed: int, name: str) -> np.random.Generator:
     """One generator per flight, independent of the order or process flights run in."""
     return np.random.default_rng([seed, zlib.crc32(name.encode())])
+
+
+def inject_seeded(clean: pd.DataFrame, inject: Inject, seed: int, name: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Table 3's faults on flight `name` flown with simulation seed `seed` (the fresh flights of
+    `make generalize`, `aerofdc simulate-log`): drawn from (seed, "<name>:faults"), so one seed
+    repeats a flight and its faults together. Returns (faulty table, fault plan)."""
+    return plan_and_inject(clean, inject.block_s, inject.min_duration_s, flight_seed(seed, f"{name}:faults"))
 
 
 def _ned_scale(lat0: float) -> tuple[float, float]:
@@ -107,48 +116,47 @@ def _check(name: str, s: State, env: dict) -> None:
             raise FlightDiverged(f"flight {name} {what} at t={s.t:.1f} s")
 
 
-def control_pilot(flight: dict, aircraft: dict, sim: dict, rng: np.random.Generator, psi0: float) -> Pilot:
+def control_pilot(flight: Flight, aircraft: Aircraft, sim: Simulate, rng: np.random.Generator, psi0: float) -> Pilot:
     """The flight's pilot at `sim.control_hz`: its loops and its stick noise share that step
     (built at JSBSim's 120 Hz, the noise's time constant was 4x the configured one)."""
-    gains = Gains(**aircraft.get("gains", {}))
-    return PILOTS[flight["pilot"]](flight, gains, rng, 1.0 / int(sim["control_hz"]), psi0)
+    return PILOTS[flight.pilot](flight, Gains(**aircraft.gains), rng, 1.0 / sim.control_hz, psi0)
 
 
-def fly(name: str, flight: dict, aircraft: dict, sim: dict, seed: int, workdir: str | None = None) -> FlightResult:
+def fly(name: str, flight: Flight, aircraft: Aircraft, sim: Simulate, seed: int, workdir: str | None = None) -> FlightResult:
     """Fly `flight` with `aircraft`; returns the recorded table or raises FlightDiverged."""
     import jsbsim
 
     rng = flight_seed(seed, name)
-    root = jsbsim_models.build_root(aircraft["model"], tuple(aircraft.get("patches", ())), workdir)
+    root = jsbsim_models.build_root(aircraft.model, tuple(aircraft.patches), workdir)
     jsbsim.FGJSBBase().debug_lvl = 0
     fdm = jsbsim.FGFDMExec(str(root))
     fdm.set_debug_level(0)
-    fdm.load_model(aircraft["model"])
+    fdm.load_model(aircraft.model)
     fdm.disable_output()
     dt = 1.0 / SIM_HZ
     fdm.set_dt(dt)
 
-    altitude = float(flight["altitude_m"])
-    start_agl = float(flight["start_agl_m"] if flight.get("start_agl_m") is not None else altitude)
+    altitude = float(flight.altitude_m)
+    start_agl = float(flight.start_agl_m if flight.start_agl_m is not None else altitude)
     psi0 = float(rng.uniform(0, 360))
     fdm["ic/h-sl-ft"] = start_agl / FT
     fdm["ic/terrain-elevation-ft"] = 0.0
-    fdm["ic/vt-kts"] = float(flight["speed_mps"]) / KT
+    fdm["ic/vt-kts"] = float(flight.speed_mps) / KT
     fdm["ic/psi-true-deg"] = psi0
-    fdm["ic/gamma-deg"] = float(flight.get("start_gamma_deg", 0.0))
-    fdm["ic/alpha-deg"] = float(aircraft.get("alpha0_deg", 3.0))
-    fdm["ic/lat-geod-deg"] = float(flight.get("lat_deg", 31.2))
-    fdm["ic/long-gc-deg"] = float(flight.get("lon_deg", 121.5))
-    turbulence = flight.get("turbulence", {})
-    if turbulence.get("severity", 0) > 0:
+    fdm["ic/gamma-deg"] = float(flight.start_gamma_deg)
+    fdm["ic/alpha-deg"] = float(aircraft.alpha0_deg)
+    fdm["ic/lat-geod-deg"] = float(flight.lat_deg)
+    fdm["ic/long-gc-deg"] = float(flight.lon_deg)
+    turbulence = flight.turbulence
+    if turbulence.severity > 0:
         # JSBSim's MIL-HDBK-1797 Dryden model, seeded for reproducibility.
         fdm["atmosphere/randomseed"] = int(rng.integers(1, 2**31 - 1))
         fdm["atmosphere/turb-type"] = 3
-        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = turbulence["wind_20ft_mps"] / FT
-        fdm["atmosphere/turbulence/milspec/severity"] = turbulence["severity"]
-    mass_kg = _set_mass(fdm, float(aircraft["mass_kg"]))
+        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = turbulence.wind_20ft_mps / FT
+        fdm["atmosphere/turbulence/milspec/severity"] = turbulence.severity
+    mass_kg = _set_mass(fdm, float(aircraft.mass_kg))
     if not fdm.run_ic():
-        raise FlightDiverged(f"flight {name}: JSBSim could not initialise {aircraft['model']}")
+        raise FlightDiverged(f"flight {name}: JSBSim could not initialise {aircraft.model}")
     fdm["propulsion/set-running"] = -1
     # Constant mass: the paper gives one mass per aircraft, and long flights must not run dry.
     fdm["propulsion/fuel_freeze"] = 1
@@ -157,12 +165,12 @@ def fly(name: str, flight: dict, aircraft: dict, sim: dict, seed: int, workdir: 
     n_engines = fdm.get_propulsion().get_num_engines()
 
     pilot = control_pilot(flight, aircraft, sim, rng, psi0)
-    control_every = SIM_HZ // int(sim["control_hz"])
-    record_every = SIM_HZ // int(aircraft["recorder_hz"])
-    settle_s = float(sim["settle_s"])
-    duration_s = float(flight["duration_min"]) * 60.0
+    control_every = SIM_HZ // sim.control_hz
+    record_every = SIM_HZ // aircraft.recorder_hz
+    settle_s = float(sim.settle_s)
+    duration_s = float(flight.duration_min) * 60.0
     n_steps = round((settle_s + duration_s) * SIM_HZ)
-    env = {**sim["envelope"], **aircraft.get("envelope", {})}
+    env = {**asdict(sim.envelope), **aircraft.envelope}  # the aircraft's own limits first
 
     rows: list[tuple] = []
     origin = None
@@ -242,11 +250,8 @@ def _fly_task(task: tuple) -> tuple[str, FlightResult | FlightDiverged]:
 def fly_all(cfg) -> Iterator[FlightResult | FlightDiverged]:
     """Fly every configured flight in `cfg.simulate.workers` processes, with a progress bar.
     Yields results as flights finish; a diverged flight yields its FlightDiverged."""
-    from aerofdc.config import as_dict
-
-    sim = as_dict(cfg.simulate)
     tasks = [
-        (name, as_dict(f), as_dict(cfg.aircraft[f.aircraft]), sim, cfg.simulate.seed)
+        (name, f, cfg.aircraft[f.aircraft], cfg.simulate, cfg.simulate.seed)
         for name, f in cfg.flights.items()
     ]
     total_s = sum(f.duration_min * 60 for f in cfg.flights.values())
@@ -266,3 +271,23 @@ def fly_all(cfg) -> Iterator[FlightResult | FlightDiverged]:
             if pool is not None:
                 pool.terminate()
 
+
+def check_flights(cfg: Config) -> None:
+    """What only JSBSim and the pilots know of `aircraft`, `flights` and `simulate`: installed
+    models, patches, gain names and rates that divide JSBSim's step; ConfigError naming the key."""
+    gain_names = {f.name for f in fields(Gains)}
+    for name, a in cfg.aircraft.items():
+        k = f"aircraft.{name}"
+        check((jsbsim_models.installed_root() / "aircraft" / a.model / f"{a.model}.xml").is_file(),
+              f"{k}.model", f"no JSBSim model {a.model!r} in the installed jsbsim package")
+        for p in a.patches:
+            check(p in jsbsim_models.PATCHES, f"{k}.patches",
+                  f"unknown patch {p!r}; known: {', '.join(jsbsim_models.PATCHES)}")
+        check(0 < a.recorder_hz <= SIM_HZ and SIM_HZ % a.recorder_hz == 0, f"{k}.recorder_hz",
+              f"must divide JSBSim's {SIM_HZ} Hz, got {a.recorder_hz}")
+        for g in a.gains:
+            check(g in gain_names, f"{k}.gains.{g}", f"unknown gain; known: {', '.join(sorted(gain_names))}")
+    hz = cfg.simulate.control_hz
+    check(0 < hz <= SIM_HZ and SIM_HZ % hz == 0, "simulate.control_hz", f"must divide JSBSim's {SIM_HZ} Hz, got {hz}")
+    for name, f in cfg.flights.items():
+        check(f.pilot in PILOTS, f"flights.{name}.pilot", f"unknown pilot {f.pilot!r}; known: {', '.join(PILOTS)}")

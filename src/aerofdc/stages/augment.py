@@ -16,15 +16,25 @@ import torch
 
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
-from aerofdc.data.augment import M_ROWS, METHODS, N_COLS, Layout, index_map, inflate, inflate_numpy
+from aerofdc.data.augment import (
+    M_ROWS,
+    METHODS,
+    N_COLS,
+    Layout,
+    check_augment,
+    index_map,
+    inflate,
+    inflate_numpy,
+)
 from aerofdc.data.faults import CLASS_NAMES
 from aerofdc.data.sdi import fault_region
 from aerofdc.errors import InputError
 from aerofdc.io import write_array, write_text
-from aerofdc.report.figures import plot_inflation
+from aerofdc.report.sdi_figures import plot_inflation
 
 
 def run(cfg: Config) -> None:
+    check_augment(cfg)
     art = Artifacts.of(cfg)
     store = art.sdi
     if not (store / "sdi.npy").is_file():

@@ -17,7 +17,7 @@ from aerofdc.config import Config
 from aerofdc.errors import InputError
 from aerofdc.io import write_text
 from aerofdc.report import compare
-from aerofdc.report.figures import plot_method_curves
+from aerofdc.report.training_figures import plot_method_curves
 
 
 def run(cfg: Config) -> None:

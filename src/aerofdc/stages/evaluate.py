@@ -23,7 +23,7 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.augment import index_map, to_images
 from aerofdc.data.datamodule import read_folds, read_store
-from aerofdc.data.folds import windows
+from aerofdc.data.folds import check_splitters, windows
 from aerofdc.errors import InputError
 from aerofdc.io import write_text
 from aerofdc.nets.evaluate import (
@@ -37,8 +37,9 @@ from aerofdc.nets.evaluate import (
 )
 from aerofdc.nets.model import conv_blocks
 from aerofdc.nets.modelfile import load_model_file
+from aerofdc.pruning.prune import check_pruning
 from aerofdc.registry import register
-from aerofdc.report.figures import plot_confusion, plot_feature_maps
+from aerofdc.report.evaluation_figures import plot_confusion, plot_feature_maps
 
 
 def _pruned_file(cfg: Config, criterion: str, fold: int) -> Path:
@@ -70,6 +71,8 @@ def _latencies(cfg: Config, before, after, size: int) -> tuple[dict[str, float],
 
 
 def run(cfg: Config) -> None:
+    check_splitters(cfg)
+    check_pruning(cfg)
     if cfg.evaluate.threads:
         torch.set_num_threads(cfg.evaluate.threads)
     threads = torch.get_num_threads()

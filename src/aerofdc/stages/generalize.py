@@ -36,19 +36,19 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data import signals
 from aerofdc.data.datamodule import SdiDataModule, read_folds, read_store
-from aerofdc.data.faults import N_CLASSES, majority_rate, plan_and_inject
-from aerofdc.data.folds import windows
-from aerofdc.data.sdi import stack_flight
+from aerofdc.data.faults import N_CLASSES, majority_rate
+from aerofdc.data.folds import check_splitters, windows
+from aerofdc.data.sdi import check_sdi, stack_flight
 from aerofdc.errors import InputError
 from aerofdc.io import write_table, write_text
 from aerofdc.logs.detect import classify_log, default_model, load_detector, log_measures
 from aerofdc.logs.flightlog import FlightLog
 from aerofdc.nets.baselines import ShallowSdiCnn, boosting, row_features
 from aerofdc.nets.evaluate import predict, scores
-from aerofdc.nets.model import build_vgg16_fdc, init_weights
+from aerofdc.nets.model import build_vgg16_fdc, check_model, init_weights
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.nets.train import fdc_module, make_trainer, resolve_precision
-from aerofdc.sim.simulate import FlightDiverged, flight_seed, fly_all
+from aerofdc.nets.train import check_train, fdc_module, make_trainer, resolve_precision
+from aerofdc.sim.simulate import FlightDiverged, check_flights, fly_all, inject_seeded
 
 LOAO = "leave-one-aircraft-out"
 
@@ -172,8 +172,7 @@ def fresh_flights(cfg: Config) -> list[tuple[str, str, pd.DataFrame, pd.DataFram
     seed = cfg.generalize.fresh_seed
     out = []
     for name, aircraft, clean in _fly_again(cfg, seed, "fresh"):
-        faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s,
-                                       flight_seed(seed, f"{name}:faults"))
+        faulty, plan = inject_seeded(clean, cfg.inject, seed, name)
         out.append((name, aircraft, faulty, plan))
     return out
 
@@ -234,6 +233,11 @@ def markdown(split_rows: pd.DataFrame, fresh_rows: pd.DataFrame, detector: pd.Da
 
 
 def run(cfg: Config) -> None:
+    check_flights(cfg)
+    check_sdi(cfg)
+    check_splitters(cfg)
+    check_model(cfg)
+    check_train(cfg)
     art = Artifacts.of(cfg)
     reports = art.reports
     method = art.require_picked_method()

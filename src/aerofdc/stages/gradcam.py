@@ -44,7 +44,7 @@ from aerofdc.explain.gradcam import (
 )
 from aerofdc.io import write_text
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.report.figures import plot_gradcam, plot_relevance
+from aerofdc.report.gradcam_figures import plot_gradcam, plot_relevance
 
 ALL = "all faults"
 

@@ -14,7 +14,7 @@ from aerofdc.data import signals
 from aerofdc.data.faults import plan_and_inject
 from aerofdc.errors import InputError
 from aerofdc.io import atomic_dir, write_table
-from aerofdc.report.figures import plot_injection
+from aerofdc.report.flight_figures import plot_injection
 from aerofdc.sim.simulate import flight_seed
 
 

@@ -24,15 +24,16 @@ from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, as_dict
 from aerofdc.data.datamodule import SdiDataModule, datamodule_for
+from aerofdc.data.folds import check_splitters
 from aerofdc.errors import InputError
 from aerofdc.io import atomic_dir, write_text
 from aerofdc.logs.detect import choose_rule, validation_spans
 from aerofdc.nets.latency import latency_ms
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file, save_model_file
-from aerofdc.nets.train import fdc_module, make_trainer, resolve_precision
-from aerofdc.pruning.prune import importance_for, prune
-from aerofdc.report.figures import plot_tuning
+from aerofdc.nets.train import check_train, fdc_module, make_trainer, resolve_precision
+from aerofdc.pruning.prune import check_pruning, importance_for, prune
+from aerofdc.report.training_figures import plot_tuning
 
 
 def prune_and_finetune(cfg: Config, criterion: str, ratio: float, parent: Path, datamodule: SdiDataModule,
@@ -120,6 +121,9 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
 
 def run(cfg: Config) -> None:
     """Every configured criterion, each under its own parent MLflow run."""
+    check_splitters(cfg)
+    check_train(cfg)
+    check_pruning(cfg)
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     method = Artifacts.of(cfg).require_picked_method()
     for criterion in cfg.prune.criteria:

@@ -12,11 +12,12 @@ import pandas as pd
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.io import atomic_dir, write_table
-from aerofdc.report.figures import plot_flight_trace
-from aerofdc.sim.simulate import FlightDiverged, fly_all
+from aerofdc.report.flight_figures import plot_flight_trace
+from aerofdc.sim.simulate import FlightDiverged, check_flights, fly_all
 
 
 def run(cfg: Config) -> None:
+    check_flights(cfg)
     rows, failures = [], []
     with atomic_dir(Artifacts.of(cfg).flights) as out, atomic_dir(Artifacts.of(cfg).reports / "flights") as figs:
         for result in fly_all(cfg):

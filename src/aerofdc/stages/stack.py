@@ -14,13 +14,14 @@ import pandas as pd
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.faults import CLASS_NAMES
-from aerofdc.data.sdi import stack_flight
+from aerofdc.data.sdi import check_sdi, stack_flight
 from aerofdc.errors import InputError
 from aerofdc.io import atomic_dir, write_array, write_table
-from aerofdc.report.figures import plot_sdi_examples
+from aerofdc.report.sdi_figures import plot_sdi_examples
 
 
 def run(cfg: Config) -> None:
+    check_sdi(cfg)
     art = Artifacts.of(cfg)
     source = art.injected
     if not (source / "flights.csv").is_file():

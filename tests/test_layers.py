@@ -1,0 +1,82 @@
+"""The package's layers (README, "Where the code lives"): a module imports only from its own
+layer or the ones below it, lazy imports included, and no two modules import each other."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "src" / "aerofdc"
+# lowest first; a top-level module or a subpackage, by its first name under aerofdc
+LAYERS = [
+    {"__init__", "errors"},
+    {"config"},
+    {"io", "tracking", "artifacts"},
+    {"data"},
+    {"sim"},
+    {"nets"},
+    {"pruning", "explain"},
+    {"logs"},
+    {"report"},
+    {"registry"},
+    {"stages"},
+    {"params", "cli"},
+]
+
+
+def _name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _layer(module: str) -> int:
+    head = module.split(".")[1] if "." in module else "__init__"
+    return next(i for i, names in enumerate(LAYERS) if head in names)
+
+
+def _imports(path: Path) -> set[str]:
+    """The aerofdc modules `path` imports (`from aerofdc.x import y` names aerofdc.x.y when
+    that is a module, else aerofdc.x)."""
+    modules = {_name(p) for p in PACKAGE.rglob("*.py")}
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module
+                     for a in node.names]
+        found.update(n for n in names if n in modules and n != "aerofdc")
+    return found
+
+
+GRAPH = {_name(p): _imports(p) for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def test_every_module_has_a_layer():
+    for module in GRAPH:
+        _layer(module)  # StopIteration names a module no layer holds
+
+
+@pytest.mark.parametrize("module", sorted(GRAPH))
+def test_a_module_imports_nothing_above_its_layer(module):
+    above = sorted(m for m in GRAPH[module] if _layer(m) > _layer(module))
+    assert not above, f"{module} (layer {_layer(module)}) imports from higher layers: {above}"
+
+
+def test_no_import_cycle():
+    done: set[str] = set()
+
+    def visit(module: str, path: list[str]) -> None:
+        if module in path:
+            raise AssertionError(" -> ".join([*path[path.index(module):], module]))
+        if module in done:
+            return
+        for other in GRAPH.get(module, ()):
+            visit(other, [*path, module])
+        done.add(module)
+
+    for module in GRAPH:
+        visit(module, [])
