@@ -150,7 +150,7 @@ def test_a_resumed_fold_is_the_fold_it_replaces(smoke_run, tmp_path):
         module = fdc_module(build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout),
                             cfg.train, seed=7)
         callbacks = [EpochEnd(checkpoint, lambda history: None, {}), *([_StopAfter(stop_after)] if stop_after else [])]
-        make_trainer(4, "cpu", "32-true", callbacks, progress=False).fit(
+        make_trainer(cfg.train, 4, callbacks, progress=False).fit(
             module, datamodule=datamodule_for(cfg, "all_tile", 0), ckpt_path=checkpoint if resume else None,
             weights_only=True)
         return module

@@ -4,6 +4,7 @@ home of atomic writes (a temporary name beside the target, then a rename)."""
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import shutil
 from collections.abc import Iterator
@@ -69,3 +70,12 @@ def write_table(df: pd.DataFrame, path: Path) -> None:
 
 def write_array(array: np.ndarray, path: Path) -> None:
     np.save(path, np.ascontiguousarray(array), allow_pickle=False)
+
+
+def sha256_file(path: str | Path) -> str:
+    """The hex SHA-256 of a file, read in 1 MiB blocks (model files and SDI stores alike)."""
+    h = hashlib.sha256()
+    with Path(path).open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

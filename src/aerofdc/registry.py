@@ -3,13 +3,13 @@ project's own model file (widths + metadata + state dict) and classifies raw 15 
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import mlflow
 import numpy as np
 
 from aerofdc.data.sdi import N_COLUMNS, N_ROWS
+from aerofdc.io import sha256_file
 from aerofdc.nets.evaluate import predict
 from aerofdc.nets.modelfile import load_model_file
 
@@ -31,7 +31,7 @@ def register(model_file: Path, name: str, alias: str) -> str:
     """Point `alias` of registered model `name` at `model_file`: the version that already holds
     this file (a rerun of the same net), or a new version logged as a pyfunc in the active run."""
     client = mlflow.MlflowClient()
-    digest = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()
+    digest = sha256_file(model_file)
     same = [v for v in client.search_model_versions(f"name = '{name}'") if v.tags.get(FILE_TAG) == digest]
     if same:
         version = str(max(int(v.version) for v in same))

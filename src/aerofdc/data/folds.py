@@ -20,6 +20,12 @@ from aerofdc.config import Config, check
 from aerofdc.data.faults import majority_rate
 
 SPLITTERS = ("random", "grouped")
+
+
+def segment_key(meta: pd.DataFrame) -> pd.Series:
+    """Each window's flight segment, `<flight>/<segment>`: the unit the grouped splitter (and
+    every leak-free split) keeps whole."""
+    return meta.flight.astype(str) + "/" + meta.segment.astype(str)
 ROLES = ("train", "val", "test", "dropped")
 
 
@@ -71,7 +77,7 @@ def make_folds(meta: pd.DataFrame, n_folds: int = 5, seed: int = 0, val_fraction
         if splitter == "random":
             test_fold, group = _random_test_folds(n, n_folds, rng), None
         else:
-            group = (meta.flight.astype(str) + "/" + meta.segment.astype(str)).to_numpy()
+            group = segment_key(meta).to_numpy()
             keep = ~meta.straddles.to_numpy()
             names, inverse, sizes = np.unique(group[keep], return_inverse=True, return_counts=True)
             if len(names) < n_folds:

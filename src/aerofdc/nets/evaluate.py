@@ -21,21 +21,19 @@ import torch_pruning as tp
 from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
 from torch import nn
 
-from aerofdc.data.augment import index_map, to_images
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.nets.latency import latency_ms
 from aerofdc.nets.model import count_parameters
+from aerofdc.nets.modelfile import net_input
 
 
 @torch.inference_mode()
 def predict(net: nn.Module, meta: dict[str, Any], sdi: np.ndarray, batch: int = 500) -> np.ndarray:
     """Class probabilities [N, 10] for SDIs [N, 15, 31], inflated and normalised as in training."""
-    index = torch.from_numpy(index_map(meta["augment_method"], meta["image_size"]))
     net = net.eval()
     out = []
     for start in range(0, len(sdi), batch):
-        x = torch.from_numpy(np.ascontiguousarray(sdi[start : start + batch], dtype=np.float32))
-        out.append(torch.softmax(net(to_images(x, index, meta["mean"], meta["std"])), dim=1).numpy())
+        out.append(torch.softmax(net(net_input(sdi[start : start + batch], meta)), dim=1).numpy())
     return np.concatenate(out) if out else np.zeros((0, N_CLASSES), dtype=np.float32)
 
 

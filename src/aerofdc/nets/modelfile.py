@@ -8,13 +8,16 @@ into a rebuilt net, without Lightning or the pruning code.
 
 from __future__ import annotations
 
+import functools
 import pickle
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
+from aerofdc.data.augment import index_map, to_images
 from aerofdc.io import atomic_file
 from aerofdc.nets.model import DROPOUT, build_from_widths, dropout_of, has_batch_norm, widths_of
 
@@ -55,3 +58,15 @@ def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
     except (KeyError, TypeError, RuntimeError) as err:  # a key missing, weights of other widths
         raise ValueError(f"{path}: a damaged model file: {str(err).splitlines()[0]}") from None
     return model.eval(), payload["metadata"]
+
+
+@functools.lru_cache(maxsize=8)
+def _index(method: str, size: int) -> torch.Tensor:
+    return torch.from_numpy(index_map(method, size))  # read only: to_images gathers through it
+
+
+def net_input(sdi: np.ndarray | torch.Tensor, meta: dict[str, Any]) -> torch.Tensor:
+    """SDIs [N, 15, 31] as the images [N, 1, S, S] the net of a model file's `meta` was trained
+    on: inflated by its augmentation method to its image size, normalised by its mean and std."""
+    x = sdi if isinstance(sdi, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(sdi, dtype=np.float32))
+    return to_images(x, _index(meta["augment_method"], meta["image_size"]), meta["mean"], meta["std"])

@@ -182,15 +182,25 @@ def table4_accuracy(history: list[dict[str, float]], last: int = 5) -> float:
     return sum(row["test_acc"] for row in tail) / len(tail)
 
 
-def make_trainer(epochs: int, accelerator: str, precision: str, callbacks=(), progress: bool = True,
+def make_trainer(t: Train, epochs: int | None = None, callbacks=(), progress: bool = True,
                  root: Path | None = None) -> L.Trainer:
-    """A Trainer as every stage uses it: no logger (MLflow is written by the stages), no
-    Lightning checkpoints (EpochEnd writes them), no sanity validation (it would add a history row)."""
+    """A Trainer as every stage uses it, for `epochs` (default `t.epochs`) on `t`'s accelerator and
+    precision: no logger (MLflow is written by the stages), no Lightning checkpoints (EpochEnd
+    writes them), no sanity validation (it would add a history row)."""
     return L.Trainer(
-        max_epochs=epochs, accelerator=accelerator, devices=1, precision=precision, logger=False,
+        max_epochs=t.epochs if epochs is None else epochs, accelerator=t.accelerator, devices=1,
+        precision=resolve_precision(t.precision, t.accelerator), logger=False,
         enable_checkpointing=False, enable_model_summary=False, num_sanity_val_steps=0,
         enable_progress_bar=progress, callbacks=list(callbacks), default_root_dir=root,
     )
+
+
+def fit(module: FdcModule, datamodule: L.LightningDataModule, t: Train, epochs: int | None = None,
+        callbacks=(), progress: bool = True) -> FdcModule:
+    """Train `module` on `datamodule` with make_trainer's Trainer; returns `module` (its
+    `history` and `net` trained)."""
+    make_trainer(t, epochs, callbacks, progress).fit(module, datamodule=datamodule)
+    return module
 
 
 def resolve_precision(precision: str, accelerator: str) -> str:

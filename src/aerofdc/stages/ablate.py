@@ -41,7 +41,7 @@ from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.folds import check_splitters
 from aerofdc.io import write_text
 from aerofdc.nets.model import build_vgg16_fdc, check_model, count_parameters, init_weights
-from aerofdc.nets.train import check_train, fdc_module, make_trainer, resolve_precision
+from aerofdc.nets.train import check_train, fdc_module, fit
 
 ROOT = Path(__file__).resolve().parents[2]
 ABLATE_DIR = Path("data") / "ablate"
@@ -120,9 +120,7 @@ def train_fold0(cfg: Config, splitter: str) -> dict[str, float]:
     init_weights(net, cfg.model.weights)
     module = fdc_module(net, t)
     started = time.perf_counter()
-    make_trainer(t.epochs, t.accelerator, resolve_precision(t.precision, t.accelerator), [_Progress(splitter)],
-                 progress=False).fit(
-        module, datamodule=datamodule)
+    fit(module, datamodule, t, callbacks=[_Progress(splitter)], progress=False)
     seconds = time.perf_counter() - started
     last = module.history[-1]
     for row in module.history:

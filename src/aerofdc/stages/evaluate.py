@@ -21,7 +21,6 @@ import torch
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
-from aerofdc.data.augment import index_map, to_images
 from aerofdc.data.datamodule import read_folds, read_store
 from aerofdc.data.folds import check_splitters, windows
 from aerofdc.errors import InputError
@@ -36,7 +35,7 @@ from aerofdc.nets.evaluate import (
     table5_markdown,
 )
 from aerofdc.nets.model import conv_blocks
-from aerofdc.nets.modelfile import load_model_file
+from aerofdc.nets.modelfile import load_model_file, net_input
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.registry import register
 from aerofdc.report.evaluation_figures import plot_confusion, plot_feature_maps
@@ -169,8 +168,7 @@ def _feature_maps(pruned: Path, parent: Path, sdi: np.ndarray, path: Path) -> No
     maps = []
     for file in (parent, pruned):
         net, meta = load_model_file(file)
-        image = to_images(torch.from_numpy(sdi[None]), torch.from_numpy(index_map(meta["augment_method"],
-                          meta["image_size"])), meta["mean"], meta["std"])
+        image = net_input(sdi[None], meta)
         first = list(net.features).index(conv_blocks(net)[0]) + 1  # through its BN in vgg16_bn
         maps.append(torch.relu(net.features[:first](image))[0].numpy())
     plot_feature_maps(image[0, 0].numpy(), maps[0], maps[1],

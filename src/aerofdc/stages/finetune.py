@@ -33,7 +33,7 @@ from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.faults import CLASS_NAMES, N_CLASSES, majority_rate
 from aerofdc.data.folds import check_splitters
 from aerofdc.errors import InputError
-from aerofdc.io import write_text
+from aerofdc.io import sha256_file, write_text
 from aerofdc.nets.model import build_vgg16_fdc, check_model, count_parameters, init_weights
 from aerofdc.nets.modelfile import save_model_file
 from aerofdc.nets.train import (
@@ -42,7 +42,6 @@ from aerofdc.nets.train import (
     fdc_module,
     make_trainer,
     read_checkpoint_extra,
-    resolve_precision,
     table4_accuracy,
 )
 from aerofdc.report.training_figures import plot_training_curves
@@ -58,14 +57,6 @@ def input_files(cfg: Config, method: str) -> list[Path]:
     return [art.sdi / "sdi.npy", art.sdi / "labels.npy", art.folds, art.index_map(method)]
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def training_config(cfg: Config, method: str, fold: int) -> dict[str, Any]:
     """Everything that shapes what a fold learns (logged to MLflow, fingerprinted)."""
     train = {k: v for k, v in as_dict(cfg.train).items() if k not in _RUNTIME_KEYS}
@@ -77,7 +68,7 @@ def training_config(cfg: Config, method: str, fold: int) -> dict[str, Any]:
 def fingerprint(cfg: Config, method: str, fold: int) -> str:
     h = hashlib.sha256(json.dumps(training_config(cfg, method, fold), sort_keys=True).encode())
     for path in input_files(cfg, method):
-        h.update(_sha256(path).encode() if path.is_file() else b"missing")
+        h.update(sha256_file(path).encode() if path.is_file() else b"missing")
     return h.hexdigest()
 
 
@@ -120,8 +111,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
             logged = len(history)
             write_text(out / "history.csv", pd.DataFrame(history).to_csv(index=False))
 
-        trainer = make_trainer(t.epochs, t.accelerator, resolve_precision(t.precision, t.accelerator),
-                               [EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})],
+        trainer = make_trainer(t, callbacks=[EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})],
                                root=out)
         if resumed:
             print(f"finetune: {method} fold {fold}: resuming from {checkpoint}")

@@ -37,7 +37,7 @@ from aerofdc.config import Config
 from aerofdc.data import signals
 from aerofdc.data.datamodule import SdiDataModule, read_folds, read_store
 from aerofdc.data.faults import N_CLASSES, majority_rate
-from aerofdc.data.folds import check_splitters, windows
+from aerofdc.data.folds import check_splitters, segment_key, windows
 from aerofdc.data.sdi import check_sdi, stack_flight
 from aerofdc.errors import InputError
 from aerofdc.io import write_table, write_text
@@ -47,7 +47,7 @@ from aerofdc.nets.baselines import ShallowSdiCnn, boosting, row_features
 from aerofdc.nets.evaluate import predict, scores
 from aerofdc.nets.model import build_vgg16_fdc, check_model, init_weights
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.nets.train import check_train, fdc_module, make_trainer, resolve_precision
+from aerofdc.nets.train import check_train, fdc_module, fit
 from aerofdc.sim.simulate import FlightDiverged, check_flights, fly_all, inject_seeded
 
 LOAO = "leave-one-aircraft-out"
@@ -59,7 +59,7 @@ def split_table(folds: pd.DataFrame, meta: pd.DataFrame, val_fraction: float, se
     other aircraft's whole segments; train: the rest)."""
     parts = [folds[(folds.splitter.isin(["random", "grouped"])) & (folds.fold == 0)]]
     rng = np.random.default_rng(seed)
-    segment = meta.flight.astype(str) + "/" + meta.segment.astype(str)
+    segment = segment_key(meta)
     for k, aircraft in enumerate(sorted(meta.aircraft.unique())):
         role = np.where(meta.aircraft == aircraft, "test", "train").astype(object)
         others = segment[role == "train"].unique()
@@ -74,8 +74,7 @@ def _fit(cfg: Config, net, datamodule: SdiDataModule, epochs: int, **changes):
     t = cfg.train
     L.seed_everything(t.seed, verbose=False)
     module = fdc_module(net, t, **changes)
-    make_trainer(epochs, t.accelerator, resolve_precision(t.precision, t.accelerator)).fit(module, datamodule=datamodule)
-    return module.net.eval()
+    return fit(module, datamodule, t, epochs).net.eval()
 
 
 @torch.inference_mode()

@@ -43,7 +43,7 @@ from aerofdc.explain.gradcam import (
     resolving_layer,
 )
 from aerofdc.io import write_text
-from aerofdc.nets.modelfile import load_model_file
+from aerofdc.nets.modelfile import load_model_file, net_input
 from aerofdc.report.gradcam_figures import plot_gradcam, plot_relevance
 
 ALL = "all faults"
@@ -82,8 +82,8 @@ def _example(chosen: np.ndarray, meta: pd.DataFrame) -> int:
 def explain_net(net, model_meta: dict[str, Any], sdi: np.ndarray, labels: np.ndarray, regions: np.ndarray,
                 layers: list[int], method: str, target: str) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
     """CAMs [L, B, S, S], back-projections [L, B, 15, 31] and one score row per layer x window."""
-    index = index_map(model_meta["augment_method"], model_meta["image_size"])
-    images = to_images(torch.from_numpy(sdi), torch.from_numpy(index), model_meta["mean"], model_meta["std"])
+    index = index_map(model_meta["augment_method"], model_meta["image_size"])  # for the back-projection
+    images = net_input(sdi, model_meta)
     with torch.inference_mode():
         logits = net.eval()(images)
     predicted = logits.argmax(1).numpy()

@@ -26,12 +26,12 @@ from aerofdc.config import Config, as_dict
 from aerofdc.data.datamodule import SdiDataModule, datamodule_for
 from aerofdc.data.folds import check_splitters
 from aerofdc.errors import InputError
-from aerofdc.io import atomic_dir, write_text
+from aerofdc.io import atomic_dir, sha256_file, write_text
 from aerofdc.logs.detect import choose_rule, validation_spans
 from aerofdc.nets.latency import latency_ms
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file, save_model_file
-from aerofdc.nets.train import check_train, fdc_module, make_trainer, resolve_precision
+from aerofdc.nets.train import check_train, fdc_module, fit
 from aerofdc.pruning.prune import check_pruning, importance_for, prune
 from aerofdc.report.training_figures import plot_tuning
 
@@ -51,8 +51,7 @@ def prune_and_finetune(cfg: Config, criterion: str, ratio: float, parent: Path, 
     net.train()  # Lightning keeps each submodule's mode: dropout must be on for fine-tuning
     t = cfg.train
     module = fdc_module(net, t, lr=cfg.prune.lr or t.lr)
-    make_trainer(epochs, t.accelerator, resolve_precision(t.precision, t.accelerator), progress=False).fit(
-        module, datamodule=datamodule)
+    fit(module, datamodule, t, epochs, progress=False)
     return net, module.history
 
 
@@ -61,7 +60,7 @@ def _study_name(cfg: Config, criterion: str, parent: Path) -> str:
     p = cfg.prune
     settings = {"tune": as_dict(cfg.tune),
                 "prune": {"taylor_batches": p.taylor_batches, "lr": p.lr, "min_channels": p.min_channels},
-                "train": as_dict(cfg.train), "parent": hashlib.sha256(parent.read_bytes()).hexdigest()}
+                "train": as_dict(cfg.train), "parent": sha256_file(parent)}
     settings["tune"].pop("storage")
     settings["tune"].pop("trials")  # more trials extend the same study
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
