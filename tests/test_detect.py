@@ -248,7 +248,7 @@ def test_round_trip_simulated_log_detect_and_evaluate(simulated, evaluated, caps
 @pytest.mark.parametrize("content", ["text", "foreign pickle", "other widths"])
 def test_a_file_that_is_not_a_model_is_one_line_and_exit_2(capsys, good_log, tmp_path, content):
     from aerofdc.nets.model import build_vgg16_fdc
-    from aerofdc.nets.modelfile import save_model_file
+    from aerofdc.nets.modelfile import ModelMeta, save_model_file
 
     bad = tmp_path / "bad.pt"
     if content == "text":
@@ -256,7 +256,7 @@ def test_a_file_that_is_not_a_model_is_one_line_and_exit_2(capsys, good_log, tmp
     elif content == "foreign pickle":
         torch.save({"weights": torch.zeros(3)}, bad)
     else:
-        save_model_file(bad, build_vgg16_fdc(width=0.0625), {"augment_method": "all_tile", "image_size": 32})
+        save_model_file(bad, build_vgg16_fdc(width=0.0625), ModelMeta("all_tile", 32, 0.449, 0.226))
         payload = torch.load(bad, weights_only=True)
         payload["conv_widths"] = [w * 2 for w in payload["conv_widths"]]
         torch.save(payload, bad)

@@ -59,7 +59,7 @@ def test_summary_holds_the_papers_fold_number(trained):
 
 def test_model_file_loads_weights_only_into_a_rebuilt_net(trained):
     model, meta = load_model_file(trained / FOLD / "model.pt")
-    assert meta["augment_method"] == "all_tile" and meta["image_size"] == 32 and len(meta["class_names"]) == N_CLASSES
+    assert meta.augment_method == "all_tile" and meta.image_size == 32 and len(meta.class_names) == N_CLASSES
     with torch.no_grad():
         assert model(torch.zeros(2, 1, 32, 32)).shape == (2, N_CLASSES)
 

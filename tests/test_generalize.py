@@ -12,7 +12,7 @@ from aerofdc.config import compose, validate
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.nets.baselines import ShallowSdiCnn, row_features
 from aerofdc.nets.model import build_vgg16_fdc
-from aerofdc.nets.modelfile import save_model_file
+from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.stages.generalize import Models, split_table
 from aerofdc.stages.runner import InputError
 
@@ -84,8 +84,8 @@ def test_the_random_row_refuses_a_fold0_net_trained_on_other_folds(smoke_run, tm
     cfg = validate(compose("smoke", [f"paths.data={smoke_run / 'data'}", f"paths.models={tmp_path / 'models'}"]))
     path = Artifacts.of(cfg).finetuned("all_tile", 0) / "model.pt"
     path.parent.mkdir(parents=True)
-    save_model_file(path, build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch), {
-        "augment_method": "all_tile", "image_size": 32, "mean": 0.5, "std": 0.25, "splitter": "grouped"})
+    save_model_file(path, build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch),
+                    ModelMeta("all_tile", 32, 0.5, 0.25, splitter="grouped"))
     models = Models(cfg, smoke_run / "data" / "folds" / "folds.parquet", "all_tile")
     with pytest.raises(InputError, match=r"model\.pt: trained on 'grouped' folds"):
         models.train("vgg16", "random", 0)

@@ -119,19 +119,20 @@ def test_zero_gradients_are_an_error():
 
 @pytest.mark.parametrize("arch", ["vgg16", "vgg16_bn"])
 def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_path, arch):
-    from aerofdc.nets.modelfile import load_model_file, save_model_file
+    from aerofdc.nets.modelfile import ModelMeta, load_model_file, save_model_file
 
     torch.manual_seed(3)
     model = build_vgg16_fdc(width=0.125, arch=arch, dropout=0.2)
     prune(model, importance_for("l2"), 0.7, torch.zeros(1, 1, 32, 32))
-    save_model_file(tmp_path / "m.pt", model, {"criterion": "l2"})
+    meta = ModelMeta("all_tile", 32, 0.449, 0.226, criterion="l2", ratio=0.7, persistence={"k": 3, "n": 5})
+    save_model_file(tmp_path / "m.pt", model, meta)
     raw = torch.load(tmp_path / "m.pt", weights_only=True)
     assert raw["conv_widths"] == widths_of(model)[0]
-    loaded, meta = load_model_file(tmp_path / "m.pt")
+    loaded, loaded_meta = load_model_file(tmp_path / "m.pt")
     x = torch.randn(3, 1, 32, 32)
     with torch.no_grad():
         assert torch.equal(loaded(x), model.eval()(x))
-    assert meta == {"criterion": "l2"}
+    assert loaded_meta == meta  # the typed metadata round-trips through the plain dict the file stores
     assert loaded.classifier[2].p == 0.2
 
 

@@ -34,8 +34,8 @@ def test_pruned_files_load_weights_only_with_their_metadata(pruned):
     assert summary["ratio_source"] == "optuna" and [f["fold"] for f in summary["folds"]] == [0, 1]
     for fold in (0, 1):
         model, meta = load_model_file(pruned / "models" / "pruned" / "taylor" / f"fold{fold}.pt")
-        assert meta["criterion"] == "taylor" and meta["augment_method"] == pick and meta["fold"] == fold
-        assert meta["parent"].endswith(f"finetune/{pick}/fold{fold}/model.pt")
+        assert meta.criterion == "taylor" and meta.augment_method == pick and meta.fold == fold
+        assert meta.parent.endswith(f"finetune/{pick}/fold{fold}/model.pt")
         assert count_parameters(model) <= summary["param_budget"]
         assert model(torch.zeros(1, 1, 32, 32)).shape == (1, 10)
 

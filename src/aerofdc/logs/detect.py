@@ -27,7 +27,7 @@ from aerofdc.errors import InputError
 from aerofdc.logs.flightlog import FlightLog
 from aerofdc.logs.persistence import choose, declare, rule_of, runs
 from aerofdc.nets.evaluate import predict, scores
-from aerofdc.nets.modelfile import load_model_file
+from aerofdc.nets.modelfile import ModelMeta, load_model_file
 
 STRIDE_S = 1.0
 PROB_COLUMNS = tuple(f"p{c}" for c in range(N_CLASSES))
@@ -81,7 +81,7 @@ def log_windows(log: FlightLog, window_s: float = WINDOW_S, stride_s: float = ST
     return t_end, normalise_rows(sample_windows(log.time_s, log.values, t_end, window_s))
 
 
-def classify_log(log: FlightLog, net, meta: dict[str, Any], rule: tuple[int, int] | None = None,
+def classify_log(log: FlightLog, net, meta: ModelMeta, rule: tuple[int, int] | None = None,
                  ) -> tuple[pd.DataFrame, float]:
     """One row per window (t_end_s, case: the window's answer, declared: after the persistence
     rule `rule` = (k, n), by default the model's; p0..p9) and the windows per second processed
@@ -216,7 +216,7 @@ def validation_spans(art: Artifacts, splitter: str = "grouped", fold: int = 0) -
     return out
 
 
-def choose_rule(net, meta: dict[str, Any], spans: list[tuple[FlightLog, pd.DataFrame]],
+def choose_rule(net, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]],
                 min_fault_s: float) -> tuple[dict[str, int], pd.DataFrame]:
     """The persistence rule for `net` on validation `spans` (aerofdc.logs.persistence.choose)."""
     scored = [(classify_log(log, net, meta, rule=(1, 1))[0], faults) for log, faults in spans]

@@ -8,21 +8,20 @@ model file's metadata (`persistence: {k, n}`); `aerofdc detect --k --n` override
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pandas as pd
 
 from aerofdc.data.faults import N_CLASSES
+from aerofdc.nets.modelfile import ModelMeta
 
 # (k, n) candidates, from the raw answers (1 of 1) to a 9-window vote
 GRID = ((1, 1), (2, 2), (2, 3), (3, 3), (3, 4), (3, 5), (4, 5), (4, 6), (5, 5), (5, 7), (7, 9))
 MAX_FALSE_ALARMS_PER_HOUR = 1.0  # the product's target on fault-free flight
 
 
-def rule_of(meta: dict[str, Any]) -> tuple[int, int]:
+def rule_of(meta: ModelMeta) -> tuple[int, int]:
     """(k, n) of a model file's metadata; raw window answers (1 of 1) when it holds none."""
-    rule = meta.get("persistence") or {}
+    rule = meta.persistence or {}
     return int(rule.get("k", 1)), int(rule.get("n", 1))
 
 

@@ -24,11 +24,11 @@ from torch import nn
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.nets.latency import latency_ms
 from aerofdc.nets.model import count_parameters
-from aerofdc.nets.modelfile import net_input
+from aerofdc.nets.modelfile import ModelMeta, net_input
 
 
 @torch.inference_mode()
-def predict(net: nn.Module, meta: dict[str, Any], sdi: np.ndarray, batch: int = 500) -> np.ndarray:
+def predict(net: nn.Module, meta: ModelMeta, sdi: np.ndarray, batch: int = 500) -> np.ndarray:
     """Class probabilities [N, 10] for SDIs [N, 15, 31], inflated and normalised as in training."""
     net = net.eval()
     out = []

@@ -8,8 +8,10 @@ into a rebuilt net, without Lightning or the pruning code.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import pickle
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +26,41 @@ from aerofdc.nets.model import DROPOUT, build_from_widths, dropout_of, has_batch
 FORMAT = "aerofdc.vgg16_fdc/1"
 
 
-def save_model_file(path: str | Path, model: nn.Module, metadata: dict[str, Any]) -> None:
-    """Write `model` and `metadata` (plain str/int/float/bool/list/dict values) atomically."""
+@dataclass(frozen=True)
+class ModelMeta:
+    """What a model file says of its net beyond the weights. The first four make its input
+    (net_input); the rest say where it was trained and what it became."""
+
+    augment_method: str  # aerofdc.data.augment.METHODS
+    image_size: int
+    mean: float  # the input normalisation
+    std: float
+    class_names: tuple[str, ...] = ()
+    arch: str = "vgg16"
+    width: float = 1.0
+    weights: str = "random"  # where training started: imagenet | random
+    splitter: str | None = None  # the folds it was trained on
+    fold: int | None = None
+    criterion: str | None = None  # a pruned net's: its criterion, ratio and parent model file
+    ratio: float = 0.0
+    parent: str | None = None
+    persistence: dict[str, int] | None = None  # the detector's rule {k, n}, chosen by prune
+
+    def replace(self, **changes: Any) -> ModelMeta:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values, as a model file stores them (torch.load(weights_only=True) reads them)."""
+        return {**dataclasses.asdict(self), "class_names": list(self.class_names)}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> ModelMeta:
+        """A stored metadata dict; TypeError names an unknown key or a missing one."""
+        return cls(**{**values, "class_names": tuple(values.get("class_names", ()))})
+
+
+def save_model_file(path: str | Path, model: nn.Module, meta: ModelMeta) -> None:
+    """Write `model` and its `meta` atomically."""
     convs, hidden = widths_of(model)
     payload = {
         "format": FORMAT,
@@ -34,14 +69,14 @@ def save_model_file(path: str | Path, model: nn.Module, metadata: dict[str, Any]
         "batch_norm": has_batch_norm(model),
         "dropout": dropout_of(model),
         "num_classes": model.classifier[-1].out_features,
-        "metadata": metadata,
+        "metadata": meta.to_dict(),
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
     }
     with atomic_file(path) as tmp:
         torch.save(payload, tmp)
 
 
-def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
+def load_model_file(path: str | Path) -> tuple[nn.Module, ModelMeta]:
     """The rebuilt net (eval mode, CPU) and its metadata; ValueError names a file that is not one."""
     path = Path(path)
     try:
@@ -55,9 +90,10 @@ def load_model_file(path: str | Path) -> tuple[nn.Module, dict[str, Any]]:
         model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"],
                                   payload.get("batch_norm", False), payload.get("dropout", DROPOUT))
         model.load_state_dict(payload["state_dict"])
+        meta = ModelMeta.from_dict(payload["metadata"])
     except (KeyError, TypeError, RuntimeError) as err:  # a key missing, weights of other widths
         raise ValueError(f"{path}: a damaged model file: {str(err).splitlines()[0]}") from None
-    return model.eval(), payload["metadata"]
+    return model.eval(), meta
 
 
 @functools.lru_cache(maxsize=8)
@@ -65,8 +101,8 @@ def _index(method: str, size: int) -> torch.Tensor:
     return torch.from_numpy(index_map(method, size))  # read only: to_images gathers through it
 
 
-def net_input(sdi: np.ndarray | torch.Tensor, meta: dict[str, Any]) -> torch.Tensor:
+def net_input(sdi: np.ndarray | torch.Tensor, meta: ModelMeta) -> torch.Tensor:
     """SDIs [N, 15, 31] as the images [N, 1, S, S] the net of a model file's `meta` was trained
     on: inflated by its augmentation method to its image size, normalised by its mean and std."""
     x = sdi if isinstance(sdi, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(sdi, dtype=np.float32))
-    return to_images(x, _index(meta["augment_method"], meta["image_size"]), meta["mean"], meta["std"])
+    return to_images(x, _index(meta.augment_method, meta.image_size), meta.mean, meta.std)

@@ -104,7 +104,7 @@ def run(cfg: Config) -> None:
                 val_acc = next(f["val_acc"] for f in summary["folds"] if f["fold"] == fold)
                 common = {"criterion": criterion, "fold": fold, "threads": threads, "test_windows": len(test)}
                 rows.append({**common, "stage": "before", **brow, **blat})
-                rows.append({**common, "stage": "after", **arow, **alat, "ratio": ameta["ratio"], "val_acc": val_acc})
+                rows.append({**common, "stage": "after", **arow, **alat, "ratio": ameta.ratio, "val_acc": val_acc})
                 per_class.append(ascores["per_class"].assign(net=criterion, fold=fold))
                 if fold == cfg.folds_to_run()[0]:
                     plot_confusion(ascores["confusion"], f"{criterion}-pruned {method}, fold {fold} test part",
@@ -130,11 +130,11 @@ def run(cfg: Config) -> None:
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
         _, best_meta = load_model_file(best_file)
         write_text(art.best_model, json.dumps({
-            "criterion": best, "pruned": str(best_file), "parent": best_meta["parent"],
+            "criterion": best, "pruned": str(best_file), "parent": best_meta.parent,
             "registered_model": cfg.evaluate.registered_model, "alias": cfg.evaluate.alias, "version": version,
             "uri": f"models:/{cfg.evaluate.registered_model}@{cfg.evaluate.alias}",
         }, indent=2) + "\n")
-        _feature_maps(best_file, Path(best_meta["parent"]), np.asarray(sdi[windows(table, cfg.cv.splitter,
+        _feature_maps(best_file, Path(best_meta.parent), np.asarray(sdi[windows(table, cfg.cv.splitter,
                       cfg.folds_to_run()[0], "test")[0]]), reports / "feature_maps.png")
         for name in ("pruning.csv", "pruning.md", "pruning_folds.csv", "per_class.csv", "metrics.json",
                      "best_model.json", "feature_maps.png"):

@@ -35,7 +35,7 @@ from aerofdc.data.folds import check_splitters
 from aerofdc.errors import InputError
 from aerofdc.io import sha256_file, write_text
 from aerofdc.nets.model import build_vgg16_fdc, check_model, count_parameters, init_weights
-from aerofdc.nets.modelfile import save_model_file
+from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import (
     EpochEnd,
     check_train,
@@ -133,11 +133,10 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
             "parameters": count_parameters(net), "seconds_this_run": round(seconds, 1),
             "mlflow_run_id": run.info.run_id,
         }
-        save_model_file(out / "model.pt", module.net, {
-            "augment_method": method, "image_size": cfg.augment.image_size, "class_names": list(CLASS_NAMES),
-            "mean": cfg.model.mean, "std": cfg.model.std, "weights": weights, "width": cfg.model.width, "arch": cfg.model.arch,
-            "splitter": splitter, "fold": fold, "criterion": None, "ratio": 0.0, "parent": None,
-        })
+        save_model_file(out / "model.pt", module.net, ModelMeta(
+            augment_method=method, image_size=cfg.augment.image_size, mean=cfg.model.mean, std=cfg.model.std,
+            class_names=CLASS_NAMES, arch=cfg.model.arch, width=cfg.model.width, weights=weights,
+            splitter=splitter, fold=fold))
         write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
         plot_training_curves(pd.DataFrame(history), f"{method}, fold {fold} ({splitter} folds, {weights} init)",
                              out / "curves.png")

@@ -46,7 +46,7 @@ from aerofdc.logs.flightlog import FlightLog
 from aerofdc.nets.baselines import ShallowSdiCnn, boosting, row_features
 from aerofdc.nets.evaluate import predict, scores
 from aerofdc.nets.model import build_vgg16_fdc, check_model, init_weights
-from aerofdc.nets.modelfile import load_model_file
+from aerofdc.nets.modelfile import ModelMeta, load_model_file
 from aerofdc.nets.train import check_train, fdc_module, fit
 from aerofdc.sim.simulate import FlightDiverged, check_flights, fly_all, inject_seeded
 
@@ -106,16 +106,15 @@ class Models:
             # trained on random folds (models/finetune/<method>/fold0 holds whichever cv.splitter ran)
             path = Artifacts.of(cfg).require_parent(self.method, 0)
             net, meta = load_model_file(path)
-            if meta.get("splitter") != "random":
-                raise InputError(f"{path}: trained on {meta.get('splitter')!r} folds; the random row needs the "
+            if meta.splitter != "random":
+                raise InputError(f"{path}: trained on {meta.splitter!r} folds; the random row needs the "
                                  "net of cv.splitter=random (rerun finetune)")
             self.trained[name] = net, meta
         elif name == "vgg16":
             net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
             init_weights(net, cfg.model.weights)
             dm = self._datamodule(splitter, fold, self.index_file)
-            meta = {"augment_method": self.method, "image_size": cfg.augment.image_size,
-                    "mean": cfg.model.mean, "std": cfg.model.std}
+            meta = ModelMeta(self.method, cfg.augment.image_size, cfg.model.mean, cfg.model.std)
             self.trained[name] = (_fit(cfg, net, dm, t.epochs), meta)
         elif name == "shallow_cnn":
             dm = self._datamodule(splitter, fold, None)
@@ -186,7 +185,7 @@ def _as_log(name: str, table: pd.DataFrame) -> FlightLog:
     return FlightLog(Path(name), table[signals.TIME_COLUMN].to_numpy(), table[list(signals.COLUMNS)].to_numpy(), [])
 
 
-def clean_rows(net, meta: dict[str, Any], flights) -> pd.DataFrame:
+def clean_rows(net, meta: ModelMeta, flights) -> pd.DataFrame:
     """False alarms of the detector (its persistence rule included) on fault-free flights."""
     rows = []
     no_faults = pd.DataFrame(columns=["fault_id", "case", "start_s", "end_s"])
@@ -314,7 +313,7 @@ def run(cfg: Config) -> None:
     print((reports / "generalization.md").read_text())
 
 
-def detector_rows(net, meta: dict[str, Any], model: str, flights, min_fault_s: float) -> pd.DataFrame:
+def detector_rows(net, meta: ModelMeta, model: str, flights, min_fault_s: float) -> pd.DataFrame:
     """The flight-log detector's measures on each fresh flight: `net` run a window every second."""
     rows = []
     for name, aircraft, faulty, plan in flights:

@@ -43,7 +43,7 @@ from aerofdc.explain.gradcam import (
     resolving_layer,
 )
 from aerofdc.io import write_text
-from aerofdc.nets.modelfile import load_model_file, net_input
+from aerofdc.nets.modelfile import ModelMeta, load_model_file, net_input
 from aerofdc.report.gradcam_figures import plot_gradcam, plot_relevance
 
 ALL = "all faults"
@@ -79,10 +79,10 @@ def _example(chosen: np.ndarray, meta: pd.DataFrame) -> int:
     return int(np.argmax(overlap))
 
 
-def explain_net(net, model_meta: dict[str, Any], sdi: np.ndarray, labels: np.ndarray, regions: np.ndarray,
+def explain_net(net, model_meta: ModelMeta, sdi: np.ndarray, labels: np.ndarray, regions: np.ndarray,
                 layers: list[int], method: str, target: str) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
     """CAMs [L, B, S, S], back-projections [L, B, 15, 31] and one score row per layer x window."""
-    index = index_map(model_meta["augment_method"], model_meta["image_size"])  # for the back-projection
+    index = index_map(model_meta.augment_method, model_meta.image_size)  # for the back-projection
     images = net_input(sdi, model_meta)
     with torch.inference_mode():
         logits = net.eval()(images)
@@ -197,10 +197,10 @@ def run(cfg: Config) -> None:
     sdi, labels = read_store(art.sdi)
     meta = pd.read_parquet(art.sdi / "meta.parquet")
     table = read_folds(art.folds, len(labels))
-    test = windows(table, model_meta["splitter"], model_meta["fold"], "test")
+    test = windows(table, model_meta.splitter, model_meta.fold, "test")
     chosen = pick_windows(test, labels, meta, gc.windows_per_class, gc.seed)
     if len(chosen) == 0:
-        raise InputError(f"{art.folds}: fold {model_meta['fold']} has no faulty test window")
+        raise InputError(f"{art.folds}: fold {model_meta.fold} has no faulty test window")
     x, y = np.asarray(sdi[chosen]), labels[chosen]
     regions = np.stack([fault_region(meta.iloc[w]) for w in chosen])
     layers, last = list(gc.layers), gc.layers[-1]
@@ -217,7 +217,7 @@ def run(cfg: Config) -> None:
             print(f"gradcam: {name}: {len(chosen)} windows x {len(layers)} layers ({gc.method}, target {gc.target})")
         per_window = pd.concat(scored, ignore_index=True)
         summary = summarise(per_window)
-        index = index_map(model_meta["augment_method"], model_meta["image_size"])
+        index = index_map(model_meta.augment_method, model_meta.image_size)
         images = to_images(torch.from_numpy(x), torch.from_numpy(index), 0.0, 1.0)[:, 0].numpy()
         for cls in range(1, len(CLASS_NAMES)):
             members = np.flatnonzero(y == cls)
@@ -227,11 +227,11 @@ def run(cfg: Config) -> None:
             w = meta.iloc[chosen[i]]
             plot_gradcam(x[i], images[i], regions[i], region_image(regions[i], index),
                          {n: (cams[n][:, i], grids[n][-1, i]) for n in nets}, layers,
-                         f"{CLASS_NAMES[cls]}: {w.flight}, t_end {w.t_end:.0f} s, fold {model_meta['fold']} test "
+                         f"{CLASS_NAMES[cls]}: {w.flight}, t_end {w.t_end:.0f} s, fold {model_meta.fold} test "
                          f"window; {gc.method} of class {gc.target}", out / f"{cls}_{CLASS_NAMES[cls].replace(' ', '_')}.png")
         plot_relevance(summary[summary["class"] == ALL], out / "relevance.png")
         header = (f"Grad-CAM ({gc.method}, target: {gc.target}) of {best['pruned']} and its unpruned parent "
-                  f"{best['parent']} on {len(chosen)} fold-{model_meta['fold']} test windows "
+                  f"{best['parent']} on {len(chosen)} fold-{model_meta.fold} test windows "
                   f"(up to {gc.windows_per_class} per fault class), profile {cfg.profile}. Empty maps "
                   f"(all zero) are left out of the means and counted.")
         summary.to_csv(reports / "gradcam_scores.csv", index=False, float_format="%.4f")

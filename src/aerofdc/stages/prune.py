@@ -163,10 +163,10 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                 net, history = prune_and_finetune(cfg, criterion, ratio, parent, datamodule, cfg.prune.epochs,
                                                   cfg.train.seed + fold)
                 _, meta = load_model_file(parent)
-                meta = {**meta, "criterion": criterion, "ratio": ratio, "parent": str(parent)}
+                meta = meta.replace(criterion=criterion, ratio=ratio, parent=str(parent))
                 rule, rules = choose_rule(net.eval(), meta, spans, cfg.sdi.min_fault_s)
                 rules.to_csv(out / f"fold{fold}_persistence.csv", index=False, float_format="%.4f")
-                save_model_file(out / f"fold{fold}.pt", net, {**meta, "persistence": rule})
+                save_model_file(out / f"fold{fold}.pt", net, meta.replace(persistence=rule))
                 pd.DataFrame(history).to_csv(out / f"fold{fold}_history.csv", index=False)
                 for row in history:
                     mlflow.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"]))
