@@ -17,11 +17,11 @@ import torch
 from conftest import ROOT, mlflow_runs, run_pipeline_script, stage_env
 
 from aerofdc.config import compose, validate
-from aerofdc.faults import N_CLASSES
-from aerofdc.finetune import datamodule_for
-from aerofdc.model import build_vgg16_fdc
-from aerofdc.modelfile import load_model_file
-from aerofdc.train import EpochEnd, FdcModule, fdc_module, make_trainer
+from aerofdc.data.datamodule import datamodule_for
+from aerofdc.data.faults import N_CLASSES
+from aerofdc.nets.model import build_vgg16_fdc
+from aerofdc.nets.modelfile import load_model_file
+from aerofdc.nets.train import EpochEnd, FdcModule, fdc_module, make_trainer
 
 FOLD = Path("models/finetune/all_tile/fold0")
 
@@ -59,7 +59,7 @@ def test_summary_holds_the_papers_fold_number(trained):
 
 def test_model_file_loads_weights_only_into_a_rebuilt_net(trained):
     model, meta = load_model_file(trained / FOLD / "model.pt")
-    assert meta["augment_method"] == "all_tile" and meta["image_size"] == 32 and len(meta["class_names"]) == N_CLASSES
+    assert meta.augment_method == "all_tile" and meta.image_size == 32 and len(meta.class_names) == N_CLASSES
     with torch.no_grad():
         assert model(torch.zeros(2, 1, 32, 32)).shape == (2, N_CLASSES)
 
@@ -150,7 +150,7 @@ def test_a_resumed_fold_is_the_fold_it_replaces(smoke_run, tmp_path):
         module = fdc_module(build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout),
                             cfg.train, seed=7)
         callbacks = [EpochEnd(checkpoint, lambda history: None, {}), *([_StopAfter(stop_after)] if stop_after else [])]
-        make_trainer(4, "cpu", "32-true", callbacks, progress=False).fit(
+        make_trainer(cfg.train, 4, callbacks, progress=False).fit(
             module, datamodule=datamodule_for(cfg, "all_tile", 0), ckpt_path=checkpoint if resume else None,
             weights_only=True)
         return module
