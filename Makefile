@@ -39,8 +39,9 @@ generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, f
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
 	$(RUN) python -m aerofdc.stages.ablate
 
-lint: install ## ruff over src, tests, pipelines and benchmarks
+lint: install ## ruff (rules and formatting) over src, tests, pipelines and benchmarks
 	$(RUN) ruff check src tests pipelines benchmarks
+	$(RUN) ruff format --check src tests pipelines benchmarks
 
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
 	$(RUN) pytest -q

@@ -33,19 +33,34 @@ def main() -> None:
         print(f"  {aircraft:3s} {model:5s} {name:10s} {statistics.median(rates):7.0f} sim-s/s")
 
     f = cfg.flights["D_cruise"]
-    table = fly("D_cruise", {**as_dict(f), "duration_min": 20.0}, as_dict(cfg.aircraft["D"]),
-                as_dict(cfg.simulate), 0).table
+    table = fly(
+        "D_cruise",
+        {**as_dict(f), "duration_min": 20.0},
+        as_dict(cfg.aircraft["D"]),
+        as_dict(cfg.simulate),
+        0,
+    ).table
     rng = flight_seed(1, "D_cruise")
     plan = plan_faults(float(table.time_s.iloc[-1]), 60.0, 10.0, rng)
     faulty = inject(table, plan, rng)
     times = []
     for _ in range(5):
         t0 = time.perf_counter()
-        sdi, _, _ = stack_flight(faulty, plan, aircraft="D", flight="D_cruise", window_s=30.0, stride_s=0.54,
-                                 min_fault_s=2.0, segment_s=300.0)
+        sdi, _, _ = stack_flight(
+            faulty,
+            plan,
+            aircraft="D",
+            flight="D_cruise",
+            window_s=30.0,
+            stride_s=0.54,
+            min_fault_s=2.0,
+            segment_s=300.0,
+        )
         times.append(time.perf_counter() - t0)
-    print(f"stack (20 min at 20 Hz, stride 0.54 s): {len(sdi)} SDIs, "
-          f"{len(sdi) / statistics.median(times):,.0f} SDIs/s (median of 5)")
+    print(
+        f"stack (20 min at 20 Hz, stride 0.54 s): {len(sdi)} SDIs, "
+        f"{len(sdi) / statistics.median(times):,.0f} SDIs/s (median of 5)"
+    )
 
 
 if __name__ == "__main__":

@@ -33,15 +33,20 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10, help="timed runs per round (3 rounds)")
     args = parser.parse_args()
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-    print(f"pruning latency: batch 1, median of 3 rounds x {args.runs} runs after 3 warm-up, "
-          f"{torch.get_num_threads()} CPU threads, ratio {args.ratio}")
+    print(
+        f"pruning latency: batch 1, median of 3 rounds x {args.runs} runs after 3 warm-up, "
+        f"{torch.get_num_threads()} CPU threads, ratio {args.ratio}"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         for label, width, size in (("paper", 1.0, 224), ("cpu", 0.125, 32)):
             before = build_vgg16_fdc(width=width).eval()
             x = torch.randn(4, 1, size, size)
             mib = file_mib(before, Path(tmp))
-            print(f"{label}: width {width}, {size}x{size}: unpruned {count_parameters(before):,} parameters, "
-                  f"{mib:.1f} MiB")
+            print(
+                f"{label}: width {width}, {size}x{size}: unpruned {count_parameters(before):,} "
+                "parameters, "
+                f"{mib:.1f} MiB"
+            )
             for criterion in CRITERIA:
                 after = build_vgg16_fdc(width=width)
                 after.load_state_dict(before.state_dict())
@@ -52,8 +57,11 @@ def main() -> None:
                 after.eval()
                 for device in devices:
                     b, a = paired_latency(before, after, size, args.runs, 3, device=device)
-                    print(f"  {criterion:6s} {device:4s} {count_parameters(after):>10,} parameters "
-                          f"{file_mib(after, Path(tmp)):7.2f} MiB  {b:8.2f} -> {a:6.2f} ms  ({b / a:5.1f}x faster)")
+                    print(
+                        f"  {criterion:6s} {device:4s} {count_parameters(after):>10,} parameters "
+                        f"{file_mib(after, Path(tmp)):7.2f} MiB  {b:8.2f} -> {a:6.2f} ms  "
+                        f"({b / a:5.1f}x faster)"
+                    )
                     before.cpu(), after.cpu()
 
 

@@ -40,7 +40,10 @@ def bench_gather(device: torch.device) -> None:
 
 
 def bench_training(device: torch.device, cases: list[tuple[str, str, float, int, int]]) -> None:
-    print(f"training (one SGD step, fp32, {device}, {torch.get_num_threads()} threads): images per second, median of 5")
+    print(
+        f"training (one SGD step, fp32, {device}, {torch.get_num_threads()} threads): images per "
+        "second, median of 5"
+    )
     for name, arch, width, size, batch in cases:
         model = build_vgg16_fdc(width=width, arch=arch).to(device)
         opt = torch.optim.SGD(model.parameters(), lr=1e-4, momentum=0.9)
@@ -55,14 +58,20 @@ def bench_training(device: torch.device, cases: list[tuple[str, str, float, int,
                 torch.cuda.synchronize()
 
         s = median_seconds(step, 5, 2)
-        print(f"  {name:6s} {arch:8s} width {width:<6} {size:3d}x{size:<3d} batch {batch:3d} "
-              f"({count_parameters(model):>11,} parameters) {batch / s:8.1f} images/s")
+        print(
+            f"  {name:6s} {arch:8s} width {width:<6} {size:3d}x{size:<3d} batch {batch:3d} "
+            f"({count_parameters(model):>11,} parameters) {batch / s:8.1f} images/s"
+        )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
-    parser.add_argument("--full", action="store_true", help="also the paper's full-width net at 224^2 (slow on CPU)")
+    parser.add_argument(
+        "--threads", type=int, default=0, help="torch CPU threads (0: torch's default)"
+    )
+    parser.add_argument(
+        "--full", action="store_true", help="also the paper's full-width net at 224^2 (slow on CPU)"
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -70,9 +79,15 @@ def main() -> None:
     bench_gather(device)
     # the cpu profile's net at its batch and at the old batch 32, without and with batch norm,
     # then at twice the width and image size: what each costs per image
-    cases = [("smoke", "vgg16_bn", 0.0625, 32, 32), ("old", "vgg16", 0.125, 32, 32), ("cpu", "vgg16", 0.125, 32, 128),
-             ("cpu", "vgg16_bn", 0.125, 32, 32), ("cpu", "vgg16_bn", 0.125, 32, 128),
-             ("cpu", "vgg16_bn", 0.25, 32, 128), ("cpu", "vgg16_bn", 0.125, 64, 128)]
+    cases = [
+        ("smoke", "vgg16_bn", 0.0625, 32, 32),
+        ("old", "vgg16", 0.125, 32, 32),
+        ("cpu", "vgg16", 0.125, 32, 128),
+        ("cpu", "vgg16_bn", 0.125, 32, 32),
+        ("cpu", "vgg16_bn", 0.125, 32, 128),
+        ("cpu", "vgg16_bn", 0.25, 32, 128),
+        ("cpu", "vgg16_bn", 0.125, 64, 128),
+    ]
     if args.full or device.type == "cuda":
         cases.append(("paper", "vgg16", 1.0, 224, 8 if device.type == "cpu" else 100))
     bench_training(device, cases)

@@ -28,18 +28,31 @@ def one_setting(overrides: list[str], criterion: str, ratio: float) -> None:
     method = Artifacts.of(cfg).require_picked_method()
     datamodule = datamodule_for(cfg, method, 0, score_test=False)
     start = time.perf_counter()
-    net, history = prune_and_finetune(cfg, criterion, ratio, Artifacts.of(cfg).require_parent(method, 0), datamodule,
-                                      cfg.prune.epochs, cfg.train.seed)
+    net, history = prune_and_finetune(
+        cfg,
+        criterion,
+        ratio,
+        Artifacts.of(cfg).require_parent(method, 0),
+        datamodule,
+        cfg.prune.epochs,
+        cfg.train.seed,
+    )
     curve = " ".join(f"{row['val_acc']:.3f}" for row in history)
-    print(f"{' '.join(overrides) or '(profile)'} | {criterion} ratio {ratio} | {count_parameters(net):,} parameters | "
-          f"val acc {history[-1]['val_acc']:.3f} (train {history[-1]['train_acc']:.3f}) | "
-          f"{time.perf_counter() - start:.0f} s | per epoch: {curve}", flush=True)
+    print(
+        f"{' '.join(overrides) or '(profile)'} | {criterion} ratio {ratio} | "
+        f"{count_parameters(net):,} parameters | "
+        f"val acc {history[-1]['val_acc']:.3f} (train {history[-1]['train_acc']:.3f}) | "
+        f"{time.perf_counter() - start:.0f} s | per epoch: {curve}",
+        flush=True,
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("overrides", nargs="*")
-    parser.add_argument("--also", action="append", default=[], help="another setting, e.g. 'prune.epochs=5'")
+    parser.add_argument(
+        "--also", action="append", default=[], help="another setting, e.g. 'prune.epochs=5'"
+    )
     parser.add_argument("--criterion", default="l1")
     parser.add_argument("--ratio", type=float, nargs="+", default=[0.9], help="one or more ratios")
     args = parser.parse_args()

@@ -1,5 +1,6 @@
-"""DVC stage `ablate` (aerofdc.stages.ablate): `python pipelines/ablate.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `ablate` (aerofdc.stages.ablate). Under DVC:
+`python pipelines/ablate.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import ablate
 from aerofdc.stages.runner import run_stage

@@ -1,5 +1,6 @@
-"""DVC stage `augment` (aerofdc.stages.augment): `python pipelines/augment.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `augment` (aerofdc.stages.augment). Under DVC:
+`python pipelines/augment.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import augment
 from aerofdc.stages.runner import run_stage

@@ -1,5 +1,6 @@
-"""DVC stage `compare` (aerofdc.stages.compare): `python pipelines/compare.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `compare` (aerofdc.stages.compare). Under DVC:
+`python pipelines/compare.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import compare
 from aerofdc.stages.runner import run_stage

@@ -1,5 +1,6 @@
-"""DVC stage `evaluate` (aerofdc.stages.evaluate): `python pipelines/evaluate.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `evaluate` (aerofdc.stages.evaluate). Under DVC:
+`python pipelines/evaluate.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import evaluate
 from aerofdc.stages.runner import run_stage

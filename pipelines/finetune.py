@@ -1,5 +1,6 @@
-"""DVC stage `finetune` (aerofdc.stages.finetune): `python pipelines/finetune.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `finetune` (aerofdc.stages.finetune). Under DVC:
+`python pipelines/finetune.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import finetune
 from aerofdc.stages.runner import run_stage

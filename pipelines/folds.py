@@ -1,5 +1,6 @@
-"""DVC stage `folds` (aerofdc.stages.folds): `python pipelines/folds.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `folds` (aerofdc.stages.folds). Under DVC:
+`python pipelines/folds.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import folds
 from aerofdc.stages.runner import run_stage

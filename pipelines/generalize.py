@@ -1,5 +1,6 @@
-"""DVC stage `generalize` (aerofdc.stages.generalize): `python pipelines/generalize.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `generalize` (aerofdc.stages.generalize). Under DVC:
+`python pipelines/generalize.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import generalize
 from aerofdc.stages.runner import run_stage

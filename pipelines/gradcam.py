@@ -1,5 +1,6 @@
-"""DVC stage `gradcam` (aerofdc.stages.gradcam): `python pipelines/gradcam.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `gradcam` (aerofdc.stages.gradcam). Under DVC:
+`python pipelines/gradcam.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import gradcam
 from aerofdc.stages.runner import run_stage

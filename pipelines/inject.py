@@ -1,5 +1,6 @@
-"""DVC stage `inject` (aerofdc.stages.inject): `python pipelines/inject.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `inject` (aerofdc.stages.inject). Under DVC:
+`python pipelines/inject.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import inject
 from aerofdc.stages.runner import run_stage

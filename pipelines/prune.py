@@ -1,5 +1,6 @@
-"""DVC stage `prune` (aerofdc.stages.prune): `python pipelines/prune.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `prune` (aerofdc.stages.prune). Under DVC:
+`python pipelines/prune.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import prune
 from aerofdc.stages.runner import run_stage

@@ -1,5 +1,6 @@
-"""DVC stage `simulate` (aerofdc.stages.simulate): `python pipelines/simulate.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `simulate` (aerofdc.stages.simulate). Under DVC:
+`python pipelines/simulate.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import simulate
 from aerofdc.stages.runner import run_stage

@@ -1,5 +1,6 @@
-"""DVC stage `stack` (aerofdc.stages.stack): `python pipelines/stack.py --params params.yaml [key=value ...]`
-under DVC, or a Hydra app over conf/ without --params (`-m` sweeps); see aerofdc.stages.runner."""
+"""DVC stage `stack` (aerofdc.stages.stack). Under DVC:
+`python pipelines/stack.py --params params.yaml [key=value ...]`; without --params, a Hydra
+app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 
 from aerofdc.stages import stack
 from aerofdc.stages.runner import run_stage

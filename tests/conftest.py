@@ -26,24 +26,41 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 def stage_env() -> dict[str, str]:
     """The environment for stage subprocesses: `mlflow.set_tracking_uri` in a test exports
     MLFLOW_TRACKING_URI, which would send every later stage's runs to that test's store."""
-    return {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "MLFLOW_REGISTRY_URI")}
+    return {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("MLFLOW_TRACKING_URI", "MLFLOW_REGISTRY_URI")
+    }
 
 
 def run_pipeline_script(stage: str, *overrides: str, cwd: Path) -> subprocess.CompletedProcess:
     """Run pipelines/<stage>.py as a Hydra app (profile smoke unless overridden) in `cwd`."""
-    args = [sys.executable, str(ROOT / "pipelines" / f"{stage}.py"), "profile=smoke",
-            f"hydra.run.dir={cwd}/hydra", *overrides]
-    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600, check=False, env=stage_env())
+    args = [
+        sys.executable,
+        str(ROOT / "pipelines" / f"{stage}.py"),
+        "profile=smoke",
+        f"hydra.run.dir={cwd}/hydra",
+        *overrides,
+    ]
+    return subprocess.run(
+        args, cwd=cwd, capture_output=True, text=True, timeout=600, check=False, env=stage_env()
+    )
 
 
 @pytest.fixture(scope="session")
 def smoke_run(tmp_path_factory) -> Path:
-    """data/ and reports/ of simulate -> inject -> stack -> augment -> folds on the smoke profile."""
+    """data/ and reports/ of simulate -> inject -> stack -> augment -> folds (smoke profile)."""
     work = tmp_path_factory.mktemp("smoke")
     for stage in ("simulate", "inject", "stack", "augment", "folds"):
         extra = ["augment=all"] if stage == "augment" else []  # every map, though smoke trains two
-        done = run_pipeline_script(stage, "simulate.workers=2", "paths.data=data", "paths.reports=reports", *extra,
-                                   cwd=work)
+        done = run_pipeline_script(
+            stage,
+            "simulate.workers=2",
+            "paths.data=data",
+            "paths.reports=reports",
+            *extra,
+            cwd=work,
+        )
         assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
     return work
 
@@ -94,4 +111,8 @@ def mlflow_runs(work: Path, filter_string: str = "") -> list:
 
     client = MlflowClient(tracking_uri=f"sqlite:///{work / 'mlflow.db'}")
     experiment = client.get_experiment_by_name("aerofdc")
-    return client.search_runs([experiment.experiment_id], filter_string=filter_string) if experiment else []
+    return (
+        client.search_runs([experiment.experiment_id], filter_string=filter_string)
+        if experiment
+        else []
+    )

@@ -14,9 +14,18 @@ from aerofdc.stages import ablate
 
 @pytest.fixture
 def cfg(smoke_run, tmp_path):
-    return validate(compose("smoke", [f"paths.data={smoke_run / 'data'}", f"ablate.rows={tmp_path / 'rows'}",
-                                      f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}", "train.epochs=1",
-                                      "augment=all_tile"]))
+    return validate(
+        compose(
+            "smoke",
+            [
+                f"paths.data={smoke_run / 'data'}",
+                f"ablate.rows={tmp_path / 'rows'}",
+                f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
+                "train.epochs=1",
+                "augment=all_tile",
+            ],
+        )
+    )
 
 
 def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, monkeypatch):
@@ -30,7 +39,9 @@ def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, mo
         assert 0 <= row[f"{splitter}_val_acc"] <= 1 and row[f"{splitter}_seconds"] > 0
     assert row["random_train_windows"] != row["grouped_train_windows"]  # two different splits
     children = mlflow.search_runs(filter_string=f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
-    assert len(children) == 1 and children["metrics.grouped_val_acc"].iloc[0] == pytest.approx(row["grouped_val_acc"])
+    assert len(children) == 1 and children["metrics.grouped_val_acc"].iloc[0] == pytest.approx(
+        row["grouped_val_acc"]
+    )
 
     def no_training(*_args):
         raise AssertionError("a setting that is done must not train again")
@@ -46,10 +57,23 @@ def test_the_report_names_each_rows_factor_against_the_base(tmp_path):
     other = json.loads(json.dumps(base))
     other["model"]["dropout"], other["train"]["epochs"] = 0.25, 7
     for name, values, acc in (("a", base, 0.5), ("b", other, 0.25)):
-        (rows / f"{name}.json").write_text(json.dumps({
-            "data": values["data"], "setting": json.dumps(values), "random_val_acc": acc, "grouped_val_acc": acc / 2,
-            "random_train_acc": 0.9, "grouped_train_acc": 0.9, "random_seconds": 3.0, "grouped_seconds": 4.0,
-            "random_train_windows": 80, "grouped_train_windows": 70, "parameters": 100}))
+        (rows / f"{name}.json").write_text(
+            json.dumps(
+                {
+                    "data": values["data"],
+                    "setting": json.dumps(values),
+                    "random_val_acc": acc,
+                    "grouped_val_acc": acc / 2,
+                    "random_train_acc": 0.9,
+                    "grouped_train_acc": 0.9,
+                    "random_seconds": 3.0,
+                    "grouped_seconds": 4.0,
+                    "random_train_windows": 80,
+                    "grouped_train_windows": 70,
+                    "parameters": 100,
+                }
+            )
+        )
     table = ablate.report(base, rows, tmp_path / "reports")
     assert table.factor.tolist() == ["base", "model.dropout=0.25, train.epochs=7"]
     md = (tmp_path / "reports" / "ablation.md").read_text()

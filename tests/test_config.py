@@ -25,7 +25,12 @@ def test_every_profile_composes_and_validates(profile):
 def test_paper_profile_keeps_table_1_durations():
     cfg = validate(compose("paper"))
     assert {n: f.duration_min for n, f in cfg.flights.items()} == {
-        "Y_lto": 295, "B1_cruise": 151, "B1_free": 327, "B2_lto": 67, "D_cruise": 162}
+        "Y_lto": 295,
+        "B1_cruise": 151,
+        "B1_free": 327,
+        "B2_lto": 67,
+        "D_cruise": 162,
+    }
     assert cfg.aircraft["B2"].recorder_hz == 30 and cfg.aircraft["B1"].recorder_hz == 20
 
 
@@ -76,10 +81,22 @@ def test_dvc_matrix_overrides_apply_to_a_params_file(tmp_path):
 
 
 def test_a_flight_shorter_than_the_window_is_refused():
-    with pytest.raises(ConfigError, match="flights.B1_cruise.duration_min: .*shorter than the 30 s SDI window"):
+    with pytest.raises(
+        ConfigError, match="flights.B1_cruise.duration_min: .*shorter than the 30 s SDI window"
+    ):
         # 24 s: longer than a 20 s fault block (config's own check), shorter than the window (sdi's)
-        check_all(validate(compose("smoke", ["flights.B1_cruise.duration_min=0.4", "inject.block_s=20",
-                                             "inject.min_duration_s=5"])))
+        check_all(
+            validate(
+                compose(
+                    "smoke",
+                    [
+                        "flights.B1_cruise.duration_min=0.4",
+                        "inject.block_s=20",
+                        "inject.min_duration_s=5",
+                    ],
+                )
+            )
+        )
 
 
 def test_the_window_is_not_a_setting(tmp_path):
@@ -101,5 +118,7 @@ def test_stage_reports_a_bad_value_in_one_line_and_exits_2(tmp_path):
     done = run_pipeline_script("stack", "sdi.min_fault_s=45", cwd=tmp_path)
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
-    assert lines == [lines[-1]] and lines[0].startswith("stack: error: sdi.min_fault_s: "), done.stderr
+    assert lines == [lines[-1]] and lines[0].startswith("stack: error: sdi.min_fault_s: "), (
+        done.stderr
+    )
     assert not (tmp_path / "data").exists()

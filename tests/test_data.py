@@ -11,14 +11,27 @@ def tiny_store(tmp_path):
     np.save(tmp_path / "sdi.npy", np.zeros((n, 15, 31), np.float32))
     np.save(tmp_path / "labels.npy", np.arange(n) % 10)
     roles = np.array(["train"] * 80 + ["val"] * 10 + ["test"] * 10)
-    pd.DataFrame({"window": np.arange(n), "splitter": "random", "fold": 0, "role": roles}).to_parquet(
-        tmp_path / "folds.parquet")
+    pd.DataFrame(
+        {"window": np.arange(n), "splitter": "random", "fold": 0, "role": roles}
+    ).to_parquet(tmp_path / "folds.parquet")
     return tmp_path
 
 
 def datamodule(store, **kw):
-    return SdiDataModule(store, store / "folds.parquet", None, image_size=32, splitter="random", fold=0,
-                         batch_size=8, eval_batch_size=8, mean=0.0, std=1.0, seed=3, **kw)
+    return SdiDataModule(
+        store,
+        store / "folds.parquet",
+        None,
+        image_size=32,
+        splitter="random",
+        fold=0,
+        batch_size=8,
+        eval_batch_size=8,
+        mean=0.0,
+        std=1.0,
+        seed=3,
+        **kw,
+    )
 
 
 def test_train_fraction_keeps_a_seeded_subset_of_the_training_part_only(tmp_path):
@@ -27,6 +40,8 @@ def test_train_fraction_keeps_a_seeded_subset_of_the_training_part_only(tmp_path
     assert len(quarter.windows["train"]) == 20
     assert set(quarter.windows["train"]) < set(full.windows["train"])
     assert list(quarter.windows["train"]) == sorted(quarter.windows["train"])
-    np.testing.assert_array_equal(quarter.windows["train"], datamodule(store, train_fraction=0.25).windows["train"])
+    np.testing.assert_array_equal(
+        quarter.windows["train"], datamodule(store, train_fraction=0.25).windows["train"]
+    )
     for role in ("val", "test"):
         np.testing.assert_array_equal(quarter.windows[role], full.windows[role])

@@ -23,12 +23,26 @@ def flight_table(seconds=120.0, hz=10.0, seed=0) -> pd.DataFrame:
     """A plausible log: smooth manoeuvres plus noise, in the log format's units."""
     rng = np.random.default_rng(seed)
     t = np.arange(0, seconds + 1e-9, 1 / hz)
-    base = {"V_mps": 60 + np.sin(t / 20), "alpha_deg": 3 + 0.5 * np.sin(t / 7), "beta_deg": 0.2 * np.sin(t / 5),
-            "p_dps": np.sin(t / 3), "q_dps": 0.5 * np.cos(t / 4), "r_dps": 0.3 * np.sin(t / 9),
-            "psi_deg": (350 + t) % 360, "theta_deg": 3 + np.sin(t / 11), "phi_deg": 5 * np.sin(t / 13),
-            "Gx_g": 0.05 * np.sin(t / 6), "Gy_g": 0.02 * np.cos(t / 8), "Gz_g": -1 + 0.05 * np.sin(t / 10),
-            "x_m": 60 * t, "y_m": 5 * t, "z_m": -1000 + np.sin(t / 30)}
-    table = pd.DataFrame({"time_s": t, **{k: v + rng.normal(0, 0.01, len(t)) for k, v in base.items()}})
+    base = {
+        "V_mps": 60 + np.sin(t / 20),
+        "alpha_deg": 3 + 0.5 * np.sin(t / 7),
+        "beta_deg": 0.2 * np.sin(t / 5),
+        "p_dps": np.sin(t / 3),
+        "q_dps": 0.5 * np.cos(t / 4),
+        "r_dps": 0.3 * np.sin(t / 9),
+        "psi_deg": (350 + t) % 360,
+        "theta_deg": 3 + np.sin(t / 11),
+        "phi_deg": 5 * np.sin(t / 13),
+        "Gx_g": 0.05 * np.sin(t / 6),
+        "Gy_g": 0.02 * np.cos(t / 8),
+        "Gz_g": -1 + 0.05 * np.sin(t / 10),
+        "x_m": 60 * t,
+        "y_m": 5 * t,
+        "z_m": -1000 + np.sin(t / 30),
+    }
+    table = pd.DataFrame(
+        {"time_s": t, **{k: v + rng.normal(0, 0.01, len(t)) for k, v in base.items()}}
+    )
     return table[list(LOG_COLUMNS)]
 
 
@@ -64,15 +78,35 @@ def test_windows_are_stacked_by_the_stack_stage_code_once_a_second(good_log):
 
 def test_a_map_renames_and_converts_units(tmp_path):
     table = flight_table()
-    theirs = pd.DataFrame({
-        "t_ms": table.time_s * 1000, "TAS_kt": table.V_mps / (1852 / 3600), "AOA_rad": np.radians(table.alpha_deg),
-        "north_ft": table.x_m / 0.3048, "az_up": -table.Gz_g * 9.80665, "extra": 1.0,
-        **{c: table[c] for c in LOG_COLUMNS if c not in ("time_s", "V_mps", "alpha_deg", "x_m", "Gz_g")}})
+    theirs = pd.DataFrame(
+        {
+            "t_ms": table.time_s * 1000,
+            "TAS_kt": table.V_mps / (1852 / 3600),
+            "AOA_rad": np.radians(table.alpha_deg),
+            "north_ft": table.x_m / 0.3048,
+            "az_up": -table.Gz_g * 9.80665,
+            "extra": 1.0,
+            **{
+                c: table[c]
+                for c in LOG_COLUMNS
+                if c not in ("time_s", "V_mps", "alpha_deg", "x_m", "Gz_g")
+            },
+        }
+    )
     theirs.to_csv(tmp_path / "theirs.csv", index=False)
-    (tmp_path / "map.yaml").write_text(yaml.safe_dump({"columns": {
-        "time_s": {"from": "t_ms", "unit": "ms"}, "V_mps": {"from": "TAS_kt", "unit": "kt"},
-        "alpha_deg": {"from": "AOA_rad", "unit": "rad"}, "x_m": {"from": "north_ft", "unit": "ft"},
-        "Gz_g": {"from": "az_up", "unit": "m/s2", "sign": -1}}}))
+    (tmp_path / "map.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "columns": {
+                    "time_s": {"from": "t_ms", "unit": "ms"},
+                    "V_mps": {"from": "TAS_kt", "unit": "kt"},
+                    "alpha_deg": {"from": "AOA_rad", "unit": "rad"},
+                    "x_m": {"from": "north_ft", "unit": "ft"},
+                    "Gz_g": {"from": "az_up", "unit": "m/s2", "sign": -1},
+                }
+            }
+        )
+    )
     mapped = read_log(tmp_path / "theirs.csv", tmp_path / "map.yaml")
     direct = read_log(write_log(table, tmp_path / "ours.parquet"))
     np.testing.assert_allclose(mapped.time_s, direct.time_s, rtol=1e-9)
@@ -83,7 +117,9 @@ def test_missing_and_misspelt_columns(capsys, tmp_path):
     table = flight_table().rename(columns={"beta_deg": "beta_dge"})
     err = detect_fails(capsys, write_log_raw(table, tmp_path / "misspelt.csv"))
     assert "column beta_deg missing (did you mean 'beta_dge'?)" in err
-    err = detect_fails(capsys, write_log_raw(flight_table().drop(columns=["z_m"]), tmp_path / "missing.csv"))
+    err = detect_fails(
+        capsys, write_log_raw(flight_table().drop(columns=["z_m"]), tmp_path / "missing.csv")
+    )
     assert "column z_m missing" in err
 
 
@@ -92,8 +128,15 @@ def write_log_raw(table, path):
     return path
 
 
-@pytest.mark.parametrize("cell,what", [("nan", "NaN or inf"), ("inf", "NaN or inf"), ("abc", "not a number: 'abc'"),
-                                       ("", "not a number: ''")])
+@pytest.mark.parametrize(
+    "cell,what",
+    [
+        ("nan", "NaN or inf"),
+        ("inf", "NaN or inf"),
+        ("abc", "not a number: 'abc'"),
+        ("", "not a number: ''"),
+    ],
+)
 def test_bad_cells_name_column_and_row(capsys, tmp_path, cell, what):
     table = flight_table().astype({"q_dps": object})
     table.loc[41, "q_dps"] = cell
@@ -122,8 +165,12 @@ def test_gaps_fail_unless_allowed_then_their_windows_are_skipped(capsys, tmp_pat
 
 
 def test_slow_and_short_logs(capsys, tmp_path):
-    err = detect_fails(capsys, write_log_raw(flight_table(seconds=600, hz=0.5), tmp_path / "slow.csv"),
-                       "--max-gap-s", "5")
+    err = detect_fails(
+        capsys,
+        write_log_raw(flight_table(seconds=600, hz=0.5), tmp_path / "slow.csv"),
+        "--max-gap-s",
+        "5",
+    )
     assert "column time_s" in err and "0.5 Hz is under 1 Hz" in err
     err = detect_fails(capsys, write_log_raw(flight_table(seconds=20), tmp_path / "short.csv"))
     assert "spans 20 s" in err and "shorter than one 30 s window" in err
@@ -151,22 +198,33 @@ def test_a_missing_model_is_named(capsys, good_log):
 
 
 def test_episodes_are_runs_of_one_fault_case():
-    windows = pd.DataFrame({"t_end_s": np.arange(30.0, 40.0), "case": [0, 4, 4, 4, 0, 0, 7, 7, 0, 4]})
+    windows = pd.DataFrame(
+        {"t_end_s": np.arange(30.0, 40.0), "case": [0, 4, 4, 4, 0, 0, 7, 7, 0, 4]}
+    )
     found = episodes(windows)
-    assert found[["case", "start_s", "end_s", "windows"]].values.tolist() == [[4, 31, 33, 3], [7, 36, 37, 2],
-                                                                            [4, 39, 39, 1]]
+    assert found[["case", "start_s", "end_s", "windows"]].values.tolist() == [
+        [4, 31, 33, 3],
+        [7, 36, 37, 2],
+        [4, 39, 39, 1],
+    ]
     assert found.sensors.iloc[1] == "Gx,Gy,Gz"
 
 
 def test_measures_count_detections_delays_false_alarms_and_isolation():
     t = np.arange(30.0, 400.0)
-    faults = pd.DataFrame({"fault_id": [0, 1], "case": [2, 8], "start_s": [100.0, 250.0], "end_s": [140.0, 280.0]})
+    faults = pd.DataFrame(
+        {"fault_id": [0, 1], "case": [2, 8], "start_s": [100.0, 250.0], "end_s": [140.0, 280.0]}
+    )
     case = np.zeros(len(t), dtype=int)
     case[(t >= 105) & (t < 150)] = 2  # alpha drift seen 5 s after onset
-    case[(t >= 255) & (t < 290)] = 6  # gyro noise taken for a gyro drift: missed, but the right sensors
+    case[(t >= 255) & (t < 290)] = (
+        6  # gyro noise taken for a gyro drift: missed, but the right sensors
+    )
     case[(t >= 350) & (t < 353)] = 1  # one false alarm on a clean stretch
     summary, per_fault = log_measures(pd.DataFrame({"t_end_s": t, "case": case}), faults)
-    assert per_fault.detected.tolist() == [True, False] and per_fault.delay_s.iloc[0] == pytest.approx(5.0)
+    assert per_fault.detected.tolist() == [True, False] and per_fault.delay_s.iloc[
+        0
+    ] == pytest.approx(5.0)
     assert summary["false_alarms"] == 1 and summary["detection_rate"] == 0.5
     assert summary["false_alarms_per_hour"] == pytest.approx(1 / summary["fault_free_hours"])
     assert summary["isolation_accuracy"] == pytest.approx(1.0)
@@ -191,7 +249,10 @@ def test_the_rule_is_the_one_that_detects_most_within_the_false_alarm_limit():
     windows = pd.DataFrame({"t_end_s": t, "case": case})
     rule, table = choose([(windows, faults)], log_measures, 1.0)
     raw = table[(table.k == 1) & (table.n == 1)].iloc[0]
-    assert raw.false_alarms_per_hour > 10 and rule == {"k": 2, "n": 2}  # the quickest vote that ignores strays
+    assert raw.false_alarms_per_hour > 10 and rule == {
+        "k": 2,
+        "n": 2,
+    }  # the quickest vote that ignores strays
     assert table.chosen.sum() == 1 and table[table.chosen].detection_rate.iloc[0] == 1.0
 
 
@@ -199,8 +260,24 @@ def test_the_rule_is_the_one_that_detects_most_within_the_false_alarm_limit():
 def simulated(tmp_path_factory):
     folder = tmp_path_factory.mktemp("logs")
     log, labels = folder / "B1_cruise_seed7.csv", folder / "B1_cruise_seed7.labels.csv"
-    assert main(["simulate-log", "--flight", "B1_cruise", "--profile", "smoke", "--minutes", "4", "--seed", "7",
-                 "--out", str(log)]) == 0
+    assert (
+        main(
+            [
+                "simulate-log",
+                "--flight",
+                "B1_cruise",
+                "--profile",
+                "smoke",
+                "--minutes",
+                "4",
+                "--seed",
+                "7",
+                "--out",
+                str(log),
+            ]
+        )
+        == 0
+    )
     return log, labels
 
 
@@ -213,7 +290,9 @@ def test_simulate_log_writes_the_log_format_and_true_labels(simulated):
     assert labels.case.max() > 0 and log.time_s[-1] == pytest.approx(240, abs=1)
 
 
-def test_round_trip_simulated_log_detect_and_evaluate(simulated, evaluated, capsys, tmp_path, monkeypatch):
+def test_round_trip_simulated_log_detect_and_evaluate(
+    simulated, evaluated, capsys, tmp_path, monkeypatch
+):
     log_file, labels_file = simulated
     model = json.loads((evaluated / "reports" / "best_model.json").read_text())["pruned"]
     model = str(evaluated / model)
@@ -223,22 +302,56 @@ def test_round_trip_simulated_log_detect_and_evaluate(simulated, evaluated, caps
     assert "windows/s" in printed
     windows = pd.read_csv(pred)
     assert list(windows.columns) == ["t_end_s", "case", "declared", *[f"p{c}" for c in range(10)]]
-    assert len(windows) == 211 and np.allclose(windows[[f"p{c}" for c in range(10)]].sum(axis=1), 1, atol=1e-4)
+    assert len(windows) == 211 and np.allclose(
+        windows[[f"p{c}" for c in range(10)]].sum(axis=1), 1, atol=1e-4
+    )
     measures = tmp_path / "measures.json"
-    assert main(["evaluate-log", str(log_file), str(labels_file), "--model", model, "--out", str(measures)]) == 0
+    assert (
+        main(
+            [
+                "evaluate-log",
+                str(log_file),
+                str(labels_file),
+                "--model",
+                model,
+                "--out",
+                str(measures),
+            ]
+        )
+        == 0
+    )
     summary = json.loads(measures.read_text())
-    assert summary["windows"] == 211 and summary["faults"] >= 3 and 0 <= summary["window_accuracy"] <= 1
+    assert (
+        summary["windows"] == 211
+        and summary["faults"] >= 3
+        and 0 <= summary["window_accuracy"] <= 1
+    )
     assert math.isfinite(summary["windows_per_s"])
     # the registered best pruned net, by MLflow URI, gives the same answers as its file
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{evaluated / 'mlflow.db'}")
     by_uri = tmp_path / "by_uri.csv"
-    assert main(["detect", str(log_file), "--model", "models:/aerofdc-vgg16-fdc@best", "--out", str(by_uri)]) == 0
+    assert (
+        main(
+            [
+                "detect",
+                str(log_file),
+                "--model",
+                "models:/aerofdc-vgg16-fdc@best",
+                "--out",
+                str(by_uri),
+            ]
+        )
+        == 0
+    )
     pd.testing.assert_frame_equal(pd.read_csv(by_uri), windows)
     # the model file's persistence rule applies unless --k/--n override it
     rule = torch.load(model, weights_only=True)["metadata"]["persistence"]
     assert set(rule) == {"k", "n"} and 1 <= rule["k"] <= rule["n"]
     raw = tmp_path / "raw.csv"
-    assert main(["detect", str(log_file), "--model", model, "--out", str(raw), "--k", "1", "--n", "1"]) == 0
+    assert (
+        main(["detect", str(log_file), "--model", model, "--out", str(raw), "--k", "1", "--n", "1"])
+        == 0
+    )
     raw_windows = pd.read_csv(raw)
     assert (raw_windows.declared == raw_windows.case).all()
     assert main(["detect", str(log_file), "--model", model, "--k", "3"]) == 2

@@ -39,7 +39,9 @@ def import_closure(entry: Path) -> set[Path]:
     while todo:
         for name in _imported(todo.pop()):
             parts = name.split(".")
-            for depth in range(1, len(parts) + 1):  # importing a.b.c runs a/__init__ and a/b/__init__
+            for depth in range(
+                1, len(parts) + 1
+            ):  # importing a.b.c runs a/__init__ and a/b/__init__
                 path = _module_file(".".join(parts[:depth]))
                 if path is not None and path.is_file() and path not in seen:
                     seen.add(path)
@@ -59,8 +61,13 @@ def _stages() -> list[tuple[str, list[str], str]]:
 @pytest.mark.parametrize(("stage", "deps", "cmd"), _stages(), ids=[s[0] for s in _stages()])
 def test_each_stage_depends_on_every_module_it_imports(stage, deps, cmd):
     entry = ROOT / next(word for word in cmd.split() if word.startswith("pipelines/"))
-    assert str(entry.relative_to(ROOT)) in deps, f"{stage}: its script {entry.name} is not a dependency"
+    assert str(entry.relative_to(ROOT)) in deps, (
+        f"{stage}: its script {entry.name} is not a dependency"
+    )
     covered = [ROOT / d for d in deps]
-    missing = sorted(str(p.relative_to(ROOT)) for p in import_closure(entry)
-                     if not any(p == c or c in p.parents for c in covered))
+    missing = sorted(
+        str(p.relative_to(ROOT))
+        for p in import_closure(entry)
+        if not any(p == c or c in p.parents for c in covered)
+    )
     assert not missing, f"{stage}: dvc.yaml deps miss modules it imports: {missing}"

@@ -18,10 +18,30 @@ def rows(criterion, before_acc, after_acc):
     common = {"criterion": criterion, "size_mib": 0, "size_mb": 0}
     out = []
     for fold in (0, 1):
-        out.append({**common, "fold": fold, "stage": "before", "parameters": 1000, "size_mib": 4.0, "size_mb": 4.2,
-                    "latency_ms": 10.0, "accuracy": before_acc[fold]})
-        out.append({**common, "fold": fold, "stage": "after", "parameters": 10, "size_mib": 0.05, "size_mb": 0.052,
-                    "latency_ms": 2.5, "accuracy": after_acc[fold]})
+        out.append(
+            {
+                **common,
+                "fold": fold,
+                "stage": "before",
+                "parameters": 1000,
+                "size_mib": 4.0,
+                "size_mb": 4.2,
+                "latency_ms": 10.0,
+                "accuracy": before_acc[fold],
+            }
+        )
+        out.append(
+            {
+                **common,
+                "fold": fold,
+                "stage": "after",
+                "parameters": 10,
+                "size_mib": 0.05,
+                "size_mb": 0.052,
+                "latency_ms": 2.5,
+                "accuracy": after_acc[fold],
+            }
+        )
     return out
 
 
@@ -44,7 +64,9 @@ def test_table5_gives_relative_changes_and_accuracy_in_points():
     by = t.set_index("quantity")
     assert by.loc["parameters", "change"] == pytest.approx(-0.99)
     assert by.loc["latency_ms", "change"] == pytest.approx(-0.75)
-    assert by.loc["accuracy_pct", "before"] == pytest.approx(85) and by.loc["accuracy_pct", "after"] == pytest.approx(88)
+    assert by.loc["accuracy_pct", "before"] == pytest.approx(85) and by.loc[
+        "accuracy_pct", "after"
+    ] == pytest.approx(88)
     assert by.loc["accuracy_pct", "change"] == pytest.approx(3.0)  # points, as the paper's 1.53%
     text = table5_markdown(t, "header")
     assert "## taylor" in text and "+3.00 points" in text and "-99.00 %" in text
@@ -55,7 +77,9 @@ def test_scores_per_class_and_confusion():
     predicted = np.array([0, 1, 1, 1, 2, 0])
     s = scores(labels, predicted)
     assert s["accuracy"] == pytest.approx(4 / 6)
-    assert s["confusion"].shape == (10, 10) and s["confusion"].sum() == 6 and s["confusion"][9, 0] == 1
+    assert (
+        s["confusion"].shape == (10, 10) and s["confusion"].sum() == 6 and s["confusion"][9, 0] == 1
+    )
     assert s["per_class"].set_index("class").loc[1, "precision"] == pytest.approx(2 / 3)
 
 
@@ -66,7 +90,9 @@ def test_macro_f1_is_the_mean_over_present_classes_as_in_training():
     predicted = np.array([0, 1, 1, 1, 2, 0, 5])  # 3, 6, 7 and 8 absent from both; 9 never predicted
     f1 = scores(labels, predicted)["macro_f1"]
     assert f1 == pytest.approx(np.mean([0.5, 0.8, 1.0, 0.0, 0.0, 0.0]))  # classes 0, 1, 2, 4, 5, 9
-    training = MulticlassF1Score(10, average="macro")(torch.from_numpy(predicted), torch.from_numpy(labels))
+    training = MulticlassF1Score(10, average="macro")(
+        torch.from_numpy(predicted), torch.from_numpy(labels)
+    )
     assert f1 == pytest.approx(float(training))
 
 
@@ -77,8 +103,13 @@ def test_table5_has_a_block_per_criterion(evaluated):
     params = t[t.quantity == "parameters"]
     assert (params.after < params.before).all() and (params.change < -0.9).all()
     folds = pd.read_csv(evaluated / "reports" / "pruning_folds.csv")
-    assert {"latency_ms", "latency_ms_64", "onnx_latency_ms", "macs", "bytes", "threads"} <= set(folds.columns)
-    assert (folds[folds.stage == "after"].macs.to_numpy() < folds[folds.stage == "before"].macs.to_numpy()).all()
+    assert {"latency_ms", "latency_ms_64", "onnx_latency_ms", "macs", "bytes", "threads"} <= set(
+        folds.columns
+    )
+    assert (
+        folds[folds.stage == "after"].macs.to_numpy()
+        < folds[folds.stage == "before"].macs.to_numpy()
+    ).all()
 
 
 def test_metrics_and_figures_are_written(evaluated):
@@ -97,7 +128,9 @@ def test_best_pruned_net_is_registered_and_predicts(evaluated):
     sdi = np.load(evaluated / "data" / "sdi" / "sdi.npy")[:5]
     probabilities = np.asarray(model.predict(sdi))
     assert probabilities.shape == (5, 10) and np.allclose(probabilities.sum(1), 1, atol=1e-5)
-    assert best["parent"].endswith("/model.pt") and best["pruned"].endswith(f"{best['criterion']}/fold0.pt")
+    assert best["parent"].endswith("/model.pt") and best["pruned"].endswith(
+        f"{best['criterion']}/fold0.pt"
+    )
 
 
 def test_registering_the_same_net_again_reuses_its_version(evaluated, tmp_path):
@@ -108,7 +141,9 @@ def test_registering_the_same_net_again_reuses_its_version(evaluated, tmp_path):
     best = json.loads((evaluated / "reports" / "best_model.json").read_text())
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     with mlflow_store(uri):
-        mlflow.set_experiment("registry")  # not the experiment an earlier test made active elsewhere
+        mlflow.set_experiment(
+            "registry"
+        )  # not the experiment an earlier test made active elsewhere
         versions = []
         for _ in range(2):  # evaluate rerun on the same net
             with mlflow.start_run():

@@ -216,8 +216,7 @@ def test_inject_changes_exactly_its_sensors_by_its_magnitude(flight, case):
 
 
 def test_inject_labels_half_open_interval(flight):
-    faulty = inject(flight, one_fault(2, (6.0,), start=100.0, end=130.0),
-                    np.random.default_rng(0))
+    faulty = inject(flight, one_fault(2, (6.0,), start=100.0, end=130.0), np.random.default_rng(0))
     t = faulty["time_s"].to_numpy()
     assert faulty["case"].dtype == np.int64 and faulty["fault_id"].dtype == np.int64
     inside = (t >= 100.0) & (t < 130.0)

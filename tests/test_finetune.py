@@ -45,7 +45,10 @@ def test_training_loss_falls_and_history_has_every_epoch(trained):
     assert list(history.epoch) == [1, 2, 3, 4]
     assert history.train_loss.iloc[-1] < history.train_loss.iloc[0]
     for split in ("train", "val", "test"):
-        assert history[f"{split}_acc"].between(0, 1).all() and history[f"{split}_f1"].between(0, 1).all()
+        assert (
+            history[f"{split}_acc"].between(0, 1).all()
+            and history[f"{split}_f1"].between(0, 1).all()
+        )
 
 
 def test_summary_holds_the_papers_fold_number(trained):
@@ -59,7 +62,11 @@ def test_summary_holds_the_papers_fold_number(trained):
 
 def test_model_file_loads_weights_only_into_a_rebuilt_net(trained):
     model, meta = load_model_file(trained / FOLD / "model.pt")
-    assert meta.augment_method == "all_tile" and meta.image_size == 32 and len(meta.class_names) == N_CLASSES
+    assert (
+        meta.augment_method == "all_tile"
+        and meta.image_size == 32
+        and len(meta.class_names) == N_CLASSES
+    )
     with torch.no_grad():
         assert model(torch.zeros(2, 1, 32, 32)).shape == (2, N_CLASSES)
 
@@ -81,10 +88,19 @@ def test_mlflow_holds_a_parent_and_a_nested_run_with_tags(trained):
 
 def test_a_killed_fold_resumes_with_its_history(trained, tmp_path):
     shutil.copytree(trained / "data", tmp_path / "data")
-    args = [sys.executable, str(ROOT / "pipelines" / "finetune.py"), "profile=smoke", f"hydra.run.dir={tmp_path}/hydra",
-            "augment=all_tile", "cv.fold=0", "train.epochs=6"]
+    args = [
+        sys.executable,
+        str(ROOT / "pipelines" / "finetune.py"),
+        "profile=smoke",
+        f"hydra.run.dir={tmp_path}/hydra",
+        "augment=all_tile",
+        "cv.fold=0",
+        "train.epochs=6",
+    ]
     history_file = tmp_path / FOLD / "history.csv"
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=stage_env())
+    proc = subprocess.Popen(
+        args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=stage_env()
+    )
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         if history_file.is_file() and len(pd.read_csv(history_file)) >= 2:
@@ -94,7 +110,15 @@ def test_a_killed_fold_resumes_with_its_history(trained, tmp_path):
     proc.wait()
     before = pd.read_csv(history_file)
     assert 2 <= len(before) < 6, "killed mid-training"
-    done = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300, check=False, env=stage_env())
+    done = subprocess.run(
+        args,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env=stage_env(),
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     assert "resuming from" in done.stdout
     after = pd.read_csv(history_file)
@@ -119,7 +143,9 @@ def test_same_config_again_resumes_the_finished_fold_without_training(trained, t
     shutil.copytree(trained / "models", tmp_path / "models")
     done = finetune(tmp_path, "train.epochs=4")
     assert done.returncode == 0 and "resuming from" in done.stdout
-    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / FOLD / "history.csv"), pd.read_csv(trained / FOLD / "history.csv"))
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / FOLD / "history.csv"), pd.read_csv(trained / FOLD / "history.csv")
+    )
 
 
 def test_missing_folds_file_is_one_clear_error(trained, tmp_path):
@@ -142,17 +168,30 @@ class _StopAfter(L.Callback):
 
 
 def test_a_resumed_fold_is_the_fold_it_replaces(smoke_run, tmp_path):
-    cfg = validate(compose("smoke", [f"paths.data={smoke_run / 'data'}", "augment=all_tile", "model.dropout=0.5"]))
+    cfg = validate(
+        compose(
+            "smoke", [f"paths.data={smoke_run / 'data'}", "augment=all_tile", "model.dropout=0.5"]
+        )
+    )
     checkpoint = tmp_path / "last.ckpt"
 
     def fit(stop_after: int | None = None, resume: bool = False) -> FdcModule:
         L.seed_everything(0, verbose=False)
-        module = fdc_module(build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout),
-                            cfg.train, seed=7)
-        callbacks = [EpochEnd(checkpoint, lambda history: None, {}), *([_StopAfter(stop_after)] if stop_after else [])]
+        module = fdc_module(
+            build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout),
+            cfg.train,
+            seed=7,
+        )
+        callbacks = [
+            EpochEnd(checkpoint, lambda history: None, {}),
+            *([_StopAfter(stop_after)] if stop_after else []),
+        ]
         make_trainer(cfg.train, 4, callbacks, progress=False).fit(
-            module, datamodule=datamodule_for(cfg, "all_tile", 0), ckpt_path=checkpoint if resume else None,
-            weights_only=True)
+            module,
+            datamodule=datamodule_for(cfg, "all_tile", 0),
+            ckpt_path=checkpoint if resume else None,
+            weights_only=True,
+        )
         return module
 
     whole = fit()

@@ -7,11 +7,19 @@ import pytest
 from aerofdc.data.folds import make_folds, summary, windows
 
 
-def fake_meta(n_flights: int = 4, windows_per_flight: int = 97, segment_every: int = 20) -> pd.DataFrame:
+def fake_meta(
+    n_flights: int = 4, windows_per_flight: int = 97, segment_every: int = 20
+) -> pd.DataFrame:
     rows = []
     for f in range(n_flights):
         for i in range(windows_per_flight):
-            rows.append({"flight": f"F{f}", "segment": i // segment_every, "straddles": i % segment_every == 0 and i > 0})
+            rows.append(
+                {
+                    "flight": f"F{f}",
+                    "segment": i // segment_every,
+                    "straddles": i % segment_every == 0 and i > 0,
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -53,7 +61,9 @@ def test_grouped_drops_exactly_the_straddling_windows(table):
 def test_validation_comes_from_the_training_part_never_the_test_part(table):
     for splitter in ("random", "grouped"):
         for k in range(5):
-            val, test, train = (set(windows(table, splitter, k, r)) for r in ("val", "test", "train"))
+            val, test, train = (
+                set(windows(table, splitter, k, r)) for r in ("val", "test", "train")
+            )
             assert val and not val & test and not val & train
             assert 0.05 < len(val) / (len(val) + len(train)) < 0.3
 
@@ -62,7 +72,9 @@ def test_same_seed_same_folds_other_seed_other_folds(table):
     again = make_folds(fake_meta(), n_folds=5, seed=3, val_fraction=0.15)
     pd.testing.assert_frame_equal(table, again)
     other = make_folds(fake_meta(), n_folds=5, seed=4, val_fraction=0.15)
-    assert not np.array_equal(windows(table, "random", 0, "test"), windows(other, "random", 0, "test"))
+    assert not np.array_equal(
+        windows(table, "random", 0, "test"), windows(other, "random", 0, "test")
+    )
 
 
 def test_too_few_segments_for_grouped_folds_names_the_key():

@@ -22,7 +22,11 @@ def test_shallow_cnn_takes_the_raw_sdi_with_2x2_valid_convolutions():
 
     net = ShallowSdiCnn()
     assert net(torch.zeros(3, 1, 15, 31)).shape == (3, 10)
-    assert all(m.kernel_size == (2, 2) and m.padding == (0, 0) for m in net if isinstance(m, torch.nn.Conv2d))
+    assert all(
+        m.kernel_size == (2, 2) and m.padding == (0, 0)
+        for m in net
+        if isinstance(m, torch.nn.Conv2d)
+    )
 
 
 def test_row_features_see_a_drift_and_extra_noise():
@@ -36,9 +40,16 @@ def test_row_features_see_a_drift_and_extra_noise():
 
 
 def test_leave_one_aircraft_out_never_tests_on_a_training_aircraft():
-    meta = pd.DataFrame({"aircraft": ["A"] * 6 + ["B"] * 6 + ["C"] * 6,
-                         "flight": ["A1"] * 6 + ["B1"] * 6 + ["C1"] * 6, "segment": [0, 0, 1, 1, 2, 2] * 3})
-    folds = pd.DataFrame({"splitter": "random", "fold": 0, "window": np.arange(18), "role": ["train"] * 18})
+    meta = pd.DataFrame(
+        {
+            "aircraft": ["A"] * 6 + ["B"] * 6 + ["C"] * 6,
+            "flight": ["A1"] * 6 + ["B1"] * 6 + ["C1"] * 6,
+            "segment": [0, 0, 1, 1, 2, 2] * 3,
+        }
+    )
+    folds = pd.DataFrame(
+        {"splitter": "random", "fold": 0, "window": np.arange(18), "role": ["train"] * 18}
+    )
     table = split_table(folds, meta, 0.3, 0)
     loao = table[table.splitter == "loao"]
     for k, aircraft in enumerate(["A", "B", "C"]):
@@ -62,30 +73,55 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
     assert set(rows[rows.split == "leave-one-aircraft-out"].test_aircraft) == {"B1", "B2", "D", "Y"}
     assert rows.accuracy.between(0, 1).all() and (rows.test_windows > 0).all()
     fresh = pd.read_csv(reports / "generalization_fresh.csv")
-    assert set(fresh.model) == {"vgg16", "shallow_cnn", "boosting"} and (fresh.test_windows > 0).all()
+    assert (
+        set(fresh.model) == {"vgg16", "shallow_cnn", "boosting"} and (fresh.test_windows > 0).all()
+    )
     detector = pd.read_csv(reports / "generalization_detector.csv")
     assert set(detector.flight) == {"B1_cruise", "B1_free", "B2_lto", "D_cruise", "Y_lto"}
     assert (detector.faults > 0).all() and (detector.windows_per_s > 0).all()
     unseen = detector[detector.model.str.startswith("vgg16 trained without")]
-    assert all(unseen.model == "vgg16 trained without " + unseen.aircraft)  # only aircraft it never saw
+    assert all(
+        unseen.model == "vgg16 trained without " + unseen.aircraft
+    )  # only aircraft it never saw
     assert set(unseen.aircraft) == {"B1", "B2", "D", "Y"} and "f1 beta drift" in detector
     text = (reports / "generalization.md").read_text()
-    assert "leave-one-aircraft-out" in text and "Fresh flights" in text and "flight-log detector" in text
+    assert (
+        "leave-one-aircraft-out" in text
+        and "Fresh flights" in text
+        and "flight-log detector" in text
+    )
     metrics = json.loads((reports / "generalization_metrics.json").read_text())
     assert "grouped/boosting" in metrics and "detection_rate" in metrics["detector"]
     clean = pd.read_csv(reports / "generalization_clean.csv")  # every flight again, no fault
     assert set(clean.flight) == set(detector.flight) and (clean.hours > 0).all()
-    assert list(clean.columns[:5]) == ["flight", "aircraft", "hours", "false_alarms", "false_alarms_per_hour"]
-    assert np.allclose(clean.false_alarms_per_hour, clean.false_alarms / clean.hours, rtol=1e-3, atol=1e-3)
-    assert "fault-free flights" in text and metrics["fault_free"]["hours"] == pytest.approx(clean.hours.sum(), rel=1e-3)
+    assert list(clean.columns[:5]) == [
+        "flight",
+        "aircraft",
+        "hours",
+        "false_alarms",
+        "false_alarms_per_hour",
+    ]
+    assert np.allclose(
+        clean.false_alarms_per_hour, clean.false_alarms / clean.hours, rtol=1e-3, atol=1e-3
+    )
+    assert "fault-free flights" in text and metrics["fault_free"]["hours"] == pytest.approx(
+        clean.hours.sum(), rel=1e-3
+    )
 
 
 def test_the_random_row_refuses_a_fold0_net_trained_on_other_folds(smoke_run, tmp_path):
-    cfg = validate(compose("smoke", [f"paths.data={smoke_run / 'data'}", f"paths.models={tmp_path / 'models'}"]))
+    cfg = validate(
+        compose(
+            "smoke", [f"paths.data={smoke_run / 'data'}", f"paths.models={tmp_path / 'models'}"]
+        )
+    )
     path = Artifacts.of(cfg).finetuned("all_tile", 0) / "model.pt"
     path.parent.mkdir(parents=True)
-    save_model_file(path, build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch),
-                    ModelMeta("all_tile", 32, 0.5, 0.25, splitter="grouped"))
+    save_model_file(
+        path,
+        build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch),
+        ModelMeta("all_tile", 32, 0.5, 0.25, splitter="grouped"),
+    )
     models = Models(cfg, smoke_run / "data" / "folds" / "folds.parquet", "all_tile")
     with pytest.raises(InputError, match=r"model\.pt: trained on 'grouped' folds"):
         models.train("vgg16", "random", 0)

@@ -52,7 +52,7 @@ def windows_with_bright_regions(n=40, seed=0):
     regions = np.zeros((n, 15, 31), dtype=bool)
     for i in range(n):
         r, c = rng.integers(0, 13), rng.integers(0, 22)
-        regions[i, r:r + 3, c:c + 10] = True
+        regions[i, r : r + 3, c : c + 10] = True
     sdi[regions] = 1.0
     return sdi, regions
 
@@ -75,21 +75,25 @@ def test_cams_of_a_net_that_looks_at_the_region_score_high(hand_cams):
     cams, regions = hand_cams
     uniform = regions.mean()
     for li, layer in enumerate(LAYERS):
-        mass = np.mean([relevance_mass(c, r) for c, r in zip(cams[li], regions)])
-        hits = np.mean([pointing_hit(c, r) for c, r in zip(cams[li], regions)])
-        assert mass > 3 * uniform, f"layer {layer}: relevance mass {mass:.3f} vs uniform {uniform:.3f}"
+        mass = np.mean([relevance_mass(c, r) for c, r in zip(cams[li], regions, strict=True)])
+        hits = np.mean([pointing_hit(c, r) for c, r in zip(cams[li], regions, strict=True)])
+        assert mass > 3 * uniform, (
+            f"layer {layer}: relevance mass {mass:.3f} vs uniform {uniform:.3f}"
+        )
         assert hits > 0.3, f"layer {layer}: pointing {hits:.3f}"
-    first = [relevance_mass(c, r) for c, r in zip(cams[0], regions)]
+    first = [relevance_mass(c, r) for c, r in zip(cams[0], regions, strict=True)]
     assert np.mean(first) > 0.8
-    assert np.mean([pointing_hit(c, r) for c, r in zip(cams[0], regions)]) == 1.0
+    assert np.mean([pointing_hit(c, r) for c, r in zip(cams[0], regions, strict=True)]) == 1.0
 
 
 def test_against_a_shuffled_target_the_score_falls_to_the_uniform_share(hand_cams):
     cams, regions = hand_cams
     shuffled = np.roll(regions, 1, axis=0)  # each map scored against another window's region
     for li, layer in enumerate(LAYERS):
-        mass = np.mean([relevance_mass(c, r) for c, r in zip(cams[li], shuffled)])
-        assert abs(mass - shuffled.mean()) < 0.05, f"layer {layer}: {mass:.3f} vs uniform {shuffled.mean():.3f}"
+        mass = np.mean([relevance_mass(c, r) for c, r in zip(cams[li], shuffled, strict=True)])
+        assert abs(mass - shuffled.mean()) < 0.05, (
+            f"layer {layer}: {mass:.3f} vs uniform {shuffled.mean():.3f}"
+        )
 
 
 def test_uniform_map_scores_the_area_share_on_both_measures():
@@ -102,7 +106,9 @@ def test_uniform_map_scores_the_area_share_on_both_measures():
     assert np.isnan(pointing_hit(np.zeros_like(cam), region))
 
 
-@pytest.mark.parametrize("method,size", [("all_tile", 32), ("all_repeat", 64), ("ud_flip_repeat", 224)])
+@pytest.mark.parametrize(
+    "method,size", [("all_tile", 32), ("all_repeat", 64), ("ud_flip_repeat", 224)]
+)
 def test_back_projection_preserves_mass_and_the_region_share(method, size):
     rng = np.random.default_rng(1)
     index = index_map(method, size)
@@ -112,7 +118,9 @@ def test_back_projection_preserves_mass_and_the_region_share(method, size):
     grid, padding = back_project(cam, index)
     assert grid.shape == (15, 31)
     assert grid.sum() + padding == pytest.approx(float(cam.sum(dtype=np.float64)), rel=1e-9)
-    assert grid[region].sum() / cam.sum() == pytest.approx(relevance_mass(cam, region_image(region, index)), rel=1e-6)
+    assert grid[region].sum() / cam.sum() == pytest.approx(
+        relevance_mass(cam, region_image(region, index)), rel=1e-6
+    )
 
 
 def test_layer_cams_equal_grad_cam_by_hand_and_leave_the_net_alone():
@@ -121,7 +129,9 @@ def test_layer_cams_equal_grad_cam_by_hand_and_leave_the_net_alone():
     images = torch.randn(3, 1, 32, 32)
     classes = np.array([1, 4, 7])
     got = layer_cams(net, images, classes, [6])[0]
-    assert all(m.inplace for m in net.modules() if isinstance(m, nn.ReLU))  # the copy was changed, not the net
+    assert all(
+        m.inplace for m in net.modules() if isinstance(m, nn.ReLU)
+    )  # the copy was changed, not the net
     # Grad-CAM by hand (paper Eqs. 18-19): alpha_k = mean of d y_c / d A_k, ReLU(sum_k alpha_k A_k)
     plain = build_vgg16_fdc(width=1 / 16)
     plain.load_state_dict(net.state_dict())
@@ -129,7 +139,9 @@ def test_layer_cams_equal_grad_cam_by_hand_and_leave_the_net_alone():
         if isinstance(m, nn.ReLU):
             m.inplace = False
     acts = {}
-    conv_layers(plain, [6])[0].register_forward_hook(lambda mod, inp, out: acts.setdefault("a", out))
+    conv_layers(plain, [6])[0].register_forward_hook(
+        lambda mod, inp, out: acts.setdefault("a", out)
+    )
     out = plain.eval()(images)
     a = acts["a"]
     grads = torch.autograd.grad(out[torch.arange(3), torch.from_numpy(classes)].sum(), a)[0]
@@ -161,7 +173,9 @@ def test_gradcam_stage_writes_scores_figures_and_metrics(explained):
     finite = overall.relevance_mass.dropna()
     assert ((finite >= 0) & (finite <= 1)).all()
     metrics = json.loads((reports / "gradcam_metrics.json").read_text())
-    assert metrics["layer"] == 13 and {"relevance_mass", "pointing", "uniform"} <= set(metrics["pruned"])
+    assert metrics["layer"] == 13 and {"relevance_mass", "pointing", "uniform"} <= set(
+        metrics["pruned"]
+    )
     assert metrics["resolving"]["layer"] == 2 and "relevance_mass" in metrics["resolving"]["pruned"]
     sensors = pd.read_csv(reports / "gradcam_sensors.csv")
     assert {"V", "alpha", "beta", "z"} <= set(sensors.columns)
@@ -175,8 +189,14 @@ def test_gradcam_stage_writes_scores_figures_and_metrics(explained):
 
 def test_gradcam_plus_plus_and_predicted_targets_run(explained, tmp_path):
     work = copy_run(explained, tmp_path)
-    done = run_pipeline_script("gradcam", "gradcam.method=gradcam++", "gradcam.target=predicted",
-                               "gradcam.layers=[13]", "gradcam.windows_per_class=1", cwd=work)
+    done = run_pipeline_script(
+        "gradcam",
+        "gradcam.method=gradcam++",
+        "gradcam.target=predicted",
+        "gradcam.layers=[13]",
+        "gradcam.windows_per_class=1",
+        cwd=work,
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     scores = pd.read_csv(work / "reports" / "gradcam_scores.csv")
     assert set(scores.layer) == {13}
@@ -193,8 +213,18 @@ def test_gradcam_without_evaluate_names_the_missing_file(smoke_trained, tmp_path
 def test_the_per_class_table_names_each_class_whatever_the_column_order():
     from aerofdc.stages.gradcam import ALL, markdown
 
-    row = {"net": "pruned", "layer": 2, "windows": 3, "relevance_mass": 0.5, "uniform": 0.25, "pointing": 0.5,
-           "sensor_mass": 0.5, "sensor_uniform": 0.1, "empty_maps": 0, "output_spread": 1.0}
+    row = {
+        "net": "pruned",
+        "layer": 2,
+        "windows": 3,
+        "relevance_mass": 0.5,
+        "uniform": 0.25,
+        "pointing": 0.5,
+        "sensor_mass": 0.5,
+        "sensor_uniform": 0.1,
+        "empty_maps": 0,
+        "output_spread": 1.0,
+    }
     summary = pd.DataFrame([{**row, "class": ALL}, {**row, "class": "alpha drift"}])  # "class" last
     text = markdown(summary, "header.", last=2, resolving=2)
     assert "| alpha drift | pruned | 3 |" in text

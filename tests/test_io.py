@@ -21,7 +21,9 @@ def test_a_new_folder_takes_the_old_ones_place(tmp_path):
     for content in ("old", "new"):
         with atomic_dir(target) as tmp:
             (tmp / "model.pt").write_text(content)
-    assert (target / "model.pt").read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["models"]
+    assert (target / "model.pt").read_text() == "new" and [p.name for p in tmp_path.iterdir()] == [
+        "models"
+    ]
 
 
 def test_a_kill_between_the_two_renames_keeps_the_old_folder(tmp_path):

@@ -46,8 +46,10 @@ def _imports(path: Path) -> set[str]:
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module
-                     for a in node.names]
+            names = [
+                f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module
+                for a in node.names
+            ]
         found.update(n for n in names if n in modules and n != "aerofdc")
     return found
 
@@ -71,7 +73,7 @@ def test_no_import_cycle():
 
     def visit(module: str, path: list[str]) -> None:
         if module in path:
-            raise AssertionError(" -> ".join([*path[path.index(module):], module]))
+            raise AssertionError(" -> ".join([*path[path.index(module) :], module]))
         if module in done:
             return
         for other in GRAPH.get(module, ()):

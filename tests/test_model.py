@@ -62,8 +62,9 @@ def test_imagenet_weights_load_from_the_hub_cache(full_net, hub_dir):
 
     assert init_weights(full_net, "imagenet") == "imagenet"
     own = full_net.state_dict()
-    torch.testing.assert_close(own["features.0.weight"],
-                               saved["features.0.weight"].sum(dim=1, keepdim=True))
+    torch.testing.assert_close(
+        own["features.0.weight"], saved["features.0.weight"].sum(dim=1, keepdim=True)
+    )
     torch.testing.assert_close(own["features.14.weight"], saved["features.14.weight"])
     assert own["classifier.6.weight"].shape == (10, 4096)  # fresh head, not the 1000-class one
 
@@ -73,7 +74,9 @@ def test_batch_norm_layout_matches_torchvision_vgg16_bn():
     imagenet_cache_path names that file."""
     ours = build_vgg16_fdc(width=1.0, arch="vgg16_bn")
     theirs = torchvision.models.vgg16_bn().state_dict()
-    assert [k for k in ours.state_dict() if k != "features.0.weight"] == [k for k in theirs if k != "features.0.weight"]
+    assert [k for k in ours.state_dict() if k != "features.0.weight"] == [
+        k for k in theirs if k != "features.0.weight"
+    ]
     assert count_parameters(ours) == 134_308_810
     assert imagenet_cache_path("vgg16_bn").name == "vgg16_bn-6c64b313.pth"
 
@@ -90,7 +93,9 @@ def test_imagenet_weights_load_for_vgg16_bn(hub_dir):
     assert init_weights(net, "imagenet") == "imagenet"
     own = net.state_dict()
     torch.testing.assert_close(own["features.1.running_var"], saved["features.1.running_var"])
-    torch.testing.assert_close(own["features.0.weight"], saved["features.0.weight"].sum(dim=1, keepdim=True))
+    torch.testing.assert_close(
+        own["features.0.weight"], saved["features.0.weight"].sum(dim=1, keepdim=True)
+    )
 
 
 def test_unknown_arch_is_refused():

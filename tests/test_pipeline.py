@@ -20,8 +20,11 @@ from aerofdc.data.faults import N_CLASSES
 
 
 def _hashes(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def test_sdi_store_has_the_documented_format(smoke_run):
@@ -33,8 +36,16 @@ def test_sdi_store_has_the_documented_format(smoke_run):
     assert sdi.min() >= 0 and sdi.max() <= 1
     assert np.array_equal(meta.case.to_numpy(), labels)
     assert set(np.unique(labels)) == set(range(N_CLASSES)), "every class on the smoke profile"
-    for column in ("aircraft", "flight", "segment", "straddles", "t_end", "fault_col_start",
-                   "fault_col_end", "fully_covered"):
+    for column in (
+        "aircraft",
+        "flight",
+        "segment",
+        "straddles",
+        "t_end",
+        "fault_col_start",
+        "fault_col_end",
+        "fully_covered",
+    ):
         assert column in meta
     assert set(meta.aircraft) == {"Y", "B1", "B2", "D"}
 
@@ -42,8 +53,14 @@ def test_sdi_store_has_the_documented_format(smoke_run):
 def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_path):
     for stage in ("simulate", "inject", "stack", "augment", "folds"):
         extra = ["augment=all"] if stage == "augment" else []
-        done = run_pipeline_script(stage, "simulate.workers=1", "paths.data=data", "paths.reports=reports", *extra,
-                                   cwd=tmp_path)
+        done = run_pipeline_script(
+            stage,
+            "simulate.workers=1",
+            "paths.data=data",
+            "paths.reports=reports",
+            *extra,
+            cwd=tmp_path,
+        )
         assert done.returncode == 0, done.stderr
     one, two = _hashes(tmp_path / "data"), _hashes(smoke_run / "data")
     assert len(one) > 10 and one == two
@@ -52,8 +69,15 @@ def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_
 def _dvc(work: Path, *args: str) -> str:
     # stages call `python`: the one running the tests, as under `uv run`
     env = {**stage_env(), "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
-    done = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=work, capture_output=True, text=True,
-                          timeout=600, env=env, check=False)
+    done = subprocess.run(
+        [sys.executable, "-m", "dvc", *args],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+        check=False,
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     return done.stdout
 
@@ -70,8 +94,19 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     subprocess.run(["git", "init", "-q"], cwd=work, check=True)
 
     first = _dvc(work, "repro")
-    stages = ("simulate", "inject", "stack", "augment@all_tile", "folds", "finetune@all_repeat-1", "compare",
-              "prune@taylor", "evaluate", "gradcam", "generalize")
+    stages = (
+        "simulate",
+        "inject",
+        "stack",
+        "augment@all_tile",
+        "folds",
+        "finetune@all_repeat-1",
+        "compare",
+        "prune@taylor",
+        "evaluate",
+        "gradcam",
+        "generalize",
+    )
     assert all(f"Running stage '{s}'" in first for s in stages), first
     again = _dvc(work, "repro")
     assert "Running stage" not in again and "up to date" in again
@@ -94,4 +129,6 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     params.write_text(OmegaConf.to_yaml(composed))
     explained = _dvc(work, "repro")
     assert "Running stage 'gradcam'" in explained
-    assert "Running stage 'evaluate'" not in explained and "Running stage 'prune@l1'" not in explained
+    assert (
+        "Running stage 'evaluate'" not in explained and "Running stage 'prune@l1'" not in explained
+    )

@@ -18,7 +18,9 @@ def eq17_by_retained_gradients(model, batches):
     model.eval()
     for images, labels in batches:
         outputs, x, owner = {}, images, None
-        for module in list(model.features) + [model.avgpool, model.flatten] + list(model.classifier):
+        for module in (
+            list(model.features) + [model.avgpool, model.flatten] + list(model.classifier)
+        ):
             x = nn.functional.relu(x) if isinstance(module, nn.ReLU) else module(x)
             if module in sums:
                 owner = module
@@ -30,7 +32,9 @@ def eq17_by_retained_gradients(model, batches):
         nn.functional.cross_entropy(x, labels).backward()
         for module, z in outputs.items():
             product = z.grad * z
-            sums[module] = sums[module] + (product.flatten(2).mean(2) if z.dim() == 4 else product).abs().sum(0)
+            sums[module] = sums[module] + (
+                product.flatten(2).mean(2) if z.dim() == 4 else product
+            ).abs().sum(0)
         count += len(labels)
         model.zero_grad()
     return {m: s / count for m, s in sums.items()}
@@ -52,7 +56,9 @@ def test_taylor_scores_are_the_papers_eq17(arch):
     assert len(expected) == 13 + 2
     for module, scores in expected.items():
         torch.testing.assert_close(importance.scores(module), scores, rtol=1e-4, atol=1e-9)
-    assert all(m.inplace for m in model.modules() if isinstance(m, nn.ReLU)), "in-place ReLUs restored"
+    assert all(m.inplace for m in model.modules() if isinstance(m, nn.ReLU)), (
+        "in-place ReLUs restored"
+    )
 
 
 @pytest.mark.parametrize("criterion", CRITERIA)
@@ -108,13 +114,14 @@ def test_l1_keeps_the_filters_of_largest_l1_norm():
     torch.testing.assert_close(model.features[0].weight.detach(), kept)
 
 
-
 def test_zero_gradients_are_an_error():
     model = build_vgg16_fdc(width=0.0625)
     for p in model.parameters():
         nn.init.zeros_(p)  # every activation and gradient is zero
     with pytest.raises(RuntimeError, match="zero"):
-        ActivationTaylorImportance().accumulate(model, [(torch.randn(2, 1, 32, 32), torch.tensor([0, 1]))])
+        ActivationTaylorImportance().accumulate(
+            model, [(torch.randn(2, 1, 32, 32), torch.tensor([0, 1]))]
+        )
 
 
 @pytest.mark.parametrize("arch", ["vgg16", "vgg16_bn"])
@@ -124,7 +131,9 @@ def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_p
     torch.manual_seed(3)
     model = build_vgg16_fdc(width=0.125, arch=arch, dropout=0.2)
     prune(model, importance_for("l2"), 0.7, torch.zeros(1, 1, 32, 32))
-    meta = ModelMeta("all_tile", 32, 0.449, 0.226, criterion="l2", ratio=0.7, persistence={"k": 3, "n": 5})
+    meta = ModelMeta(
+        "all_tile", 32, 0.449, 0.226, criterion="l2", ratio=0.7, persistence={"k": 3, "n": 5}
+    )
     save_model_file(tmp_path / "m.pt", model, meta)
     raw = torch.load(tmp_path / "m.pt", weights_only=True)
     assert raw["conv_widths"] == widths_of(model)[0]
@@ -132,7 +141,9 @@ def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_p
     x = torch.randn(3, 1, 32, 32)
     with torch.no_grad():
         assert torch.equal(loaded(x), model.eval()(x))
-    assert loaded_meta == meta  # the typed metadata round-trips through the plain dict the file stores
+    assert (
+        loaded_meta == meta
+    )  # the typed metadata round-trips through the plain dict the file stores
     assert loaded.classifier[2].p == 0.2
 
 

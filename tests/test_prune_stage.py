@@ -42,13 +42,21 @@ def test_pruned_files_load_weights_only_with_their_metadata(pruned):
 
 def test_optuna_study_is_kept_and_a_rerun_adds_no_trials(pruned):
     storage = f"sqlite:///{pruned / 'optuna.db'}"
-    (study,) = [s for s in optuna.get_all_study_summaries(storage) if s.study_name.startswith("prune-taylor-")]
+    (study,) = [
+        s
+        for s in optuna.get_all_study_summaries(storage)
+        if s.study_name.startswith("prune-taylor-")
+    ]
     assert study.n_trials == 2
     trials = pd.read_csv(pruned / "reports" / "prune" / "taylor_tuning.csv")
-    assert len(trials) == 2 and trials.chosen.sum() == 1 and trials.within_budget[trials.chosen].all()
+    assert (
+        len(trials) == 2 and trials.chosen.sum() == 1 and trials.within_budget[trials.chosen].all()
+    )
     done = _stage(pruned, "prune", "prune=taylor")
     assert "trial" not in done.stdout.split("ratio")[0]  # no new trial lines before the ratio line
-    (again,) = [s for s in optuna.get_all_study_summaries(storage) if s.study_name == study.study_name]
+    (again,) = [
+        s for s in optuna.get_all_study_summaries(storage) if s.study_name == study.study_name
+    ]
     assert again.n_trials == 2
 
 
@@ -74,7 +82,8 @@ def test_pareto_mode_records_latency_and_picks_from_the_front(pruned):
 
 
 def test_more_trials_resume_the_same_study_from_its_storage(pruned):
-    # A killed study keeps every finished trial in its RDB storage; a rerun adds only the missing ones.
+    # A killed study keeps every finished trial in its RDB storage; a rerun adds only the missing
+    # ones.
     storage = f"sqlite:///{pruned / 'optuna.db'}"
     before = {s.study_name: s.n_trials for s in optuna.get_all_study_summaries(storage)}
     done = _stage(pruned, "prune", "prune=taylor", "tune.trials=3")

@@ -222,8 +222,16 @@ def test_segments_and_straddles_with_exact_boundaries():
 
 def test_stack_flight_shapes_ranges_and_meta(injected):
     flight, plan = injected
-    sdi, labels, meta = stack_flight(flight, plan, aircraft="D", flight="f01", window_s=30.0,
-                                     stride_s=0.5, min_fault_s=2.0, segment_s=60.0)
+    sdi, labels, meta = stack_flight(
+        flight,
+        plan,
+        aircraft="D",
+        flight="f01",
+        window_s=30.0,
+        stride_s=0.5,
+        min_fault_s=2.0,
+        segment_s=60.0,
+    )
     n = len(window_ends(0.0, 600.0, 30.0, 0.5))
     assert sdi.shape == (n, 15, 31) and sdi.dtype == np.float32
     assert sdi.min() >= 0.0 and sdi.max() <= 1.0 and not np.isnan(sdi).any()
@@ -239,8 +247,16 @@ def test_stack_flight_shapes_ranges_and_meta(injected):
 
 def test_clean_windows_contain_no_faulty_sample(injected):
     flight, plan = injected
-    _, labels, meta = stack_flight(flight, plan, aircraft="D", flight="f01", window_s=30.0,
-                                   stride_s=0.5, min_fault_s=2.0, segment_s=60.0)
+    _, labels, meta = stack_flight(
+        flight,
+        plan,
+        aircraft="D",
+        flight="f01",
+        window_s=30.0,
+        stride_s=0.5,
+        min_fault_s=2.0,
+        segment_s=60.0,
+    )
     t = flight["time_s"].to_numpy()
     faulty = flight["case"].to_numpy() != 0
     # faulty samples per window [t_end - 30, t_end], by a cumulative count over the samples
@@ -261,8 +277,16 @@ def test_stack_flight_shows_drift_as_a_step_in_its_row():
     flight = synthetic_flight(200.0)
     plan = pd.DataFrame([(0, 4, 100.0, 140.0, 8.0, np.nan, np.nan)], columns=list(PLAN_COLUMNS))
     faulty = inject(flight, plan, np.random.default_rng(0))
-    sdi, labels, meta = stack_flight(faulty, plan, aircraft="D", flight="f", window_s=30.0,
-                                     stride_s=1.0, min_fault_s=2.0, segment_s=60.0)
+    sdi, labels, meta = stack_flight(
+        faulty,
+        plan,
+        aircraft="D",
+        flight="f",
+        window_s=30.0,
+        stride_s=1.0,
+        min_fault_s=2.0,
+        segment_s=60.0,
+    )
     w = int(np.flatnonzero(meta["t_end"].to_numpy() == 115.0)[0])
     assert labels[w] == 4
     beta = sdi[w, signals.row("beta")]
@@ -270,17 +294,30 @@ def test_stack_flight_shows_drift_as_a_step_in_its_row():
     assert (s, e) == (15, 30)
     assert beta[s:].min() > beta[:s].max()  # the drift lifts exactly the faulty columns
     untouched = [r for r in range(15) if r != signals.row("beta")]
-    clean_sdi, *_ = stack_flight(flight, plan.iloc[:0], aircraft="D", flight="f",
-                                 window_s=30.0, stride_s=1.0, min_fault_s=2.0, segment_s=60.0)
+    clean_sdi, *_ = stack_flight(
+        flight,
+        plan.iloc[:0],
+        aircraft="D",
+        flight="f",
+        window_s=30.0,
+        stride_s=1.0,
+        min_fault_s=2.0,
+        segment_s=60.0,
+    )
     np.testing.assert_array_equal(sdi[w, untouched], clean_sdi[w, untouched])
 
 
 def test_stack_flight_shorter_than_a_window_is_empty():
     flight = synthetic_flight(20.0)
-    sdi, labels, meta = stack_flight(flight, plan_faults(20.0, 60.0, 5.0,
-                                                         np.random.default_rng(0)),
-                                     aircraft="D", flight="f", stride_s=1.0, min_fault_s=2.0,
-                                     segment_s=60.0)
+    sdi, labels, meta = stack_flight(
+        flight,
+        plan_faults(20.0, 60.0, 5.0, np.random.default_rng(0)),
+        aircraft="D",
+        flight="f",
+        stride_s=1.0,
+        min_fault_s=2.0,
+        segment_s=60.0,
+    )
     assert sdi.shape == (0, 15, 31) and labels.shape == (0,) and len(meta) == 0
     assert list(meta.columns) == list(META_COLUMNS)
 
@@ -290,10 +327,19 @@ def test_stack_flight_shorter_than_a_window_is_empty():
 
 def test_plot_sdi_examples_writes_png_atomically(injected, tmp_path):
     flight, plan = injected
-    sdi, labels, meta = stack_flight(flight, plan, aircraft="D", flight="f01", window_s=30.0,
-                                     stride_s=2.0, min_fault_s=2.0, segment_s=60.0)
+    sdi, labels, meta = stack_flight(
+        flight,
+        plan,
+        aircraft="D",
+        flight="f01",
+        window_s=30.0,
+        stride_s=2.0,
+        min_fault_s=2.0,
+        segment_s=60.0,
+    )
     keep = labels != 5  # one class missing -> an empty panel, no error
-    out = plot_sdi_examples(sdi[keep], labels[keep], tmp_path / "fig4.png",
-                            meta=meta[keep].reset_index(drop=True))
+    out = plot_sdi_examples(
+        sdi[keep], labels[keep], tmp_path / "fig4.png", meta=meta[keep].reset_index(drop=True)
+    )
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in tmp_path.iterdir()] == ["fig4.png"]

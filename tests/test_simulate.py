@@ -49,8 +49,15 @@ def test_lto_flights_go_below_100_ft_and_climb_away(smoke_run, name):
 
 
 def _fly_short(name: str, severity: int, seconds: float = 90.0):
-    cfg = validate(compose("smoke", [f"flights.{name}.turbulence.severity={severity}",
-                                     f"flights.{name}.duration_min={seconds / 60}"]))
+    cfg = validate(
+        compose(
+            "smoke",
+            [
+                f"flights.{name}.turbulence.severity={severity}",
+                f"flights.{name}.duration_min={seconds / 60}",
+            ],
+        )
+    )
     f = cfg.flights[name]
     return fly(name, f, cfg.aircraft[f.aircraft], cfg.simulate, seed=3).table
 
@@ -70,7 +77,9 @@ def test_a_diverging_flight_raises_a_message_naming_it():
 
 
 def test_simulate_stage_fails_on_divergence_and_writes_nothing(tmp_path):
-    done = run_pipeline_script("simulate", "simulate.envelope.bank_max_deg=0.01", "simulate.workers=1", cwd=tmp_path)
+    done = run_pipeline_script(
+        "simulate", "simulate.envelope.bank_max_deg=0.01", "simulate.workers=1", cwd=tmp_path
+    )
     assert done.returncode != 0
     assert "flight Y_lto left its envelope: bank" in done.stderr
     assert not (tmp_path / "data" / "flights").exists()

@@ -1,6 +1,7 @@
 """The `aerofdc` command: detect faults on a flight log, write simulated logs, score a log.
 
-    aerofdc detect LOG [--model MODEL] [--map MAP.yaml] [--out PRED.csv] [--allow-gaps] [--k K --n N]
+    aerofdc detect LOG [--model MODEL] [--map MAP.yaml] [--out PRED.csv] [--allow-gaps]
+                   [--k K --n N]
     aerofdc simulate-log --flight B1_cruise --out LOG.csv [--labels LABELS.csv] [--seed 1]
     aerofdc evaluate-log LOG LABELS [--model MODEL] [--out MEASURES.json]
 
@@ -35,7 +36,9 @@ def _classify(args):
     net, meta = load_detector(model)
     rule = None
     if (args.k is None) != (args.n is None):
-        raise InputError("--k and --n: give both (a fault is declared when k of the last n windows name it)")
+        raise InputError(
+            "--k and --n: give both (a fault is declared when k of the last n windows name it)"
+        )
     if args.k is not None:
         if not 1 <= args.k <= args.n:
             raise InputError(f"--k {args.k} --n {args.n}: need 1 <= k <= n")
@@ -53,12 +56,18 @@ def detect(args) -> None:
         windows.to_csv(tmp, index=False, float_format="%.5g")
     found = episodes(windows)
     skipped = f", windows with the {len(log.gaps)} gap(s) skipped" if log.gaps else ""
-    print(f"detect: {log.path}: {len(windows)} windows ({windows.t_end_s.iloc[0]:g}..{windows.t_end_s.iloc[-1]:g} s"
-          f"{skipped}) with {model}: {rate:,.0f} windows/s; predictions in {out}")
+    print(
+        f"detect: {log.path}: {len(windows)} windows "
+        f"({windows.t_end_s.iloc[0]:g}..{windows.t_end_s.iloc[-1]:g} s"
+        f"{skipped}) with {model}: {rate:,.0f} windows/s; predictions in {out}"
+    )
     if found.empty:
         print("detect: no fault episode found")
     else:
-        print(f"detect: {len(found)} fault episode(s) (start/end: end times of the first/last window naming it):")
+        print(
+            f"detect: {len(found)} fault episode(s) (start/end: end times of the first/last "
+            "window naming it):"
+        )
         print(found.to_string(index=False))
 
 
@@ -82,9 +91,14 @@ def simulate_log(args) -> None:
     labels = Path(args.labels) if args.labels else out.with_name(f"{out.stem}.labels.csv")
     write_log(faulty, out)
     with atomic_file(labels) as tmp:
-        faulty[[signals.TIME_COLUMN, "case", "fault_id"]].to_csv(tmp, index=False, float_format="%.9g")
-    print(f"simulate-log: {args.flight} ({flight.aircraft}, {len(faulty)} samples, {faulty.time_s.iloc[-1]:.0f} s, "
-          f"seed {args.seed}): {len(plan)} faults; log {out}, labels {labels}")
+        faulty[[signals.TIME_COLUMN, "case", "fault_id"]].to_csv(
+            tmp, index=False, float_format="%.9g"
+        )
+    print(
+        f"simulate-log: {args.flight} ({flight.aircraft}, {len(faulty)} samples, "
+        f"{faulty.time_s.iloc[-1]:.0f} s, "
+        f"seed {args.seed}): {len(plan)} faults; log {out}, labels {labels}"
+    )
 
 
 def evaluate_log(args) -> None:
@@ -97,24 +111,51 @@ def evaluate_log(args) -> None:
     if args.out:
         with atomic_file(Path(args.out)) as tmp:
             tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"evaluate-log: {log.path} with {model} ({summary['windows']} windows, {rate:,.0f} windows/s)")
-    for key in ("window_accuracy", "macro_f1", "detection_rate", "median_delay_s", "max_delay_s",
-                "false_alarms_per_hour", "isolation_accuracy"):
+    print(
+        f"evaluate-log: {log.path} with {model} ({summary['windows']} windows, {rate:,.0f} "
+        "windows/s)"
+    )
+    for key in (
+        "window_accuracy",
+        "macro_f1",
+        "detection_rate",
+        "median_delay_s",
+        "max_delay_s",
+        "false_alarms_per_hour",
+        "isolation_accuracy",
+    ):
         print(f"  {key}: {summary[key]:.3f}")
-    print(f"  faults detected: {summary['detected']} of {summary['faults']}; false alarms: "
-          f"{summary['false_alarms']} in {summary['fault_free_hours']:.2f} fault-free hours")
+    print(
+        f"  faults detected: {summary['detected']} of {summary['faults']}; false alarms: "
+        f"{summary['false_alarms']} in {summary['fault_free_hours']:.2f} fault-free hours"
+    )
     with pd.option_context("display.width", 120):
         print(per_fault.to_string(index=False))
 
 
 def _log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="flight log, .csv or .parquet (format: README, 'Flight logs')")
-    p.add_argument("--model", help="model file or MLflow model URI (default: reports/best_model.json's pruned net)")
-    p.add_argument("--map", help="YAML map renaming columns and converting units into the log format")
-    p.add_argument("--max-gap-s", type=float, default=MAX_GAP_S, help="longest allowed gap between samples [s]")
-    p.add_argument("--allow-gaps", action="store_true", help="skip windows containing a longer gap instead of failing")
-    p.add_argument("--k", type=int, help="persistence: declare a fault when K of the last N windows name it "
-                   "(default: the model file's rule)")
+    p.add_argument(
+        "--model",
+        help="model file or MLflow model URI (default: reports/best_model.json's pruned net)",
+    )
+    p.add_argument(
+        "--map", help="YAML map renaming columns and converting units into the log format"
+    )
+    p.add_argument(
+        "--max-gap-s", type=float, default=MAX_GAP_S, help="longest allowed gap between samples [s]"
+    )
+    p.add_argument(
+        "--allow-gaps",
+        action="store_true",
+        help="skip windows containing a longer gap instead of failing",
+    )
+    p.add_argument(
+        "--k",
+        type=int,
+        help="persistence: declare a fault when K of the last N windows name it "
+        "(default: the model file's rule)",
+    )
     p.add_argument("--n", type=int, help="persistence: the N of --k")
 
 
@@ -125,18 +166,29 @@ def parser() -> argparse.ArgumentParser:
     _log_options(d)
     d.add_argument("--out", help="predictions CSV (default: LOG's name with .pred.csv)")
     d.set_defaults(func=detect)
-    s = sub.add_parser("simulate-log", help="fly a configured flight in JSBSim, inject faults, write a flight log")
+    s = sub.add_parser(
+        "simulate-log", help="fly a configured flight in JSBSim, inject faults, write a flight log"
+    )
     s.add_argument("--flight", required=True, help="a flight of conf/flights, e.g. B1_cruise")
     s.add_argument("--out", required=True, help="log file to write (.csv or .parquet)")
     s.add_argument("--labels", help="per-sample labels CSV (default: LOG's name with .labels.csv)")
-    s.add_argument("--seed", type=int, default=1, help="turbulence, noise and fault seed (the pipeline's is 0)")
+    s.add_argument(
+        "--seed", type=int, default=1, help="turbulence, noise and fault seed (the pipeline's is 0)"
+    )
     s.add_argument("--minutes", type=float, help="flight duration (default: the profile's)")
     s.add_argument("--profile", default="cpu", help="config profile for durations and faults")
     s.set_defaults(func=simulate_log)
     e = sub.add_parser("evaluate-log", help="detect on a log and score it against its true labels")
     _log_options(e)
-    e.add_argument("labels", help="per-sample labels CSV (time_s, case, fault_id), as simulate-log writes")
-    e.add_argument("--min-fault-s", type=float, default=2.0, help="label rule: fault seconds that label a window")
+    e.add_argument(
+        "labels", help="per-sample labels CSV (time_s, case, fault_id), as simulate-log writes"
+    )
+    e.add_argument(
+        "--min-fault-s",
+        type=float,
+        default=2.0,
+        help="label rule: fault seconds that label a window",
+    )
     e.add_argument("--out", help="write the measures as JSON")
     e.set_defaults(func=evaluate_log)
     return top

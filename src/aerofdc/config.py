@@ -201,7 +201,9 @@ class Evaluate:
 
 @dataclass
 class Gradcam:
-    layers: list[int] = field(default_factory=lambda: [1, 2, 6, 10, 13])  # 1-based conv positions (paper Fig. 8)
+    layers: list[int] = field(
+        default_factory=lambda: [1, 2, 6, 10, 13]
+    )  # 1-based conv positions (paper Fig. 8)
     method: str = "gradcam"  # gradcam | gradcam++
     windows_per_class: int = 20  # fold-0 test windows explained per fault class
     target: str = "label"  # label (explain the true class) | predicted
@@ -213,7 +215,9 @@ class Generalize:
     models: list[str] = field(default_factory=lambda: ["vgg16", "shallow_cnn", "boosting"])
     shallow_epochs: int = 30  # the shallow-CNN baseline (prior art), Adam
     shallow_lr: float = 1e-3
-    fresh_seed: int = 1  # turbulence, noise and fault seed of the fresh flights (the pipeline uses 0)
+    fresh_seed: int = (
+        1  # turbulence, noise and fault seed of the fresh flights (the pipeline uses 0)
+    )
     clean_seed: int = 2  # the fault-free flights' turbulence and noise (for false alarms per hour)
     flight_scale: float = 1.0  # the fresh and fault-free flights fly this share of each duration
 
@@ -288,7 +292,11 @@ def check(ok: bool, key: str, message: str) -> None:
 
 def validate(raw: DictConfig | dict) -> Config:
     """Typed, checked config; raises ConfigError with one line naming the key."""
-    raw = OmegaConf.create(OmegaConf.to_container(raw, resolve=True)) if isinstance(raw, DictConfig) else OmegaConf.create(raw)
+    raw = (
+        OmegaConf.create(OmegaConf.to_container(raw, resolve=True))
+        if isinstance(raw, DictConfig)
+        else OmegaConf.create(raw)
+    )
     raw.pop("hydra", None)
     try:
         typed = OmegaConf.merge(OmegaConf.structured(Config), raw)
@@ -297,41 +305,71 @@ def validate(raw: DictConfig | dict) -> Config:
         key = getattr(e, "full_key", None) or "config"
         reason = str(e).splitlines()[0]
         raise ConfigError(f"{key}: {reason}") from None
-    check(cfg.profile in PROFILES, "profile", f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}")
+    check(
+        cfg.profile in PROFILES,
+        "profile",
+        f"unknown profile {cfg.profile!r}; known: {', '.join(PROFILES)}",
+    )
     check(len(cfg.flights) > 0, "flights", "no flights configured")
     envelope_names = {f.name for f in dataclasses.fields(Envelope)}
     for name, a in cfg.aircraft.items():
         k = f"aircraft.{name}"
         check(a.mass_kg > 0, f"{k}.mass_kg", f"must be > 0, got {a.mass_kg}")
         for e in a.envelope:
-            check(e in envelope_names, f"{k}.envelope.{e}", f"unknown limit; known: {', '.join(sorted(envelope_names))}")
+            check(
+                e in envelope_names,
+                f"{k}.envelope.{e}",
+                f"unknown limit; known: {', '.join(sorted(envelope_names))}",
+            )
     s = cfg.simulate
     check(s.workers >= 1, "simulate.workers", f"must be >= 1, got {s.workers}")
     check(s.settle_s >= 0, "simulate.settle_s", f"must be >= 0, got {s.settle_s}")
     sdi, inj = cfg.sdi, cfg.inject
     check(sdi.stride_s > 0, "sdi.stride_s", f"must be > 0, got {sdi.stride_s}")
-    check(0 < inj.min_duration_s < inj.block_s, "inject.min_duration_s",
-           f"must lie in (0, inject.block_s={inj.block_s}), got {inj.min_duration_s}")
+    check(
+        0 < inj.min_duration_s < inj.block_s,
+        "inject.min_duration_s",
+        f"must lie in (0, inject.block_s={inj.block_s}), got {inj.min_duration_s}",
+    )
     aug = cfg.augment
     check(len(aug.methods) > 0, "augment.methods", "no augmentation method configured")
     _validate_training(cfg)
     for name, f in cfg.flights.items():
         k = f"flights.{name}"
-        check(f.aircraft in cfg.aircraft, f"{k}.aircraft", f"unknown aircraft {f.aircraft!r}; known: {', '.join(cfg.aircraft)}")
+        check(
+            f.aircraft in cfg.aircraft,
+            f"{k}.aircraft",
+            f"unknown aircraft {f.aircraft!r}; known: {', '.join(cfg.aircraft)}",
+        )
         check(f.duration_min > 0, f"{k}.duration_min", f"must be > 0, got {f.duration_min}")
         check(f.speed_mps > 0, f"{k}.speed_mps", f"must be > 0, got {f.speed_mps}")
-        check(0 <= f.turbulence.severity <= 7, f"{k}.turbulence.severity", f"must lie in 0..7, got {f.turbulence.severity}")
+        check(
+            0 <= f.turbulence.severity <= 7,
+            f"{k}.turbulence.severity",
+            f"must lie in 0..7, got {f.turbulence.severity}",
+        )
         seconds = f.duration_min * 60
-        check(inj.block_s <= seconds, "inject.block_s",
-               f"{inj.block_s} s is longer than flight {name} ({seconds:.0f} s)")
+        check(
+            inj.block_s <= seconds,
+            "inject.block_s",
+            f"{inj.block_s} s is longer than flight {name} ({seconds:.0f} s)",
+        )
     return cfg
 
 
 def _validate_training(cfg: Config) -> None:
     m, t, cv = cfg.model, cfg.train, cfg.cv
     check(0 <= m.dropout < 1, "model.dropout", f"must lie in [0, 1), got {m.dropout}")
-    check(0 <= t.warmup_fraction < 1, "train.warmup_fraction", f"must lie in [0, 1), got {t.warmup_fraction}")
-    check(0 <= t.label_smoothing < 1, "train.label_smoothing", f"must lie in [0, 1), got {t.label_smoothing}")
+    check(
+        0 <= t.warmup_fraction < 1,
+        "train.warmup_fraction",
+        f"must lie in [0, 1), got {t.warmup_fraction}",
+    )
+    check(
+        0 <= t.label_smoothing < 1,
+        "train.label_smoothing",
+        f"must lie in [0, 1), got {t.label_smoothing}",
+    )
     check(t.weight_decay >= 0, "train.weight_decay", f"must be >= 0, got {t.weight_decay}")
     check(0 < m.width <= 1, "model.width", f"must lie in (0, 1], got {m.width}")
     check(m.std > 0, "model.std", f"must be > 0, got {m.std}")
@@ -341,47 +379,104 @@ def _validate_training(cfg: Config) -> None:
     check(t.threads >= 0, "train.threads", f"must be >= 0, got {t.threads}")
     check(cv.n_folds >= 2, "cv.n_folds", f"must be >= 2, got {cv.n_folds}")
     for k in cfg.folds_to_run():
-        check(0 <= k < cv.n_folds, "cv.fold" if cv.fold is not None else "cv.folds",
-               f"fold {k} outside 0..{cv.n_folds - 1}")
+        check(
+            0 <= k < cv.n_folds,
+            "cv.fold" if cv.fold is not None else "cv.folds",
+            f"fold {k} outside 0..{cv.n_folds - 1}",
+        )
     check(len(cfg.folds_to_run()) > 0, "cv.folds", "no fold configured")
     check(0 < cv.val_fraction < 1, "cv.val_fraction", f"must lie in (0, 1), got {cv.val_fraction}")
     p, tu = cfg.prune, cfg.tune
     check(len(p.criteria) > 0, "prune.criteria", "no pruning criterion configured")
-    check(p.ratio is None or 0 <= p.ratio < 1, "prune.ratio", f"must lie in [0, 1) or be null, got {p.ratio}")
+    check(
+        p.ratio is None or 0 <= p.ratio < 1,
+        "prune.ratio",
+        f"must lie in [0, 1) or be null, got {p.ratio}",
+    )
     for key in ("taylor_batches", "epochs", "min_channels"):
         check(getattr(p, key) >= 1, f"prune.{key}", f"must be >= 1, got {getattr(p, key)}")
     check(p.lr is None or p.lr > 0, "prune.lr", f"must be > 0 or null, got {p.lr}")
-    check(0 < tu.train_fraction <= 1, "tune.train_fraction", f"must lie in (0, 1], got {tu.train_fraction}")
+    check(
+        0 < tu.train_fraction <= 1,
+        "tune.train_fraction",
+        f"must lie in (0, 1], got {tu.train_fraction}",
+    )
     check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
     check(1 <= tu.startup_trials, "tune.startup_trials", f"must be >= 1, got {tu.startup_trials}")
     check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")
-    check(0 <= tu.ratio_min < tu.ratio_max < 1, "tune.ratio_min",
-           f"need 0 <= tune.ratio_min < tune.ratio_max < 1, got {tu.ratio_min}, {tu.ratio_max}")
-    check(0 < tu.param_budget_fraction <= 1, "tune.param_budget_fraction",
-           f"must lie in (0, 1], got {tu.param_budget_fraction}")
+    check(
+        0 <= tu.ratio_min < tu.ratio_max < 1,
+        "tune.ratio_min",
+        f"need 0 <= tune.ratio_min < tune.ratio_max < 1, got {tu.ratio_min}, {tu.ratio_max}",
+    )
+    check(
+        0 < tu.param_budget_fraction <= 1,
+        "tune.param_budget_fraction",
+        f"must lie in (0, 1], got {tu.param_budget_fraction}",
+    )
     ev = cfg.evaluate
     check(ev.latency_runs >= 1, "evaluate.latency_runs", f"must be >= 1, got {ev.latency_runs}")
-    check(ev.latency_warmup >= 0, "evaluate.latency_warmup", f"must be >= 0, got {ev.latency_warmup}")
+    check(
+        ev.latency_warmup >= 0, "evaluate.latency_warmup", f"must be >= 0, got {ev.latency_warmup}"
+    )
     for size in ev.latency_sizes:
-        check(size >= 32, "evaluate.latency_sizes", f"sizes must be >= 32 (VGG16 halves it 5 times), got {size}")
-    check(tu.objective in TUNE_OBJECTIVES, "tune.objective",
-           f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}")
+        check(
+            size >= 32,
+            "evaluate.latency_sizes",
+            f"sizes must be >= 32 (VGG16 halves it 5 times), got {size}",
+        )
+    check(
+        tu.objective in TUNE_OBJECTIVES,
+        "tune.objective",
+        f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}",
+    )
     gc = cfg.gradcam
-    check(gc.method in CAM_METHODS, "gradcam.method", f"unknown {gc.method!r}; known: {', '.join(CAM_METHODS)}")
-    check(gc.target in CAM_TARGETS, "gradcam.target", f"unknown {gc.target!r}; known: {', '.join(CAM_TARGETS)}")
+    check(
+        gc.method in CAM_METHODS,
+        "gradcam.method",
+        f"unknown {gc.method!r}; known: {', '.join(CAM_METHODS)}",
+    )
+    check(
+        gc.target in CAM_TARGETS,
+        "gradcam.target",
+        f"unknown {gc.target!r}; known: {', '.join(CAM_TARGETS)}",
+    )
     check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
     for layer in gc.layers:
         check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
     ge = cfg.generalize
     for m in ge.models:
-        check(m in GENERALIZE_MODELS, "generalize.models", f"unknown model {m!r}; known: {', '.join(GENERALIZE_MODELS)}")
-    check(ge.shallow_epochs >= 1, "generalize.shallow_epochs", f"must be >= 1, got {ge.shallow_epochs}")
-    check(ge.fresh_seed != cfg.simulate.seed, "generalize.fresh_seed",
-           f"must differ from simulate.seed ({cfg.simulate.seed}): fresh flights need new turbulence and noise")
-    check(0 < ge.flight_scale <= 1, "generalize.flight_scale", f"must lie in (0, 1], got {ge.flight_scale}")
-    check(len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3, "generalize.clean_seed",
-           f"must differ from simulate.seed and generalize.fresh_seed, got {ge.clean_seed}")
-    check(gc.windows_per_class >= 1, "gradcam.windows_per_class", f"must be >= 1, got {gc.windows_per_class}")
+        check(
+            m in GENERALIZE_MODELS,
+            "generalize.models",
+            f"unknown model {m!r}; known: {', '.join(GENERALIZE_MODELS)}",
+        )
+    check(
+        ge.shallow_epochs >= 1,
+        "generalize.shallow_epochs",
+        f"must be >= 1, got {ge.shallow_epochs}",
+    )
+    check(
+        ge.fresh_seed != cfg.simulate.seed,
+        "generalize.fresh_seed",
+        f"must differ from simulate.seed ({cfg.simulate.seed}): fresh flights need new "
+        "turbulence and noise",
+    )
+    check(
+        0 < ge.flight_scale <= 1,
+        "generalize.flight_scale",
+        f"must lie in (0, 1], got {ge.flight_scale}",
+    )
+    check(
+        len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3,
+        "generalize.clean_seed",
+        f"must differ from simulate.seed and generalize.fresh_seed, got {ge.clean_seed}",
+    )
+    check(
+        gc.windows_per_class >= 1,
+        "gradcam.windows_per_class",
+        f"must be >= 1, got {gc.windows_per_class}",
+    )
 
 
 def as_dict(obj: Any) -> Any:

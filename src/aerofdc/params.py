@@ -25,7 +25,15 @@ from aerofdc.nets.train import check_train
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.sim.simulate import check_flights
 
-CHECKS = (check_flights, check_sdi, check_augment, check_splitters, check_model, check_train, check_pruning)
+CHECKS = (
+    check_flights,
+    check_sdi,
+    check_augment,
+    check_splitters,
+    check_model,
+    check_train,
+    check_pruning,
+)
 
 
 def check_all(cfg: Config) -> Config:

@@ -32,13 +32,20 @@ def register(model_file: Path, name: str, alias: str) -> str:
     this file (a rerun of the same net), or a new version logged as a pyfunc in the active run."""
     client = mlflow.MlflowClient()
     digest = sha256_file(model_file)
-    same = [v for v in client.search_model_versions(f"name = '{name}'") if v.tags.get(FILE_TAG) == digest]
+    same = [
+        v
+        for v in client.search_model_versions(f"name = '{name}'")
+        if v.tags.get(FILE_TAG) == digest
+    ]
     if same:
         version = str(max(int(v.version) for v in same))
     else:
         info = mlflow.pyfunc.log_model(
-            name="model", python_model=FdcPyfunc(), artifacts={"model_file": str(model_file)},
-            registered_model_name=name, pip_requirements=["torch", "torchvision", "numpy", "mlflow"],
+            name="model",
+            python_model=FdcPyfunc(),
+            artifacts={"model_file": str(model_file)},
+            registered_model_name=name,
+            pip_requirements=["torch", "torchvision", "numpy", "mlflow"],
         )
         version = str(info.registered_model_version)
         client.set_model_version_tag(name, version, FILE_TAG, digest)

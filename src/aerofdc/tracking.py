@@ -22,7 +22,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def git_commit() -> str:
     try:
-        done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=False)
+        done = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=False
+        )
     except OSError:
         return "unknown"
     return done.stdout.strip() or "unknown"
@@ -49,14 +51,21 @@ def flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def metric_values(metrics: dict[str, Any]) -> dict[str, float]:
     """A nested metrics file as MLflow metrics: {"fresh/vgg16": {"accuracy": 0.9}} ->
     {"fresh.vgg16.accuracy": 0.9}; text, flags and missing values (None) are left out."""
-    return {key.replace("/", "."): float(value) for key, value in flatten(metrics).items()
-            if isinstance(value, (int, float)) and not isinstance(value, bool)}
+    return {
+        key.replace("/", "."): float(value)
+        for key, value in flatten(metrics).items()
+        if isinstance(value, (int, float)) and not isinstance(value, bool)
+    }
 
 
 @contextlib.contextmanager
-def stage_run(stage: str, params: dict[str, Any], tags: dict[str, str] | None = None) -> Iterator[mlflow.ActiveRun]:
+def stage_run(
+    stage: str, params: dict[str, Any], tags: dict[str, str] | None = None
+) -> Iterator[mlflow.ActiveRun]:
     """The parent run of one stage invocation, tagged with the stage and the git commit."""
-    with mlflow.start_run(run_name=stage, tags={"stage": stage, "git_commit": git_commit(), **(tags or {})}) as run:
+    with mlflow.start_run(
+        run_name=stage, tags={"stage": stage, "git_commit": git_commit(), **(tags or {})}
+    ) as run:
         mlflow.log_params(flatten(params))
         yield run
 
@@ -65,5 +74,7 @@ def stage_run(stage: str, params: dict[str, Any], tags: dict[str, str] | None = 
 def child_run(name: str, tags: dict[str, str]) -> Iterator[mlflow.ActiveRun]:
     parent = mlflow.active_run()
     stage = parent.data.tags.get("stage", "") if parent else ""
-    with mlflow.start_run(run_name=name, nested=True, tags={"stage": stage, "git_commit": git_commit(), **tags}) as run:
+    with mlflow.start_run(
+        run_name=name, nested=True, tags={"stage": stage, "git_commit": git_commit(), **tags}
+    ) as run:
         yield run

@@ -133,5 +133,8 @@ def check_augment(cfg: Config) -> None:
     aug = cfg.augment
     for m in aug.methods:
         check(m in METHODS, "augment.methods", f"unknown method {m!r}; known: {', '.join(METHODS)}")
-    check(aug.image_size >= max(M_ROWS, N_COLS), "augment.image_size",
-          f"must be >= {max(M_ROWS, N_COLS)} (the SDI is {M_ROWS}x{N_COLS}), got {aug.image_size}")
+    check(
+        aug.image_size >= max(M_ROWS, N_COLS),
+        "augment.image_size",
+        f"must be >= {max(M_ROWS, N_COLS)} (the SDI is {M_ROWS}x{N_COLS}), got {aug.image_size}",
+    )

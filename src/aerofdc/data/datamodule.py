@@ -64,7 +64,9 @@ def read_store(store: Path) -> tuple[np.ndarray, np.ndarray]:
             raise InputError(f"{store / name}: missing; run the stack stage first")
     sdi, labels = np.load(store / "sdi.npy", mmap_mode="r"), np.load(store / "labels.npy")
     if sdi.ndim != 3 or len(sdi) != len(labels):
-        raise InputError(f"{store / 'sdi.npy'}: shape {sdi.shape} does not match {len(labels)} labels")
+        raise InputError(
+            f"{store / 'sdi.npy'}: shape {sdi.shape} does not match {len(labels)} labels"
+        )
     return sdi, labels
 
 
@@ -73,7 +75,9 @@ def read_index_map(path: Path, image_size: int) -> np.ndarray:
         raise InputError(f"{path}: missing; run the augment stage for this method first")
     index = np.load(path)
     if index.shape != (image_size, image_size):
-        raise InputError(f"{path}: a {index.shape} map, but augment.image_size is {image_size}; rerun augment")
+        raise InputError(
+            f"{path}: a {index.shape} map, but augment.image_size is {image_size}; rerun augment"
+        )
     return index
 
 
@@ -82,27 +86,55 @@ def read_folds(path: Path, n_windows: int) -> pd.DataFrame:
         raise InputError(f"{path}: missing; run the folds stage first")
     table = pd.read_parquet(path)
     if table.window.max() + 1 != n_windows:
-        raise InputError(f"{path}: made for {table.window.max() + 1} windows, the SDI store has {n_windows}; rerun folds")
+        raise InputError(
+            f"{path}: made for {table.window.max() + 1} windows, the SDI store has {n_windows}; "
+            "rerun folds"
+        )
     return table
 
 
 class SdiDataModule(L.LightningDataModule):
-    def __init__(self, store: Path, folds_file: Path, index_map_file: Path | None, *, image_size: int, splitter: str,
-                 fold: int, batch_size: int, eval_batch_size: int, mean: float, std: float, seed: int,
-                 score_test: bool = True, train_fraction: float = 1.0):
+    def __init__(
+        self,
+        store: Path,
+        folds_file: Path,
+        index_map_file: Path | None,
+        *,
+        image_size: int,
+        splitter: str,
+        fold: int,
+        batch_size: int,
+        eval_batch_size: int,
+        mean: float,
+        std: float,
+        seed: int,
+        score_test: bool = True,
+        train_fraction: float = 1.0,
+    ):
         super().__init__()
         self.sdi, self.labels = read_store(Path(store))
         table = read_folds(Path(folds_file), len(self.labels))
-        self.windows = {role: folds_mod.windows(table, splitter, fold, role) for role in ("train", "val", "test")}
+        self.windows = {
+            role: folds_mod.windows(table, splitter, fold, role)
+            for role in ("train", "val", "test")
+        }
         if train_fraction < 1:  # a seeded subset, in store order (tuning trials train on it)
             train = self.windows["train"]
-            keep = np.random.default_rng(seed).choice(len(train), max(1, round(train_fraction * len(train))), replace=False)
+            keep = np.random.default_rng(seed).choice(
+                len(train), max(1, round(train_fraction * len(train))), replace=False
+            )
             self.windows["train"] = train[np.sort(keep)]
         for role, w in self.windows.items():
             if len(w) == 0:
-                raise InputError(f"{folds_file}: no {role} windows in fold {fold} of splitter {splitter}")
+                raise InputError(
+                    f"{folds_file}: no {role} windows in fold {fold} of splitter {splitter}"
+                )
         # no index map: the raw 15 x 31 SDI is the input (the shallow-CNN baseline)
-        self.index = None if index_map_file is None else torch.from_numpy(read_index_map(Path(index_map_file), image_size))
+        self.index = (
+            None
+            if index_map_file is None
+            else torch.from_numpy(read_index_map(Path(index_map_file), image_size))
+        )
         self.batch_size, self.eval_batch_size = batch_size, eval_batch_size
         self.mean, self.std, self.seed = mean, std, seed
         self.score_test = score_test  # False for tuning: validation only
@@ -114,8 +146,13 @@ class SdiDataModule(L.LightningDataModule):
         sampler = EpochShuffle(len(windows), self.seed) if shuffle else None
         # A loader's own generator: each iterator draws a seed from it, which would otherwise
         # come from the global generator that dropout uses (and differ on resume).
-        return DataLoader(WindowDataset(self.sdi, self.labels, windows), batch_size=batch_size,
-                          sampler=sampler, generator=torch.Generator().manual_seed(self.seed), num_workers=0)
+        return DataLoader(
+            WindowDataset(self.sdi, self.labels, windows),
+            batch_size=batch_size,
+            sampler=sampler,
+            generator=torch.Generator().manual_seed(self.seed),
+            num_workers=0,
+        )
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", self.batch_size, shuffle=True)
@@ -139,13 +176,25 @@ class SdiDataModule(L.LightningDataModule):
         return to_images(sdi, self.index, self.mean, self.std), labels
 
 
-def datamodule_for(cfg, method: str, fold: int, score_test: bool = True,
-                   train_fraction: float = 1.0) -> SdiDataModule:
+def datamodule_for(
+    cfg, method: str, fold: int, score_test: bool = True, train_fraction: float = 1.0
+) -> SdiDataModule:
     """The SDI store of a Config (`cfg`) as one method x fold of `cfg.cv.splitter` (test part
-    scored unless tuning; `train_fraction` < 1 keeps a seeded random subset of the training part)."""
+    scored unless tuning; `train_fraction` < 1 keeps a seeded random subset of the training
+    part)."""
     art, t = Artifacts.of(cfg), cfg.train
     return SdiDataModule(
-        art.sdi, art.folds, art.index_map(method),
-        image_size=cfg.augment.image_size, splitter=cfg.cv.splitter, fold=fold, batch_size=t.batch_size,
-        eval_batch_size=t.eval_batch_size, mean=cfg.model.mean, std=cfg.model.std, seed=t.seed + fold,
-        score_test=score_test, train_fraction=train_fraction)
+        art.sdi,
+        art.folds,
+        art.index_map(method),
+        image_size=cfg.augment.image_size,
+        splitter=cfg.cv.splitter,
+        fold=fold,
+        batch_size=t.batch_size,
+        eval_batch_size=t.eval_batch_size,
+        mean=cfg.model.mean,
+        std=cfg.model.std,
+        seed=t.seed + fold,
+        score_test=score_test,
+        train_fraction=train_fraction,
+    )

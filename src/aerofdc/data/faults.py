@@ -81,7 +81,13 @@ def majority_rate(labels: np.ndarray) -> float:
     """The accuracy of always answering the most frequent class (NaN for no labels): the
     floor every accuracy is read against."""
     labels = np.asarray(labels, dtype=np.int64)
-    return float(np.bincount(labels, minlength=N_CLASSES).max() / len(labels)) if len(labels) else float("nan")
+    return (
+        float(np.bincount(labels, minlength=N_CLASSES).max() / len(labels))
+        if len(labels)
+        else float("nan")
+    )
+
+
 assert N_CLASSES == 1 + len(FAULT_CASES) == 10
 
 
@@ -199,8 +205,9 @@ def inject(flight: pd.DataFrame, faults: pd.DataFrame, rng: np.random.Generator)
     return out
 
 
-def plan_and_inject(clean: pd.DataFrame, block_s: float, min_duration_s: float,
-                    rng: np.random.Generator) -> tuple[pd.DataFrame, pd.DataFrame]:
+def plan_and_inject(
+    clean: pd.DataFrame, block_s: float, min_duration_s: float, rng: np.random.Generator
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(faulty flight, fault plan): one fault per whole block of a measured flight, injected."""
     plan = plan_faults(float(clean[signals.TIME_COLUMN].iloc[-1]), block_s, min_duration_s, rng)
     return inject(clean, plan, rng), plan

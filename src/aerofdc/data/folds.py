@@ -26,6 +26,8 @@ def segment_key(meta: pd.DataFrame) -> pd.Series:
     """Each window's flight segment, `<flight>/<segment>`: the unit the grouped splitter (and
     every leak-free split) keeps whole."""
     return meta.flight.astype(str) + "/" + meta.segment.astype(str)
+
+
 ROLES = ("train", "val", "test", "dropped")
 
 
@@ -46,8 +48,13 @@ def _deal_groups(groups: np.ndarray, sizes: np.ndarray, n_bins: int) -> np.ndarr
     return out
 
 
-def _roles_for(test_fold: np.ndarray, group: np.ndarray | None, n_folds: int, val_fraction: float,
-               rng: np.random.Generator) -> list[np.ndarray]:
+def _roles_for(
+    test_fold: np.ndarray,
+    group: np.ndarray | None,
+    n_folds: int,
+    val_fraction: float,
+    rng: np.random.Generator,
+) -> list[np.ndarray]:
     """Role arrays, one per test fold; `test_fold` is -1 for dropped windows."""
     roles = []
     for k in range(n_folds):
@@ -60,7 +67,9 @@ def _roles_for(test_fold: np.ndarray, group: np.ndarray | None, n_folds: int, va
             names, counts = np.unique(group[train], return_counts=True)
             order = rng.permutation(len(names))
             # whole segments in random order until the target size; at least one segment
-            n_val = np.searchsorted(np.cumsum(counts[order]), val_fraction * len(train), side="right")
+            n_val = np.searchsorted(
+                np.cumsum(counts[order]), val_fraction * len(train), side="right"
+            )
             chosen = names[order][: max(1, n_val)]
             val = train[np.isin(group[train], chosen)]
         role[val] = "val"
@@ -68,7 +77,9 @@ def _roles_for(test_fold: np.ndarray, group: np.ndarray | None, n_folds: int, va
     return roles
 
 
-def make_folds(meta: pd.DataFrame, n_folds: int = 5, seed: int = 0, val_fraction: float = 0.1) -> pd.DataFrame:
+def make_folds(
+    meta: pd.DataFrame, n_folds: int = 5, seed: int = 0, val_fraction: float = 0.1
+) -> pd.DataFrame:
     """The fold table (columns splitter, fold, window, role) for the stack metadata `meta`."""
     n = len(meta)
     tables = []
@@ -81,12 +92,18 @@ def make_folds(meta: pd.DataFrame, n_folds: int = 5, seed: int = 0, val_fraction
             keep = ~meta.straddles.to_numpy()
             names, inverse, sizes = np.unique(group[keep], return_inverse=True, return_counts=True)
             if len(names) < n_folds:
-                raise ValueError(f"cv.n_folds: {n_folds} grouped folds need at least {n_folds} flight "
-                                 f"segments, the store has {len(names)} (shorten sdi.segment_s)")
+                raise ValueError(
+                    f"cv.n_folds: {n_folds} grouped folds need at least {n_folds} flight "
+                    f"segments, the store has {len(names)} (shorten sdi.segment_s)"
+                )
             test_fold = np.full(n, -1, dtype=np.int64)
             test_fold[keep] = _deal_groups(names, sizes, n_folds)[inverse]
         for k, role in enumerate(_roles_for(test_fold, group, n_folds, val_fraction, rng)):
-            tables.append(pd.DataFrame({"splitter": splitter, "fold": k, "window": np.arange(n), "role": role}))
+            tables.append(
+                pd.DataFrame(
+                    {"splitter": splitter, "fold": k, "window": np.arange(n), "role": role}
+                )
+            )
     table = pd.concat(tables, ignore_index=True)
     for column, values in (("splitter", SPLITTERS), ("role", ROLES)):
         table[column] = pd.Categorical(table[column], categories=values)
@@ -101,7 +118,11 @@ def windows(table: pd.DataFrame, splitter: str, fold: int, role: str) -> np.ndar
 
 def summary(table: pd.DataFrame, labels: np.ndarray) -> pd.DataFrame:
     """Windows per splitter, fold and role, and the test part's majority-class rate."""
-    counts = table.groupby(["splitter", "fold", "role"], observed=True).size().unstack("role", fill_value=0)
+    counts = (
+        table.groupby(["splitter", "fold", "role"], observed=True)
+        .size()
+        .unstack("role", fill_value=0)
+    )
     counts = counts.reindex(columns=list(ROLES), fill_value=0)
     majority = {}
     for (splitter, fold), _ in counts.iterrows():
@@ -112,7 +133,12 @@ def summary(table: pd.DataFrame, labels: np.ndarray) -> pd.DataFrame:
 
 
 def check_splitters(cfg: Config) -> None:
-    """`cv.splitter` and `ablate.splitters` name splitters of this module; ConfigError naming the key."""
-    check(cfg.cv.splitter in SPLITTERS, "cv.splitter", f"unknown {cfg.cv.splitter!r}; known: {', '.join(SPLITTERS)}")
+    """`cv.splitter` and `ablate.splitters` name splitters of this module; ConfigError names
+    the key."""
+    check(
+        cfg.cv.splitter in SPLITTERS,
+        "cv.splitter",
+        f"unknown {cfg.cv.splitter!r}; known: {', '.join(SPLITTERS)}",
+    )
     for sp in cfg.ablate.splitters:
         check(sp in SPLITTERS, "ablate.splitters", f"unknown {sp!r}; known: {', '.join(SPLITTERS)}")

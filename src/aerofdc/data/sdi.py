@@ -48,7 +48,9 @@ def fault_region(meta_row) -> np.ndarray:
     mask = np.zeros((signals.N_SIGNALS, N_COLUMNS), dtype=bool)
     if meta_row.case > 0 and meta_row.fault_col_start >= 0:
         rows = [signals.row(name) for name in FAULT_CASES[int(meta_row.case)].sensors]
-        mask[np.ix_(rows, range(int(meta_row.fault_col_start), int(meta_row.fault_col_end) + 1))] = True
+        mask[
+            np.ix_(rows, range(int(meta_row.fault_col_start), int(meta_row.fault_col_end) + 1))
+        ] = True
     return mask
 
 
@@ -105,17 +107,21 @@ def sample_windows(
     values = np.asarray(values, dtype=np.float64)
     t_end = np.asarray(t_end, dtype=np.float64)
     if values.ndim != 2 or values.shape != (len(time_s), signals.N_SIGNALS):
-        raise ValueError(f"values must be [T={len(time_s)}, {signals.N_SIGNALS}], "
-                         f"got {values.shape}")
+        raise ValueError(
+            f"values must be [T={len(time_s)}, {signals.N_SIGNALS}], got {values.shape}"
+        )
     if len(time_s) < 2 or np.any(np.diff(time_s) <= 0):
         raise ValueError("time_s must hold >= 2 strictly increasing samples")
     bad = ~np.isfinite(values).all(axis=0)
     if bad.any():
-        raise ValueError(f"non-finite values in {[signals.COLUMNS[i] for i in np.flatnonzero(bad)]}")
+        raise ValueError(
+            f"non-finite values in {[signals.COLUMNS[i] for i in np.flatnonzero(bad)]}"
+        )
 
     query = column_times(t_end, window_s, n_columns)
-    if query.size and (query.min() < time_s[0] - _TIME_TOL_S
-                       or query.max() > time_s[-1] + _TIME_TOL_S):
+    if query.size and (
+        query.min() < time_s[0] - _TIME_TOL_S or query.max() > time_s[-1] + _TIME_TOL_S
+    ):
         raise ValueError("windows reach outside the sampled time range")
 
     series = values.copy()
@@ -207,15 +213,17 @@ def label_windows(
         offset_like = np.isin(f_case, [c for c, fc in FAULT_CASES.items() if fc.kind != "noise"])
         fully[hit] = offset_like & (f_start <= t0[hit]) & (f_end > t_end[hit])
 
-    return pd.DataFrame({
-        "case": case,
-        "fault_id": fault_id,
-        "fault_overlap_s": fault_overlap,
-        "fault_col_start": col_start,
-        "fault_col_end": col_end,
-        "fully_covered": fully,
-        "faulty_unlabelled": touched & ~hit,
-    })
+    return pd.DataFrame(
+        {
+            "case": case,
+            "fault_id": fault_id,
+            "fault_overlap_s": fault_overlap,
+            "fault_col_start": col_start,
+            "fault_col_end": col_end,
+            "fully_covered": fully,
+            "faulty_unlabelled": touched & ~hit,
+        }
+    )
 
 
 def _block_position(t: np.ndarray, segment_s: float) -> np.ndarray:
@@ -270,13 +278,15 @@ def stack_flight(
     labels = label_windows(t_end, faults_df, window_s, min_fault_s, N_COLUMNS)
     seg, straddles = segments(t_end, window_s, segment_s)
 
-    meta = pd.DataFrame({
-        "aircraft": pd.Series([aircraft] * len(t_end), dtype=str),
-        "flight": pd.Series([flight] * len(t_end), dtype=str),
-        "segment": seg,
-        "straddles": straddles,
-        "t_end": t_end,
-    })
+    meta = pd.DataFrame(
+        {
+            "aircraft": pd.Series([aircraft] * len(t_end), dtype=str),
+            "flight": pd.Series([flight] * len(t_end), dtype=str),
+            "segment": seg,
+            "straddles": straddles,
+            "t_end": t_end,
+        }
+    )
     meta = pd.concat([meta, labels], axis=1)[list(META_COLUMNS)]
     return sdi, meta["case"].to_numpy(dtype=np.int64), meta
 
@@ -284,10 +294,20 @@ def stack_flight(
 def check_sdi(cfg: Config) -> None:
     """`sdi` and the flights against the fixed window; ConfigError naming the key."""
     sdi = cfg.sdi
-    check(0 <= sdi.min_fault_s <= WINDOW_S, "sdi.min_fault_s",
-          f"must lie in [0, {WINDOW_S:g}] s (the window), got {sdi.min_fault_s}")
-    check(sdi.segment_s >= WINDOW_S, "sdi.segment_s", f"must be >= the {WINDOW_S:g} s window, got {sdi.segment_s}")
+    check(
+        0 <= sdi.min_fault_s <= WINDOW_S,
+        "sdi.min_fault_s",
+        f"must lie in [0, {WINDOW_S:g}] s (the window), got {sdi.min_fault_s}",
+    )
+    check(
+        sdi.segment_s >= WINDOW_S,
+        "sdi.segment_s",
+        f"must be >= the {WINDOW_S:g} s window, got {sdi.segment_s}",
+    )
     for name, f in cfg.flights.items():
         seconds = f.duration_min * 60
-        check(WINDOW_S <= seconds, f"flights.{name}.duration_min",
-              f"flight {name} ({seconds:.0f} s) is shorter than the {WINDOW_S:g} s SDI window")
+        check(
+            WINDOW_S <= seconds,
+            f"flights.{name}.duration_min",
+            f"flight {name} ({seconds:.0f} s) is shorter than the {WINDOW_S:g} s SDI window",
+        )

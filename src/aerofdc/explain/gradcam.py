@@ -64,8 +64,14 @@ def without_inplace(net: nn.Module) -> nn.Module:
     return net.eval()
 
 
-def layer_cams(net: nn.Module, images: torch.Tensor, classes: np.ndarray, positions: list[int],
-               method: str = "gradcam", batch_size: int = 32) -> np.ndarray:
+def layer_cams(
+    net: nn.Module,
+    images: torch.Tensor,
+    classes: np.ndarray,
+    positions: list[int],
+    method: str = "gradcam",
+    batch_size: int = 32,
+) -> np.ndarray:
     """CAMs [len(positions), B, S, S] of `images` [B, 1, S, S] for the given class per image.
 
     One CAM object per layer (a list of layers would be averaged into one map). Each map is
@@ -78,9 +84,13 @@ def layer_cams(net: nn.Module, images: torch.Tensor, classes: np.ndarray, positi
     maps = []
     for layer in conv_layers(net, positions):
         with CAM_CLASSES[method](model=net, target_layers=[layer]) as cam:
-            parts = [cam(input_tensor=images[i:i + batch_size],
-                         targets=[ClassifierOutputTarget(int(c)) for c in classes[i:i + batch_size]])
-                     for i in range(0, len(images), batch_size)]
+            parts = [
+                cam(
+                    input_tensor=images[i : i + batch_size],
+                    targets=[ClassifierOutputTarget(int(c)) for c in classes[i : i + batch_size]],
+                )
+                for i in range(0, len(images), batch_size)
+            ]
         maps.append(np.concatenate(parts))
     return np.stack(maps)
 
@@ -115,5 +125,7 @@ def back_project(cam: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, float]
 
     Mass is preserved: the grid's sum plus the padding's equals the CAM's sum.
     """
-    mass = np.bincount(index.ravel(), weights=cam.ravel().astype(np.float64), minlength=M_ROWS * N_COLS + 1)
+    mass = np.bincount(
+        index.ravel(), weights=cam.ravel().astype(np.float64), minlength=M_ROWS * N_COLS + 1
+    )
     return mass[:-1].reshape(M_ROWS, N_COLS), float(mass[-1])

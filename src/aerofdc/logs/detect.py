@@ -34,11 +34,13 @@ PROB_COLUMNS = tuple(f"p{c}" for c in range(N_CLASSES))
 
 
 def default_model(art: Artifacts | None = None) -> str:
-    """The best pruned net's file, as evaluate named it (the file its MLflow registry entry carries)."""
+    """The best pruned net's file, as evaluate named it (the file its registry entry carries)."""
     best = (art or Artifacts.default()).best_model
     if not best.is_file():
-        raise InputError(f"{best}: missing, so there is no default model; pass --model FILE or URI, "
-                         "or run the pipeline (make run)")
+        raise InputError(
+            f"{best}: missing, so there is no default model; pass --model FILE or URI, "
+            "or run the pipeline (make run)"
+        )
     return json.loads(best.read_text())["pruned"]
 
 
@@ -58,7 +60,9 @@ def load_detector(model: str):
         try:
             wrapped = mlflow.pyfunc.load_model(model).unwrap_python_model()
         except mlflow.exceptions.MlflowException as err:
-            raise InputError(f"{model}: cannot be loaded from MLflow: {str(err).splitlines()[0]}") from None
+            raise InputError(
+                f"{model}: cannot be loaded from MLflow: {str(err).splitlines()[0]}"
+            ) from None
         return wrapped.net, wrapped.meta
     path = Path(model)
     if not path.is_file():
@@ -69,7 +73,9 @@ def load_detector(model: str):
         raise InputError(str(err)) from None
 
 
-def log_windows(log: FlightLog, window_s: float = WINDOW_S, stride_s: float = STRIDE_S) -> tuple[np.ndarray, np.ndarray]:
+def log_windows(
+    log: FlightLog, window_s: float = WINDOW_S, stride_s: float = STRIDE_S
+) -> tuple[np.ndarray, np.ndarray]:
     """(t_end [N], SDIs [N, 15, 31]) of every window, except those containing a reported gap."""
     t_end = window_ends(log.time_s[0], log.time_s[-1], window_s, stride_s)
     keep = np.ones(len(t_end), dtype=bool)
@@ -81,8 +87,12 @@ def log_windows(log: FlightLog, window_s: float = WINDOW_S, stride_s: float = ST
     return t_end, normalise_rows(sample_windows(log.time_s, log.values, t_end, window_s))
 
 
-def classify_log(log: FlightLog, net, meta: ModelMeta, rule: tuple[int, int] | None = None,
-                 ) -> tuple[pd.DataFrame, float]:
+def classify_log(
+    log: FlightLog,
+    net,
+    meta: ModelMeta,
+    rule: tuple[int, int] | None = None,
+) -> tuple[pd.DataFrame, float]:
     """One row per window (t_end_s, case: the window's answer, declared: after the persistence
     rule `rule` = (k, n), by default the model's; p0..p9) and the windows per second processed
     (stacking and classification together, on this machine)."""
@@ -93,7 +103,9 @@ def classify_log(log: FlightLog, net, meta: ModelMeta, rule: tuple[int, int] | N
     rate = len(t_end) / (time.perf_counter() - started)
     k, n = rule or rule_of(meta)
     case = probs.argmax(1)
-    table = pd.DataFrame({"t_end_s": t_end, "case": case, "declared": declare(case, runs(t_end, STRIDE_S), k, n)})
+    table = pd.DataFrame(
+        {"t_end_s": t_end, "case": case, "declared": declare(case, runs(t_end, STRIDE_S), k, n)}
+    )
     for c, name in enumerate(PROB_COLUMNS):
         table[name] = probs[:, c]
     return table, rate
@@ -116,8 +128,16 @@ def episodes(windows: pd.DataFrame) -> pd.DataFrame:
     for _, idx in pd.Series(np.arange(len(case))).groupby(run):
         c = int(case[idx.iloc[0]])
         if c:
-            rows.append({"case": c, "name": CLASS_NAMES[c], "sensors": ",".join(FAULT_CASES[c].sensors),
-                         "start_s": float(t[idx.iloc[0]]), "end_s": float(t[idx.iloc[-1]]), "windows": len(idx)})
+            rows.append(
+                {
+                    "case": c,
+                    "name": CLASS_NAMES[c],
+                    "sensors": ",".join(FAULT_CASES[c].sensors),
+                    "start_s": float(t[idx.iloc[0]]),
+                    "end_s": float(t[idx.iloc[-1]]),
+                    "windows": len(idx),
+                }
+            )
     return pd.DataFrame(rows, columns=["case", "name", "sensors", "start_s", "end_s", "windows"])
 
 
@@ -129,21 +149,34 @@ def read_labels(path: Path) -> pd.DataFrame:
     labels = pd.read_csv(path)
     for column in ("time_s", "case", "fault_id"):
         if column not in labels:
-            raise InputError(f"{path}: column {column} missing; a labels file has time_s, case, fault_id")
+            raise InputError(
+                f"{path}: column {column} missing; a labels file has time_s, case, fault_id"
+            )
     t = labels.time_s.to_numpy(dtype=np.float64)
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     faulty = labels[labels.fault_id >= 0]
     grouped = faulty.groupby("fault_id")
-    return pd.DataFrame({"fault_id": grouped.size().index, "case": grouped.case.first().to_numpy(),
-                         "start_s": grouped.time_s.min().to_numpy(), "end_s": grouped.time_s.max().to_numpy() + dt})
+    return pd.DataFrame(
+        {
+            "fault_id": grouped.size().index,
+            "case": grouped.case.first().to_numpy(),
+            "start_s": grouped.time_s.min().to_numpy(),
+            "end_s": grouped.time_s.max().to_numpy() + dt,
+        }
+    )
 
 
 def _sensor_set(case: int) -> tuple[str, ...]:
     return FAULT_CASES[case].sensors if case else ()
 
 
-def log_measures(windows: pd.DataFrame, faults: pd.DataFrame, *, window_s: float = WINDOW_S,
-                 min_fault_s: float = 2.0) -> tuple[dict[str, Any], pd.DataFrame]:
+def log_measures(
+    windows: pd.DataFrame,
+    faults: pd.DataFrame,
+    *,
+    window_s: float = WINDOW_S,
+    min_fault_s: float = 2.0,
+) -> tuple[dict[str, Any], pd.DataFrame]:
     """Measures of a log's window answers against its fault table.
 
     Truth per window is the stack stage's label rule (`label_windows`). Returns the summary
@@ -161,33 +194,57 @@ def log_measures(windows: pd.DataFrame, faults: pd.DataFrame, *, window_s: float
     for f in faults.itertuples():
         near = (t_end >= f.start_s) & (t_end - window_s < f.end_s)
         hits = np.flatnonzero(near & (alarms == f.case))
-        rows.append({"fault_id": f.fault_id, "case": int(f.case), "name": CLASS_NAMES[int(f.case)],
-                     "start_s": f.start_s, "end_s": f.end_s, "detected": len(hits) > 0,
-                     "delay_s": float(t_end[hits[0]] - f.start_s) if len(hits) else float("nan")})
-    per_fault = pd.DataFrame(rows, columns=["fault_id", "case", "name", "start_s", "end_s", "detected", "delay_s"])
+        rows.append(
+            {
+                "fault_id": f.fault_id,
+                "case": int(f.case),
+                "name": CLASS_NAMES[int(f.case)],
+                "start_s": f.start_s,
+                "end_s": f.end_s,
+                "detected": len(hits) > 0,
+                "delay_s": float(t_end[hits[0]] - f.start_s) if len(hits) else float("nan"),
+            }
+        )
+    per_fault = pd.DataFrame(
+        rows, columns=["fault_id", "case", "name", "start_s", "end_s", "detected", "delay_s"]
+    )
     clean = (truth.case.to_numpy() == 0) & ~truth.faulty_unlabelled.to_numpy()
     alarm = clean & (alarms != 0)
     alarm_starts = alarm & ~np.concatenate([[False], alarm[:-1] & clean[:-1]])
     clean_hours = clean.sum() * STRIDE_S / 3600.0
     named_fault = (truth.case.to_numpy() > 0) & (predicted > 0)
-    isolated = [_sensor_set(int(a)) == _sensor_set(int(b))
-                for a, b in zip(truth.case.to_numpy()[named_fault], predicted[named_fault])]
+    isolated = [
+        _sensor_set(int(a)) == _sensor_set(int(b))
+        for a, b in zip(truth.case.to_numpy()[named_fault], predicted[named_fault], strict=True)
+    ]
     summary = {
-        "windows": len(t_end), "window_accuracy": s["accuracy"], "macro_f1": s["macro_f1"],
-        "per_class_f1": {CLASS_NAMES[r.cls]: float(r.f1) for r in s["per_class"].rename(columns={"class": "cls"}).itertuples()},
-        "faults": len(per_fault), "detected": int(per_fault.detected.sum()),
+        "windows": len(t_end),
+        "window_accuracy": s["accuracy"],
+        "macro_f1": s["macro_f1"],
+        "per_class_f1": {
+            CLASS_NAMES[r.cls]: float(r.f1)
+            for r in s["per_class"].rename(columns={"class": "cls"}).itertuples()
+        },
+        "faults": len(per_fault),
+        "detected": int(per_fault.detected.sum()),
         "detection_rate": float(per_fault.detected.mean()) if len(per_fault) else float("nan"),
-        "median_delay_s": float(per_fault.delay_s.median()) if per_fault.detected.any() else float("nan"),
+        "median_delay_s": float(per_fault.delay_s.median())
+        if per_fault.detected.any()
+        else float("nan"),
         "max_delay_s": float(per_fault.delay_s.max()) if per_fault.detected.any() else float("nan"),
         "fault_free_hours": clean_hours,
         "false_alarms": int(alarm_starts.sum()),
-        "false_alarms_per_hour": float(alarm_starts.sum() / clean_hours) if clean_hours else float("nan"),
+        "false_alarms_per_hour": float(alarm_starts.sum() / clean_hours)
+        if clean_hours
+        else float("nan"),
         "isolation_accuracy": float(np.mean(isolated)) if isolated else float("nan"),
     }
     return summary, per_fault
 
 
-def validation_spans(art: Artifacts, splitter: str = "grouped", fold: int = 0) -> list[tuple[FlightLog, pd.DataFrame]]:
+def validation_spans(
+    art: Artifacts, splitter: str = "grouped", fold: int = 0
+) -> list[tuple[FlightLog, pd.DataFrame]]:
     """The validation part of fold `fold` of `splitter` (whole 300 s segments for `grouped`) as
     flight-log stretches of the training flights, each with the flight's faults overlapping
     it: what a detector's persistence rule is chosen on, never the flights it is scored on."""
@@ -216,8 +273,9 @@ def validation_spans(art: Artifacts, splitter: str = "grouped", fold: int = 0) -
     return out
 
 
-def choose_rule(net, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]],
-                min_fault_s: float) -> tuple[dict[str, int], pd.DataFrame]:
+def choose_rule(
+    net, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]], min_fault_s: float
+) -> tuple[dict[str, int], pd.DataFrame]:
     """The persistence rule for `net` on validation `spans` (aerofdc.logs.persistence.choose)."""
     scored = [(classify_log(log, net, meta, rule=(1, 1))[0], faults) for log, faults in spans]
     return choose(scored, lambda w, f: log_measures(w, f, min_fault_s=min_fault_s), STRIDE_S)

@@ -79,18 +79,26 @@ def read_map(path: Path) -> dict[str, Mapping]:
     out = {}
     for target, spec in columns.items():
         if target not in UNIT_OF:
-            raise LogError(f"{path}: columns.{target}: not a log-format column{_suggest(str(target), UNIT_OF)}")
+            raise LogError(
+                f"{path}: columns.{target}: not a log-format column{_suggest(str(target), UNIT_OF)}"
+            )
         spec = {"from": spec} if isinstance(spec, str) else spec
         if not isinstance(spec, dict) or not isinstance(spec.get("from"), str):
-            raise LogError(f"{path}: columns.{target}: give a column name or {{from: NAME, unit: U, sign: -1}}")
+            raise LogError(
+                f"{path}: columns.{target}: give a column name or {{from: NAME, unit: U, sign: -1}}"
+            )
         unknown = set(spec) - {"from", "unit", "sign"}
         if unknown:
-            raise LogError(f"{path}: columns.{target}: unknown keys {sorted(unknown)}; known: from, unit, sign")
+            raise LogError(
+                f"{path}: columns.{target}: unknown keys {sorted(unknown)}; known: from, unit, sign"
+            )
         units = UNITS[UNIT_OF[target]]
         unit = spec.get("unit", UNIT_OF[target])
         if unit not in units:
-            raise LogError(f"{path}: columns.{target}: unknown unit {unit!r} for a {UNIT_OF[target]} column; "
-                           f"known: {', '.join(units)}")
+            raise LogError(
+                f"{path}: columns.{target}: unknown unit {unit!r} for a {UNIT_OF[target]} column; "
+                f"known: {', '.join(units)}"
+            )
         sign = spec.get("sign", 1)
         if sign not in (1, -1):
             raise LogError(f"{path}: columns.{target}: sign must be 1 or -1, got {sign!r}")
@@ -113,7 +121,9 @@ def _read_table(path: Path) -> pd.DataFrame:
         if suffix in (".parquet", ".pq"):
             return pd.read_parquet(path)
     except (ValueError, OSError, pd.errors.ParserError) as err:
-        raise LogError(f"{path}: cannot be read as {suffix[1:]}: {str(err).splitlines()[0]}") from None
+        raise LogError(
+            f"{path}: cannot be read as {suffix[1:]}: {str(err).splitlines()[0]}"
+        ) from None
     raise LogError(f"{path}: unknown file type {suffix!r}; a flight log is .csv or .parquet")
 
 
@@ -130,8 +140,14 @@ def _numeric(path: Path, table: pd.DataFrame, column: str) -> np.ndarray:
     return values
 
 
-def read_log(path: str | Path, map_path: str | Path | None = None, *, max_gap_s: float = MAX_GAP_S,
-             allow_gaps: bool = False, window_s: float = WINDOW_S) -> FlightLog:
+def read_log(
+    path: str | Path,
+    map_path: str | Path | None = None,
+    *,
+    max_gap_s: float = MAX_GAP_S,
+    allow_gaps: bool = False,
+    window_s: float = WINDOW_S,
+) -> FlightLog:
     """Read and check a flight log; values come back in the log format's units and signal order.
 
     With `allow_gaps`, gaps longer than `max_gap_s` are returned (windows containing one are
@@ -145,35 +161,48 @@ def read_log(path: str | Path, map_path: str | Path | None = None, *, max_gap_s:
     if missing:
         c = missing[0]
         where = f" (mapped from {sources[c]!r})" if c in mapping else ""
-        raise LogError(f"{path}: column {sources[c]}{where} missing{_suggest(sources[c], table.columns)}; "
-                       f"{len(missing)} of the {len(LOG_COLUMNS)} required columns missing: {', '.join(missing)}")
+        raise LogError(
+            f"{path}: column {sources[c]}{where} missing{_suggest(sources[c], table.columns)}; "
+            f"{len(missing)} of the {len(LOG_COLUMNS)} required columns missing: "
+            f"{', '.join(missing)}"
+        )
     columns = {}
     for c in LOG_COLUMNS:
         values = _numeric(path, table, sources[c])
         bad = np.flatnonzero(~np.isfinite(values))
         if len(bad):
             r = int(bad[0])
-            raise LogError(f"{path}: column {sources[c]}, row {r + 1}: {values[r]} (NaN or inf) is not a measurement")
+            raise LogError(
+                f"{path}: column {sources[c]}, row {r + 1}: {values[r]} (NaN or inf) is not a "
+                "measurement"
+            )
         columns[c] = values * (mapping[c].factor if c in mapping else 1.0)
     t = columns[signals.TIME_COLUMN]
     time_name = sources[signals.TIME_COLUMN]
     steps = np.diff(t)
     if len(steps) and (steps <= 0).any():
         r = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise LogError(f"{path}: column {time_name}, row {r + 1}: time {t[r]:g} s does not increase "
-                       f"(row {r}: {t[r - 1]:g} s)")
+        raise LogError(
+            f"{path}: column {time_name}, row {r + 1}: time {t[r]:g} s does not increase "
+            f"(row {r}: {t[r - 1]:g} s)"
+        )
     duration = float(t[-1] - t[0]) if len(t) else 0.0
     if duration < window_s:
-        raise LogError(f"{path}: column {time_name}: the log spans {duration:g} s over {len(t)} rows, "
-                       f"shorter than one {window_s:g} s window")
+        raise LogError(
+            f"{path}: column {time_name}: the log spans {duration:g} s over {len(t)} rows, "
+            f"shorter than one {window_s:g} s window"
+        )
     rate = (len(t) - 1) / duration
     if rate < 1.0:
         raise LogError(f"{path}: column {time_name}: mean sample rate {rate:.3g} Hz is under 1 Hz")
     long = np.flatnonzero(steps > max_gap_s)
     if len(long) and not allow_gaps:
         r = int(long[0]) + 1
-        raise LogError(f"{path}: column {time_name}, row {r + 1}: a {steps[r - 1]:g} s gap after {t[r - 1]:g} s "
-                       f"is longer than max_gap_s = {max_gap_s:g} s (--allow-gaps skips the windows with gaps)")
+        raise LogError(
+            f"{path}: column {time_name}, row {r + 1}: a {steps[r - 1]:g} s gap after "
+            f"{t[r - 1]:g} s "
+            f"is longer than max_gap_s = {max_gap_s:g} s (--allow-gaps skips the windows with gaps)"
+        )
     values = np.column_stack([columns[c] for c in signals.COLUMNS])
     return FlightLog(path, t, values, [(float(t[i]), float(t[i + 1])) for i in long])
 

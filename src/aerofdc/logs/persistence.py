@@ -49,7 +49,9 @@ def declare(case: np.ndarray, run: np.ndarray, k: int, n: int) -> np.ndarray:
     return out
 
 
-def choose(scored: list[tuple[pd.DataFrame, pd.DataFrame]], measure, stride_s: float) -> tuple[dict[str, int], pd.DataFrame]:
+def choose(
+    scored: list[tuple[pd.DataFrame, pd.DataFrame]], measure, stride_s: float
+) -> tuple[dict[str, int], pd.DataFrame]:
     """The rule of GRID that detects most faults with at most MAX_FALSE_ALARMS_PER_HOUR on the
     fault-free windows, then the shortest median delay (if none is within it: fewest false
     alarms). `scored` holds (windows with t_end_s and case, faults) per validation span;
@@ -59,23 +61,39 @@ def choose(scored: list[tuple[pd.DataFrame, pd.DataFrame]], measure, stride_s: f
         detected = faults = false_alarms = 0
         hours, delays = 0.0, []
         for windows, span_faults in scored:
-            w = windows.assign(declared=declare(windows.case.to_numpy(), runs(windows.t_end_s.to_numpy(), stride_s), k, n))
+            w = windows.assign(
+                declared=declare(
+                    windows.case.to_numpy(), runs(windows.t_end_s.to_numpy(), stride_s), k, n
+                )
+            )
             summary, per_fault = measure(w, span_faults)
             detected += summary["detected"]
             faults += summary["faults"]
             false_alarms += summary["false_alarms"]
             hours += summary["fault_free_hours"]
             delays += per_fault.delay_s.dropna().tolist()
-        rows.append({"k": k, "n": n, "faults": faults, "detected": detected,
-                     "detection_rate": detected / faults if faults else float("nan"),
-                     "median_delay_s": float(np.median(delays)) if delays else float("nan"),
-                     "false_alarms": false_alarms, "fault_free_hours": hours,
-                     "false_alarms_per_hour": false_alarms / hours if hours else float("nan")})
+        rows.append(
+            {
+                "k": k,
+                "n": n,
+                "faults": faults,
+                "detected": detected,
+                "detection_rate": detected / faults if faults else float("nan"),
+                "median_delay_s": float(np.median(delays)) if delays else float("nan"),
+                "false_alarms": false_alarms,
+                "fault_free_hours": hours,
+                "false_alarms_per_hour": false_alarms / hours if hours else float("nan"),
+            }
+        )
     table = pd.DataFrame(rows)
     within = table[table.false_alarms_per_hour <= MAX_FALSE_ALARMS_PER_HOUR]
     if len(within):
-        best = within.sort_values(["detection_rate", "median_delay_s"], ascending=[False, True]).iloc[0]
+        best = within.sort_values(
+            ["detection_rate", "median_delay_s"], ascending=[False, True]
+        ).iloc[0]
     else:
-        best = table.sort_values(["false_alarms_per_hour", "detection_rate"], ascending=[True, False]).iloc[0]
+        best = table.sort_values(
+            ["false_alarms_per_hour", "detection_rate"], ascending=[True, False]
+        ).iloc[0]
     table["chosen"] = (table.k == best.k) & (table.n == best.n)
     return {"k": int(best.k), "n": int(best.n)}, table

@@ -45,14 +45,22 @@ def scores(labels: np.ndarray, predicted: np.ndarray) -> dict[str, Any]:
     present but never predicted, or predicted but absent, scores 0; one absent from both is
     left out rather than counted as 0)."""
     classes = list(range(N_CLASSES))
-    precision, recall, f1, support = precision_recall_fscore_support(labels, predicted, labels=classes,
-                                                                     zero_division=0)
+    precision, recall, f1, support = precision_recall_fscore_support(
+        labels, predicted, labels=classes, zero_division=0
+    )
     present = np.isin(classes, np.concatenate([labels, predicted]))
     return {
         "accuracy": float((labels == predicted).mean()),
         "macro_f1": float(f1[present].mean()) if present.any() else 0.0,
-        "per_class": pd.DataFrame({"class": classes, "precision": precision, "recall": recall, "f1": f1,
-                                   "support": support}),
+        "per_class": pd.DataFrame(
+            {
+                "class": classes,
+                "precision": precision,
+                "recall": recall,
+                "f1": f1,
+                "support": support,
+            }
+        ),
         "confusion": confusion_matrix(labels, predicted, labels=classes),
     }
 
@@ -61,13 +69,25 @@ def footprint(net: nn.Module, path: Path, size: int) -> dict[str, float]:
     """Parameters, file size (bytes, MiB = 2^20 bytes, MB = 10^6 bytes) and MACs at `size`."""
     macs, _ = tp.utils.count_ops_and_params(net, torch.zeros(1, 1, size, size))
     nbytes = path.stat().st_size
-    return {"parameters": count_parameters(net), "bytes": nbytes, "size_mib": nbytes / 2**20,
-            "size_mb": nbytes / 1e6, "macs": int(macs)}
+    return {
+        "parameters": count_parameters(net),
+        "bytes": nbytes,
+        "size_mib": nbytes / 2**20,
+        "size_mb": nbytes / 1e6,
+        "macs": int(macs),
+    }
 
 
-def paired_latency(before: nn.Module, after: nn.Module, size: int, runs: int, warmup: int, rounds: int = 3,
-                   device: str = "cpu") -> tuple[float, float]:
-    """Median latency [ms] of both nets, measured in alternating rounds (median of round medians)."""
+def paired_latency(
+    before: nn.Module,
+    after: nn.Module,
+    size: int,
+    runs: int,
+    warmup: int,
+    rounds: int = 3,
+    device: str = "cpu",
+) -> tuple[float, float]:
+    """Median latency [ms] of both nets, in alternating rounds (the median of round medians)."""
     b, a = [], []
     for _ in range(rounds):
         b.append(latency_ms(before, size, runs, warmup, device))
@@ -106,28 +126,69 @@ def table5(rows: pd.DataFrame) -> pd.DataFrame:
     in points."""
     out = []
     for criterion, part in rows.groupby("criterion", sort=False):
-        mean = part.groupby("stage")[["parameters", "size_mib", "size_mb", "latency_ms", "accuracy"]].mean()
+        mean = part.groupby("stage")[
+            ["parameters", "size_mib", "size_mb", "latency_ms", "accuracy"]
+        ].mean()
         before, after = mean.loc["before"], mean.loc["after"]
         for quantity in ("parameters", "size_mib", "size_mb", "latency_ms"):
-            out.append({"criterion": criterion, "quantity": quantity, "before": before[quantity],
-                        "after": after[quantity], "change": (after[quantity] - before[quantity]) / before[quantity]})
-        out.append({"criterion": criterion, "quantity": "accuracy_pct", "before": 100 * before.accuracy,
-                    "after": 100 * after.accuracy, "change": 100 * (after.accuracy - before.accuracy)})
+            out.append(
+                {
+                    "criterion": criterion,
+                    "quantity": quantity,
+                    "before": before[quantity],
+                    "after": after[quantity],
+                    "change": (after[quantity] - before[quantity]) / before[quantity],
+                }
+            )
+        out.append(
+            {
+                "criterion": criterion,
+                "quantity": "accuracy_pct",
+                "before": 100 * before.accuracy,
+                "after": 100 * after.accuracy,
+                "change": 100 * (after.accuracy - before.accuracy),
+            }
+        )
     return pd.DataFrame(out)
 
 
 def table5_markdown(table: pd.DataFrame, header: str) -> str:
-    labels = {"parameters": "Parameters", "size_mib": "Size (MiB, 2^20 B)", "size_mb": "Size (MB, 10^6 B)",
-              "latency_ms": "Time (ms)", "accuracy_pct": "Accuracy (%)"}
+    labels = {
+        "parameters": "Parameters",
+        "size_mib": "Size (MiB, 2^20 B)",
+        "size_mb": "Size (MB, 10^6 B)",
+        "latency_ms": "Time (ms)",
+        "accuracy_pct": "Accuracy (%)",
+    }
     lines = ["# Pruning (cf. paper Table 5)", "", header, ""]
     for criterion, part in table.groupby("criterion", sort=False):
         lines += [f"## {criterion}", "", "| | Before | After | Change |", "|---|---|---|---|"]
         for _, r in part.iterrows():
-            fmt = "{:,.0f}" if r.quantity == "parameters" else "{:.2f}" if r.quantity != "latency_ms" else "{:.3f}"
-            change = f"{r.change:+.2f} points" if r.quantity == "accuracy_pct" else f"{100 * r.change:+.2f} %"
-            lines.append(f"| {labels[r.quantity]} | {fmt.format(r.before)} | {fmt.format(r.after)} | {change} |")
+            fmt = (
+                "{:,.0f}"
+                if r.quantity == "parameters"
+                else "{:.2f}"
+                if r.quantity != "latency_ms"
+                else "{:.3f}"
+            )
+            change = (
+                f"{r.change:+.2f} points"
+                if r.quantity == "accuracy_pct"
+                else f"{100 * r.change:+.2f} %"
+            )
+            lines.append(
+                f"| {labels[r.quantity]} | {fmt.format(r.before)} | {fmt.format(r.after)} | "
+                f"{change} |"
+            )
         lines.append("")
-    lines += [("Change is (After - Before) / Before, except accuracy: the difference in points, as the paper's "
-               "1.53% is. Accuracy is the mean over the folds' test parts; parameters, size and time are "
-               "the mean over the folds' nets (equal within a criterion)."), ""]
+    lines += [
+        (
+            "Change is (After - Before) / Before, except accuracy: the difference in points, as "
+            "the paper's "
+            "1.53% is. Accuracy is the mean over the folds' test parts; parameters, size and "
+            "time are "
+            "the mean over the folds' nets (equal within a criterion)."
+        ),
+        "",
+    ]
     return "\n".join(lines)

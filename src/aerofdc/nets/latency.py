@@ -10,8 +10,13 @@ from torch import nn
 
 
 @torch.inference_mode()
-def latency_ms(model: nn.Module, size: int, runs: int = 50, warmup: int = 10,
-               device: torch.device | str = "cpu") -> float:
+def latency_ms(
+    model: nn.Module,
+    size: int,
+    runs: int = 50,
+    warmup: int = 10,
+    device: torch.device | str = "cpu",
+) -> float:
     """Median wall time [ms] of one forward pass on a 1 x 1 x size x size input."""
     device = torch.device(device)
     model = model.eval().to(device)

@@ -63,8 +63,9 @@ def _check_arch(arch: str) -> None:
         raise ValueError(f"model.arch: unknown {arch!r}; known: {', '.join(ARCHS)}")
 
 
-def build_vgg16_fdc(num_classes: int = 10, width: float = 1.0, arch: str = "vgg16",
-                    dropout: float = DROPOUT) -> nn.Module:
+def build_vgg16_fdc(
+    num_classes: int = 10, width: float = 1.0, arch: str = "vgg16", dropout: float = DROPOUT
+) -> nn.Module:
     """VGG16-FDC: torchvision's VGG16 layout with a 1-channel first conv and a `num_classes` head.
 
     At width 1.0 it has 134,300,362 parameters (vgg16_bn: 134,308,810). `width` multiplies every
@@ -73,11 +74,18 @@ def build_vgg16_fdc(num_classes: int = 10, width: float = 1.0, arch: str = "vgg1
     """
     _check_arch(arch)
     convs = [_scale(v, width) for v in cfgs["D"] if v != "M"]
-    return build_from_widths(convs, [_scale(HIDDEN, width)] * 2, num_classes, arch == "vgg16_bn", dropout)
+    return build_from_widths(
+        convs, [_scale(HIDDEN, width)] * 2, num_classes, arch == "vgg16_bn", dropout
+    )
 
 
-def build_from_widths(convs: list[int], hidden: list[int], num_classes: int = 10, batch_norm: bool = False,
-                      dropout: float = DROPOUT) -> nn.Module:
+def build_from_widths(
+    convs: list[int],
+    hidden: list[int],
+    num_classes: int = 10,
+    batch_norm: bool = False,
+    dropout: float = DROPOUT,
+) -> nn.Module:
     """VGG16-FDC with the given 13 conv and 2 hidden Linear widths (a pruned net is one such).
 
     Built from torchvision's config "D" and `make_layers` (13 convs, with `batch_norm` a
@@ -88,7 +96,9 @@ def build_from_widths(convs: list[int], hidden: list[int], num_classes: int = 10
     25088 x 4096 Linear would cost ~0.4 GB and ~2 s on every small build.
     """
     if len(convs) != N_CONVS or len(hidden) != 2:
-        raise ValueError(f"VGG16-FDC has {N_CONVS} conv and 2 hidden widths, got {len(convs)} and {len(hidden)}")
+        raise ValueError(
+            f"VGG16-FDC has {N_CONVS} conv and 2 hidden widths, got {len(convs)} and {len(hidden)}"
+        )
     widths = iter(convs)
     cfg = [v if v == "M" else next(widths) for v in cfgs["D"]]
     features = make_layers(cfg, batch_norm=batch_norm)
@@ -102,12 +112,14 @@ def build_from_widths(convs: list[int], hidden: list[int], num_classes: int = 10
         nn.Dropout(dropout),
         nn.Linear(hidden[1], num_classes),
     )
-    model = nn.Sequential(OrderedDict(
-        features=features,
-        avgpool=nn.AdaptiveAvgPool2d((7, 7)),
-        flatten=nn.Flatten(),
-        classifier=classifier,
-    ))
+    model = nn.Sequential(
+        OrderedDict(
+            features=features,
+            avgpool=nn.AdaptiveAvgPool2d((7, 7)),
+            flatten=nn.Flatten(),
+            classifier=classifier,
+        )
+    )
     _init_like_torchvision(model)
     return model
 
@@ -170,8 +182,11 @@ def imagenet_cache_path(arch: str = "vgg16") -> Path:
 
 
 def _unavailable_message(arch: str) -> str:
-    return (f"ImageNet weights could not be loaded from torchvision's cache {imagenet_cache_path(arch)}; "
-            "model.weights: auto would train from random initialisation")
+    return (
+        "ImageNet weights could not be loaded from torchvision's cache "
+        f"{imagenet_cache_path(arch)}; "
+        "model.weights: auto would train from random initialisation"
+    )
 
 
 @contextlib.contextmanager
@@ -216,7 +231,11 @@ def load_imagenet_weights(model: nn.Module) -> str:
     own = model.state_dict()
     wrong = [k for k, v in state.items() if k not in own or own[k].shape != v.shape]
     # everything but the head must load; BN counters are absent from torchvision's older files
-    missing = [k for k in own if k not in state and not k.startswith(_HEAD) and not k.endswith("num_batches_tracked")]
+    missing = [
+        k
+        for k in own
+        if k not in state and not k.startswith(_HEAD) and not k.endswith("num_batches_tracked")
+    ]
     if wrong or missing:
         raise ValueError(f"ImageNet state dict does not fit VGG16-FDC: {wrong or missing}")
     model.load_state_dict(state, strict=False)
@@ -243,9 +262,17 @@ def init_weights(model: nn.Module, source: str) -> str:
 
 
 def check_model(cfg: Config) -> None:
-    """`model`: a known layout and a weight source that fits the width; ConfigError naming the key."""
+    """`model`: a known layout and a weight source that fits the width; ConfigError names
+    the key."""
     m = cfg.model
     check(m.arch in ARCHS, "model.arch", f"unknown {m.arch!r}; known: {', '.join(ARCHS)}")
-    check(m.weights in WEIGHT_SOURCES, "model.weights", f"unknown {m.weights!r}; known: {', '.join(WEIGHT_SOURCES)}")
-    check(m.weights == "random" or m.width == 1, "model.weights",
-          f"ImageNet weights fit only model.width 1.0, got {m.width}; use model.weights: random")
+    check(
+        m.weights in WEIGHT_SOURCES,
+        "model.weights",
+        f"unknown {m.weights!r}; known: {', '.join(WEIGHT_SOURCES)}",
+    )
+    check(
+        m.weights == "random" or m.width == 1,
+        "model.weights",
+        f"ImageNet weights fit only model.width 1.0, got {m.width}; use model.weights: random",
+    )

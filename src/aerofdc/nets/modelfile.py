@@ -1,7 +1,8 @@
 """Model files: a VGG16-FDC (pruned or not) as its widths, its metadata and a plain state dict.
 
 A pruned VGG16-FDC is fully described by its 13 conv and 2 hidden widths, its layout
-(batch norm or not) and its dropout, so a file holds those, the metadata later stages and `detect` need (augmentation method, image size, class
+(batch norm or not) and its dropout, so a file holds those, the metadata later stages and
+`detect` need (ModelMeta: augmentation method, image size, class
 names, normalisation, ...) and the state dict: it loads with `torch.load(weights_only=True)`
 into a rebuilt net, without Lightning or the pruning code.
 """
@@ -77,18 +78,26 @@ def save_model_file(path: str | Path, model: nn.Module, meta: ModelMeta) -> None
 
 
 def load_model_file(path: str | Path) -> tuple[nn.Module, ModelMeta]:
-    """The rebuilt net (eval mode, CPU) and its metadata; ValueError names a file that is not one."""
+    """The rebuilt net (eval mode, CPU) and its metadata; ValueError names a file that is not
+    one."""
     path = Path(path)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:  # torn, foreign pickle
-        raise ValueError(f"{path}: not a readable model file ({str(err).splitlines()[0]})") from None
+        raise ValueError(
+            f"{path}: not a readable model file ({str(err).splitlines()[0]})"
+        ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ValueError(f"{path}: not an aerofdc model file (format {FORMAT!r} expected)")
     try:
         # files written before vgg16_bn existed hold neither key: plain VGG16, torchvision's dropout
-        model = build_from_widths(payload["conv_widths"], payload["hidden_widths"], payload["num_classes"],
-                                  payload.get("batch_norm", False), payload.get("dropout", DROPOUT))
+        model = build_from_widths(
+            payload["conv_widths"],
+            payload["hidden_widths"],
+            payload["num_classes"],
+            payload.get("batch_norm", False),
+            payload.get("dropout", DROPOUT),
+        )
         model.load_state_dict(payload["state_dict"])
         meta = ModelMeta.from_dict(payload["metadata"])
     except (KeyError, TypeError, RuntimeError) as err:  # a key missing, weights of other widths
@@ -104,5 +113,9 @@ def _index(method: str, size: int) -> torch.Tensor:
 def net_input(sdi: np.ndarray | torch.Tensor, meta: ModelMeta) -> torch.Tensor:
     """SDIs [N, 15, 31] as the images [N, 1, S, S] the net of a model file's `meta` was trained
     on: inflated by its augmentation method to its image size, normalised by its mean and std."""
-    x = sdi if isinstance(sdi, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(sdi, dtype=np.float32))
+    x = (
+        sdi
+        if isinstance(sdi, torch.Tensor)
+        else torch.from_numpy(np.ascontiguousarray(sdi, dtype=np.float32))
+    )
     return to_images(x, _index(meta.augment_method, meta.image_size), meta.mean, meta.std)

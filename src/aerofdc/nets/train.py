@@ -29,7 +29,11 @@ from aerofdc.data.faults import N_CLASSES
 from aerofdc.io import atomic_file
 
 OPTIMIZERS = ("sgd", "adam")
-SCHEDULERS = ("none", "onecycle", "cosine")  # per-step lr schedules (FdcModule.configure_optimizers)
+SCHEDULERS = (
+    "none",
+    "onecycle",
+    "cosine",
+)  # per-step lr schedules (FdcModule.configure_optimizers)
 
 SPLITS = ("train", "val", "test")
 
@@ -40,19 +44,47 @@ warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*
 
 
 class FdcModule(L.LightningModule):
-    def __init__(self, net: nn.Module, *, num_classes: int, optimizer: str, lr: float, momentum: float,
-                 weight_decay: float, scheduler: str = "none", warmup_fraction: float = 0.0,
-                 label_smoothing: float = 0.0, channels_last: bool = False, seed: int = 0):
+    def __init__(
+        self,
+        net: nn.Module,
+        *,
+        num_classes: int,
+        optimizer: str,
+        lr: float,
+        momentum: float,
+        weight_decay: float,
+        scheduler: str = "none",
+        warmup_fraction: float = 0.0,
+        label_smoothing: float = 0.0,
+        channels_last: bool = False,
+        seed: int = 0,
+    ):
         super().__init__()
         self.net = net
-        self.optimizer, self.lr, self.momentum, self.weight_decay = optimizer, lr, momentum, weight_decay
-        self.scheduler, self.warmup_fraction, self.label_smoothing = scheduler, warmup_fraction, label_smoothing
+        self.optimizer, self.lr, self.momentum, self.weight_decay = (
+            optimizer,
+            lr,
+            momentum,
+            weight_decay,
+        )
+        self.scheduler, self.warmup_fraction, self.label_smoothing = (
+            scheduler,
+            warmup_fraction,
+            label_smoothing,
+        )
         self.channels_last, self.seed = channels_last, seed
         # ModuleDict keys must not shadow nn.Module attributes ("train" is a method)
-        self.metrics = nn.ModuleDict({f"{split}_split": MetricCollection({
-            "acc": MulticlassAccuracy(num_classes, average="micro"),
-            "f1": MulticlassF1Score(num_classes, average="macro"),
-        }) for split in SPLITS})
+        self.metrics = nn.ModuleDict(
+            {
+                f"{split}_split": MetricCollection(
+                    {
+                        "acc": MulticlassAccuracy(num_classes, average="micro"),
+                        "f1": MulticlassF1Score(num_classes, average="macro"),
+                    }
+                )
+                for split in SPLITS
+            }
+        )
         self.losses = nn.ModuleDict({f"{split}_split": MeanMetric() for split in SPLITS})
         self.history: list[dict[str, float]] = []
 
@@ -104,10 +136,16 @@ class FdcModule(L.LightningModule):
     def _optimizer(self) -> torch.optim.Optimizer:
         params = self.net.parameters()
         if self.optimizer == "sgd":
-            return torch.optim.SGD(params, lr=self.lr, momentum=self.momentum, weight_decay=self.weight_decay)
-        if self.optimizer == "adam":  # decoupled weight decay (AdamW); equal to Adam at weight_decay 0
+            return torch.optim.SGD(
+                params, lr=self.lr, momentum=self.momentum, weight_decay=self.weight_decay
+            )
+        if (
+            self.optimizer == "adam"
+        ):  # decoupled weight decay (AdamW); equal to Adam at weight_decay 0
             return torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
-        raise ValueError(f"train.optimizer: unknown {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
+        raise ValueError(
+            f"train.optimizer: unknown {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}"
+        )
 
     def configure_optimizers(self):
         optimizer = self._optimizer()
@@ -115,20 +153,27 @@ class FdcModule(L.LightningModule):
             return optimizer
         steps = max(1, int(self.trainer.estimated_stepping_batches))
         warmup = self.warmup_fraction
-        if self.scheduler == "onecycle":  # lr rises to train.lr over the warm-up share, then anneals
-            schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=self.lr, total_steps=steps,
-                                                           pct_start=max(warmup, 1e-3))
+        if (
+            self.scheduler == "onecycle"
+        ):  # lr rises to train.lr over the warm-up share, then anneals
+            schedule = torch.optim.lr_scheduler.OneCycleLR(
+                optimizer, max_lr=self.lr, total_steps=steps, pct_start=max(warmup, 1e-3)
+            )
         elif self.scheduler == "cosine":  # linear warm-up, then cosine decay to zero
             rise = max(1, round(warmup * steps))
 
             def factor(step: int) -> float:
                 if step < rise:
                     return (step + 1) / rise
-                return 0.5 * (1 + math.cos(math.pi * min(1.0, (step - rise) / max(1, steps - rise))))
+                return 0.5 * (
+                    1 + math.cos(math.pi * min(1.0, (step - rise) / max(1, steps - rise)))
+                )
 
             schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
         else:
-            raise ValueError(f"train.scheduler: unknown {self.scheduler!r}; known: {', '.join(SCHEDULERS)}")
+            raise ValueError(
+                f"train.scheduler: unknown {self.scheduler!r}; known: {', '.join(SCHEDULERS)}"
+            )
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
@@ -141,9 +186,17 @@ class FdcModule(L.LightningModule):
 def fdc_module(net: nn.Module, t: Train, **changes: Any) -> FdcModule:
     """An FdcModule with the recipe of `t` (train config section); `changes` override single
     settings, e.g. the shallow baseline's own optimiser and lr."""
-    recipe = {"optimizer": t.optimizer, "lr": t.lr, "momentum": t.momentum, "weight_decay": t.weight_decay,
-              "scheduler": t.scheduler, "warmup_fraction": t.warmup_fraction,
-              "label_smoothing": t.label_smoothing, "channels_last": t.channels_last, "seed": t.seed}
+    recipe = {
+        "optimizer": t.optimizer,
+        "lr": t.lr,
+        "momentum": t.momentum,
+        "weight_decay": t.weight_decay,
+        "scheduler": t.scheduler,
+        "warmup_fraction": t.warmup_fraction,
+        "label_smoothing": t.label_smoothing,
+        "channels_last": t.channels_last,
+        "seed": t.seed,
+    }
     return FdcModule(net, num_classes=N_CLASSES, **(recipe | changes))
 
 
@@ -157,7 +210,9 @@ class EpochEnd(L.Callback):
 
     def on_train_epoch_end(self, trainer: L.Trainer, module: FdcModule) -> None:
         with atomic_file(self.checkpoint) as tmp:
-            trainer.save_checkpoint(tmp, weights_only=False)  # full state: optimiser, loops, history
+            trainer.save_checkpoint(
+                tmp, weights_only=False
+            )  # full state: optimiser, loops, history
         self.on_row(module.history)
 
     def state_dict(self) -> dict[str, Any]:
@@ -168,7 +223,13 @@ def read_checkpoint_extra(path: Path) -> dict[str, Any] | None:
     """The EpochEnd state saved in a checkpoint, or None when the file is unreadable."""
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError):  # torn or foreign file
+    except (
+        OSError,
+        RuntimeError,
+        EOFError,
+        ValueError,
+        pickle.UnpicklingError,
+    ):  # torn or foreign file
         return None
     for key, state in ckpt.get("callbacks", {}).items():
         if key.startswith("EpochEnd"):
@@ -178,25 +239,43 @@ def read_checkpoint_extra(path: Path) -> dict[str, Any] | None:
 
 def table4_accuracy(history: list[dict[str, float]], last: int = 5) -> float:
     """The paper's fold number: mean test accuracy of the last min(`last`, epochs) epochs."""
-    tail = history[-min(last, len(history)):]
+    tail = history[-min(last, len(history)) :]
     return sum(row["test_acc"] for row in tail) / len(tail)
 
 
-def make_trainer(t: Train, epochs: int | None = None, callbacks=(), progress: bool = True,
-                 root: Path | None = None) -> L.Trainer:
+def make_trainer(
+    t: Train,
+    epochs: int | None = None,
+    callbacks=(),
+    progress: bool = True,
+    root: Path | None = None,
+) -> L.Trainer:
     """A Trainer as every stage uses it, for `epochs` (default `t.epochs`) on `t`'s accelerator and
     precision: no logger (MLflow is written by the stages), no Lightning checkpoints (EpochEnd
     writes them), no sanity validation (it would add a history row)."""
     return L.Trainer(
-        max_epochs=t.epochs if epochs is None else epochs, accelerator=t.accelerator, devices=1,
-        precision=resolve_precision(t.precision, t.accelerator), logger=False,
-        enable_checkpointing=False, enable_model_summary=False, num_sanity_val_steps=0,
-        enable_progress_bar=progress, callbacks=list(callbacks), default_root_dir=root,
+        max_epochs=t.epochs if epochs is None else epochs,
+        accelerator=t.accelerator,
+        devices=1,
+        precision=resolve_precision(t.precision, t.accelerator),
+        logger=False,
+        enable_checkpointing=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        enable_progress_bar=progress,
+        callbacks=list(callbacks),
+        default_root_dir=root,
     )
 
 
-def fit(module: FdcModule, datamodule: L.LightningDataModule, t: Train, epochs: int | None = None,
-        callbacks=(), progress: bool = True) -> FdcModule:
+def fit(
+    module: FdcModule,
+    datamodule: L.LightningDataModule,
+    t: Train,
+    epochs: int | None = None,
+    callbacks=(),
+    progress: bool = True,
+) -> FdcModule:
     """Train `module` on `datamodule` with make_trainer's Trainer; returns `module` (its
     `history` and `net` trained)."""
     make_trainer(t, epochs, callbacks, progress).fit(module, datamodule=datamodule)
@@ -215,5 +294,13 @@ def resolve_precision(precision: str, accelerator: str) -> str:
 def check_train(cfg: Config) -> None:
     """`train`: a known optimiser and schedule; ConfigError naming the key."""
     t = cfg.train
-    check(t.optimizer in OPTIMIZERS, "train.optimizer", f"unknown {t.optimizer!r}; known: {', '.join(OPTIMIZERS)}")
-    check(t.scheduler in SCHEDULERS, "train.scheduler", f"unknown {t.scheduler!r}; known: {', '.join(SCHEDULERS)}")
+    check(
+        t.optimizer in OPTIMIZERS,
+        "train.optimizer",
+        f"unknown {t.optimizer!r}; known: {', '.join(OPTIMIZERS)}",
+    )
+    check(
+        t.scheduler in SCHEDULERS,
+        "train.scheduler",
+        f"unknown {t.scheduler!r}; known: {', '.join(SCHEDULERS)}",
+    )

@@ -60,22 +60,30 @@ class ActivationTaylorImportance(tp.importance.Importance):
         self.sums: dict[nn.Module, torch.Tensor] = {}
         self.samples = 0
 
-    def accumulate(self, model: nn.Module, batches: Iterable[tuple[torch.Tensor, torch.Tensor]]) -> None:
-        """Add the per-sample |mean_m dC/dz z| of every pruned layer for each (images, labels) batch;
+    def accumulate(
+        self, model: nn.Module, batches: Iterable[tuple[torch.Tensor, torch.Tensor]]
+    ) -> None:
+        """Add the per-sample |mean_m dC/dz z| of every pruned layer for each (images, labels)
+        batch;
         C is the cross-entropy of the batch."""
         layers = _scored_layers(model)
 
         def keep_output(module, output):
             def on_grad(grad):
-                per_sample = (grad * output).flatten(2).mean(2) if output.dim() == 4 else grad * output
+                per_sample = (
+                    (grad * output).flatten(2).mean(2) if output.dim() == 4 else grad * output
+                )
                 total = per_sample.detach().abs().sum(0)
                 self.sums[module] = self.sums.get(module, 0) + total
+
             output.register_hook(on_grad)
 
         was_training = model.training
         model.eval()  # dropout off: score the net that will be pruned, not a random thinning of it
-        hooks = [z.register_forward_hook(lambda _m, _i, out, layer=layer: keep_output(layer, out))
-                 for layer, z in layers.items()]
+        hooks = [
+            z.register_forward_hook(lambda _m, _i, out, layer=layer: keep_output(layer, out))
+            for layer, z in layers.items()
+        ]
         try:
             with _out_of_place_relus(model):
                 for images, labels in batches:
@@ -88,8 +96,10 @@ class ActivationTaylorImportance(tp.importance.Importance):
             model.zero_grad(set_to_none=True)
             model.train(was_training)
         if self.sums and all(not bool(s.any()) for s in self.sums.values()):
-            raise RuntimeError("ActivationTaylorImportance: every Taylor score is zero (zero gradients: a dead "
-                               "net or a zero loss); it cannot rank channels")
+            raise RuntimeError(
+                "ActivationTaylorImportance: every Taylor score is zero (zero gradients: a dead "
+                "net or a zero loss); it cannot rank channels"
+            )
 
     def scores(self, module: nn.Module) -> torch.Tensor:
         if module not in self.sums:
@@ -106,29 +116,46 @@ def importance_for(criterion: str) -> tp.importance.Importance:
     if criterion == "random":
         return tp.importance.RandomImportance()
     if criterion in ("l1", "l2"):
-        return tp.importance.MagnitudeImportance(p=int(criterion[1]), group_reduction="first", normalizer=None)
+        return tp.importance.MagnitudeImportance(
+            p=int(criterion[1]), group_reduction="first", normalizer=None
+        )
     if criterion == "taylor":
         return ActivationTaylorImportance()
-    raise ValueError(f"prune.criteria: unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}")
+    raise ValueError(
+        f"prune.criteria: unknown criterion {criterion!r}; known: {', '.join(CRITERIA)}"
+    )
 
 
 def _layer_ratios(model: nn.Module, ratio: float, min_channels: int) -> dict[nn.Module, float]:
     """Each pruned layer -> the share of its channels to remove: `ratio`, or less where the layer
     would keep fewer than `min_channels` (it keeps all it has when it has no more)."""
-    widths = {m: m.out_channels if isinstance(m, nn.Conv2d) else m.out_features for m in _scored_layers(model)}
+    widths = {
+        m: m.out_channels if isinstance(m, nn.Conv2d) else m.out_features
+        for m in _scored_layers(model)
+    }
     return {m: min(ratio, max(0.0, 1 - min_channels / width)) for m, width in widths.items()}
 
 
-def prune(model: nn.Module, importance: tp.importance.Importance, ratio: float, example: torch.Tensor,
-          min_channels: int = 1) -> nn.Module:
+def prune(
+    model: nn.Module,
+    importance: tp.importance.Importance,
+    ratio: float,
+    example: torch.Tensor,
+    min_channels: int = 1,
+) -> nn.Module:
     """Remove `ratio` of the channels of every conv and hidden Linear of `model` (in place), each
     keeping at least `min_channels`."""
     if not 0 <= ratio < 1:
         raise ValueError(f"pruning ratio must lie in [0, 1), got {ratio}")
     pruner = tp.pruner.BasePruner(
-        model, example, importance=importance, pruning_ratio=ratio,
-        pruning_ratio_dict=_layer_ratios(model, ratio, min_channels), global_pruning=False,
-        iterative_steps=1, ignored_layers=[model.classifier[-1]],
+        model,
+        example,
+        importance=importance,
+        pruning_ratio=ratio,
+        pruning_ratio_dict=_layer_ratios(model, ratio, min_channels),
+        global_pruning=False,
+        iterative_steps=1,
+        ignored_layers=[model.classifier[-1]],
     )
     pruner.step()
     return model
@@ -137,4 +164,8 @@ def prune(model: nn.Module, importance: tp.importance.Importance, ratio: float, 
 def check_pruning(cfg: Config) -> None:
     """`prune.criteria` name criteria of this module; ConfigError naming the key."""
     for c in cfg.prune.criteria:
-        check(c in CRITERIA, "prune.criteria", f"unknown criterion {c!r}; known: {', '.join(CRITERIA)}")
+        check(
+            c in CRITERIA,
+            "prune.criteria",
+            f"unknown criterion {c!r}; known: {', '.join(CRITERIA)}",
+        )

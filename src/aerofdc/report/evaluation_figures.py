@@ -22,16 +22,24 @@ def plot_confusion(matrix: np.ndarray, title: str, path: str | os.PathLike) -> P
     ax.set(xlabel="predicted", ylabel="true", title=title)
     for (i, j), count in np.ndenumerate(matrix):
         if count:
-            ax.text(j, i, str(count), ha="center", va="center", fontsize=7,
-                    color="white" if count > matrix.max() / 2 else "black")
+            ax.text(
+                j,
+                i,
+                str(count),
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if count > matrix.max() / 2 else "black",
+            )
     fig.colorbar(image, ax=ax, shrink=0.8)
     path = Path(path)
     save_figure(fig, path)
     return path
 
 
-def plot_feature_maps(image: np.ndarray, before: np.ndarray, after: np.ndarray, title: str,
-                      path: str | os.PathLike) -> Path:
+def plot_feature_maps(
+    image: np.ndarray, before: np.ndarray, after: np.ndarray, title: str, path: str | os.PathLike
+) -> Path:
     """The input image and the first conv layer's feature maps (after ReLU) before and after
     pruning, one small panel per channel (cf. the paper's first-layer figure: many stay dark)."""
     cols = 16

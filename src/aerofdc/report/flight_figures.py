@@ -40,8 +40,13 @@ def plot_flight_trace(table: pd.DataFrame, title: str, path: str | os.PathLike) 
     return path
 
 
-def plot_injection(clean: pd.DataFrame, faulty: pd.DataFrame, faults: pd.DataFrame, path: str | os.PathLike,
-                   minutes: float = 10.0) -> Path:
+def plot_injection(
+    clean: pd.DataFrame,
+    faulty: pd.DataFrame,
+    faults: pd.DataFrame,
+    path: str | os.PathLike,
+    minutes: float = 10.0,
+) -> Path:
     """Clean (black) and fault-injected (red) V, alpha, beta, q and Gz over the first minutes of
     a flight, with the fault cases shaded (cf. paper Fig. 2)."""
     t = clean[signals.TIME_COLUMN].to_numpy()
@@ -49,7 +54,7 @@ def plot_injection(clean: pd.DataFrame, faulty: pd.DataFrame, faults: pd.DataFra
     names = ("V", "alpha", "beta", "q", "Gz")
     fig = Figure(figsize=(10, 9), layout="constrained")
     axes = fig.subplots(len(names), 1, sharex=True)
-    for ax, name in zip(axes, names):
+    for ax, name in zip(axes, names, strict=False):
         s = signals.SIGNALS[signals.row(name)]
         ax.plot(t[keep], faulty[s.column].to_numpy()[keep], color="red", lw=0.7)
         ax.plot(t[keep], clean[s.column].to_numpy()[keep], color="black", lw=0.7)
@@ -59,7 +64,13 @@ def plot_injection(clean: pd.DataFrame, faulty: pd.DataFrame, faults: pd.DataFra
                 ax.axvspan(f.start_s, f.end_s, color="C0", alpha=0.12)
     for f in faults.itertuples():
         if f.start_s <= t[keep][-1]:
-            axes[0].text(f.start_s, 1.02, f"case {f.case}", transform=axes[0].get_xaxis_transform(), fontsize=7)
+            axes[0].text(
+                f.start_s,
+                1.02,
+                f"case {f.case}",
+                transform=axes[0].get_xaxis_transform(),
+                fontsize=7,
+            )
     axes[-1].set_xlabel("time [s]")
     fig.suptitle("Fault injection: clean (black) and measured with faults (red); cf. paper Fig. 2")
     path = Path(path)

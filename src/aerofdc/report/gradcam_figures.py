@@ -12,23 +12,32 @@ from aerofdc.data import signals
 from aerofdc.report.figure import Figure, outline, save_figure
 
 
-def plot_gradcam(sdi: np.ndarray, image: np.ndarray, fault: np.ndarray, inflated_fault: np.ndarray,
-                 nets: dict[str, tuple[np.ndarray, np.ndarray]], layers: list[int], title: str,
-                 path: str | os.PathLike) -> Path:
+def plot_gradcam(
+    sdi: np.ndarray,
+    image: np.ndarray,
+    fault: np.ndarray,
+    inflated_fault: np.ndarray,
+    nets: dict[str, tuple[np.ndarray, np.ndarray]],
+    layers: list[int],
+    title: str,
+    path: str | os.PathLike,
+) -> Path:
     """The paper's Figs. 7-8 for one window, one row per net: the SDI [15, 31] and its inflated
     image [S, S] with the fault outlined in red, each layer's CAM [S, S] over the image, and
     the last layer's CAM folded back onto the SDI grid [15, 31] (`nets`: name -> (cams, grid))."""
     cols = 3 + len(layers)
     fig = Figure(figsize=(2.3 * cols, 2.6 * len(nets)), layout="constrained")
-    axes = fig.subplots(len(nets), cols, squeeze=False, width_ratios=[1.6, 1, *[1] * len(layers), 1.6])
-    for row, (name, (cams, grid)) in zip(axes, nets.items()):
+    axes = fig.subplots(
+        len(nets), cols, squeeze=False, width_ratios=[1.6, 1, *[1] * len(layers), 1.6]
+    )
+    for row, (name, (cams, grid)) in zip(axes, nets.items(), strict=False):
         row[0].imshow(sdi, cmap="gray", vmin=0, vmax=1, interpolation="nearest", aspect="auto")
         row[0].set_yticks(range(signals.N_SIGNALS), signals.NAMES, fontsize=5)
         row[0].set_xticks([])
         row[0].set_title(f"{name}: SDI", fontsize=8)
         row[1].imshow(image, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
         row[1].set_title("inflated", fontsize=8)
-        for ax, layer, cam in zip(row[2:-1], layers, cams):
+        for ax, layer, cam in zip(row[2:-1], layers, cams, strict=False):
             ax.imshow(image, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
             ax.imshow(cam, cmap="jet", alpha=0.5, vmin=0, vmax=1, interpolation="bilinear")
             ax.set_title(f"conv {layer}", fontsize=8)

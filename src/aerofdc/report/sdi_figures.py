@@ -1,4 +1,5 @@
-"""Figures of the SDIs: one example per class (stack, cf. paper Fig. 4) and an inflated image (augment, cf. paper Fig. 7)."""
+"""Figures of the SDIs: one example per class (stack, cf. paper Fig. 4) and an inflated image
+(augment, cf. paper Fig. 7)."""
 
 from __future__ import annotations
 
@@ -49,8 +50,9 @@ def plot_sdi_examples(
     sdi = np.asarray(sdi)
     labels = np.asarray(labels)
     if sdi.ndim != 3 or len(sdi) != len(labels):
-        raise ValueError(f"sdi must be [N, 15, C] aligned with labels, got {sdi.shape}, "
-                         f"{labels.shape}")
+        raise ValueError(
+            f"sdi must be [N, 15, C] aligned with labels, got {sdi.shape}, {labels.shape}"
+        )
     if meta is not None and len(meta) != len(labels):
         raise ValueError("meta must have one row per SDI")
 
@@ -61,13 +63,18 @@ def plot_sdi_examples(
         ax.set_title(f"{cls}: {CLASS_NAMES[cls]}", fontsize=10)
         i = _example_index(labels, cls, meta)
         if i is None:
-            ax.text(0.5, 0.5, "no window\nof this class", ha="center", va="center",
-                    transform=ax.transAxes)
+            ax.text(
+                0.5,
+                0.5,
+                "no window\nof this class",
+                ha="center",
+                va="center",
+                transform=ax.transAxes,
+            )
             ax.set_xticks([])
             ax.set_yticks([])
             continue
-        ax.imshow(sdi[i], cmap="gray", vmin=0.0, vmax=1.0, aspect="auto",
-                  interpolation="nearest")
+        ax.imshow(sdi[i], cmap="gray", vmin=0.0, vmax=1.0, aspect="auto", interpolation="nearest")
         ax.set_xticks([0, sdi.shape[2] - 1])
         ax.set_xticklabels(["t-30 s", "t"], fontsize=7)
         if cls % 5 == 0:  # row names only on the grid's left column
@@ -81,8 +88,14 @@ def plot_sdi_examples(
     return out
 
 
-def plot_inflation(sdi: np.ndarray, image: np.ndarray, fault: np.ndarray, inflated_fault: np.ndarray,
-                   title: str, path: str | os.PathLike) -> Path:
+def plot_inflation(
+    sdi: np.ndarray,
+    image: np.ndarray,
+    fault: np.ndarray,
+    inflated_fault: np.ndarray,
+    title: str,
+    path: str | os.PathLike,
+) -> Path:
     """An SDI [15, 31] and its inflated image [S, S], the fault region outlined in red on both
     (`fault` [15, 31] and `inflated_fault` [S, S] boolean masks); cf. paper Fig. 7."""
     fig = Figure(figsize=(11, 4.6), layout="constrained")

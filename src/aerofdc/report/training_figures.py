@@ -1,4 +1,5 @@
-"""Figures of training: a fold's curves (finetune), the methods side by side (compare) and the tuning trials (prune)."""
+"""Figures of training: a fold's curves (finetune), the methods side by side (compare) and the
+tuning trials (prune)."""
 
 from __future__ import annotations
 
@@ -30,7 +31,9 @@ def plot_training_curves(history: pd.DataFrame, title: str, path: str | os.PathL
     return path
 
 
-def plot_method_curves(histories: dict[tuple[str, int], pd.DataFrame], path: str | os.PathLike) -> Path:
+def plot_method_curves(
+    histories: dict[tuple[str, int], pd.DataFrame], path: str | os.PathLike
+) -> Path:
     """Validation and test accuracy per epoch, one line per method (mean over its folds)."""
     fig = Figure(figsize=(10, 3.8), layout="constrained")
     val_ax, test_ax = fig.subplots(1, 2, sharey=True)
@@ -60,15 +63,23 @@ def plot_tuning(trials: pd.DataFrame, budget: int, title: str, path: str | os.Pa
         return Path(path)
     axes = fig.subplots(1, 3 if pareto else 2)
     chosen = trials[trials.chosen]
-    axes[0].scatter(trials.ratio, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray"))
-    axes[0].scatter(chosen.ratio, chosen.val_acc, s=120, facecolors="none", edgecolors="red", label="chosen")
+    axes[0].scatter(
+        trials.ratio, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray")
+    )
+    axes[0].scatter(
+        chosen.ratio, chosen.val_acc, s=120, facecolors="none", edgecolors="red", label="chosen"
+    )
     axes[0].set(xlabel="pruning ratio", ylabel="validation accuracy")
-    axes[1].scatter(trials.parameters, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray"))
+    axes[1].scatter(
+        trials.parameters, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray")
+    )
     axes[1].axvline(budget, color="red", ls="--", label=f"budget {budget:,}")
     axes[1].set(xlabel="parameters", xscale="log")
     if pareto:
         axes[2].scatter(trials.latency_ms, trials.val_acc)
-        axes[2].scatter(chosen.latency_ms, chosen.val_acc, s=120, facecolors="none", edgecolors="red")
+        axes[2].scatter(
+            chosen.latency_ms, chosen.val_acc, s=120, facecolors="none", edgecolors="red"
+        )
         axes[2].set(xlabel="latency [ms], batch 1", title="accuracy vs latency")
     for ax in axes:
         ax.grid(alpha=0.3)

@@ -88,7 +88,9 @@ class InnerLoops:
 
     def theta_for_climb(self, s: State, vs_cmd: float) -> float:
         """Pitch target that gives climb rate `vs_cmd` (m/s): alpha + gamma + learnt offset."""
-        self.alpha_f = s.alpha if self.alpha_f is None else self.alpha_f + 0.02 * (s.alpha - self.alpha_f)
+        self.alpha_f = (
+            s.alpha if self.alpha_f is None else self.alpha_f + 0.02 * (s.alpha - self.alpha_f)
+        )
         gamma = math.degrees(math.asin(_clip(vs_cmd / max(s.V, 1.0), -0.5, 0.5)))
         e_vs = vs_cmd - s.vs
         self.gamma_i = _clip(self.gamma_i + self.g.vs_ki * e_vs * self.dt, -5, 5)
@@ -97,7 +99,9 @@ class InnerLoops:
     def __call__(self, s: State, theta_cmd: float, phi_cmd: float, v_cmd: float) -> Commands:
         g, dt = self.g, self.dt
         e_theta = theta_cmd - s.theta
-        self.pitch_i = _clip(self.pitch_i + e_theta * dt, -20 / max(g.pitch_ki, 1e-6), 20 / max(g.pitch_ki, 1e-6))
+        self.pitch_i = _clip(
+            self.pitch_i + e_theta * dt, -20 / max(g.pitch_ki, 1e-6), 20 / max(g.pitch_ki, 1e-6)
+        )
         elevator = -(g.pitch_kp * e_theta + g.pitch_ki * self.pitch_i - g.pitch_kd * s.q)
         e_phi = phi_cmd - s.phi
         self.roll_i = _clip(self.roll_i + e_phi * dt, -30, 30)
@@ -108,7 +112,12 @@ class InnerLoops:
         e_v = v_cmd - s.V
         self.throttle_i = _clip(self.throttle_i + g.speed_ki * e_v * dt, 0.0, 1.0)
         throttle = self.throttle_i + g.speed_kp * e_v
-        return Commands(_clip(elevator, -1, 1), _clip(aileron, -1, 1), _clip(rudder, -1, 1), _clip(throttle, 0, 1))
+        return Commands(
+            _clip(elevator, -1, 1),
+            _clip(aileron, -1, 1),
+            _clip(rudder, -1, 1),
+            _clip(throttle, 0, 1),
+        )
 
 
 class StickNoise:
@@ -150,7 +159,9 @@ class Pilot:
         c.rudder = _clip(c.rudder + n[2], -1, 1)
         return c
 
-    def _hold(self, s: State, altitude: float, heading: float, vs_max: float) -> tuple[float, float]:
+    def _hold(
+        self, s: State, altitude: float, heading: float, vs_max: float
+    ) -> tuple[float, float]:
         vs_cmd = _clip(0.08 * (altitude - s.h_agl), -vs_max, vs_max)
         theta_cmd = _clip(self.loops.theta_for_climb(s, vs_cmd), -10, 15)
         phi_cmd = _clip(1.2 * heading_error(heading, s.psi), -self.max_bank, self.max_bank)
@@ -198,7 +209,9 @@ class ManualPilot(Pilot):
                 self.speed = float(self.cfg.speed_mps) * float(self.rng.uniform(0.9, 1.1))
         band = float(self.cfg.altitude_band_m)
         # Pull back towards the band's middle: a pilot keeps away from the ground and ceiling.
-        vs_cmd = _clip(0.02 * (self.altitude - s.h_agl), -5, 5) * (1 + abs(self.altitude - s.h_agl) / band)
+        vs_cmd = _clip(0.02 * (self.altitude - s.h_agl), -5, 5) * (
+            1 + abs(self.altitude - s.h_agl) / band
+        )
         theta_trim = self.loops.theta_for_climb(s, vs_cmd)
         lag = self.dt / float(self.cfg.pilot_lag_s)
         self.theta_cmd += lag * (_clip(theta_trim + self.theta_offset, -10, 15) - self.theta_cmd)
@@ -222,8 +235,10 @@ class CircuitPilot(ManualPilot):
         decision = float(self.cfg.go_around_ft) * FT
         if self.phase == "climb" and s.h_agl > pattern - 15:
             self._set("downwind", s.t)
-        elif self.phase == "downwind" and s.t - self.phase_t > self.cfg.downwind_s and (
-            abs(heading_error((self.runway + 180) % 360, s.psi)) < 5
+        elif (
+            self.phase == "downwind"
+            and s.t - self.phase_t > self.cfg.downwind_s
+            and (abs(heading_error((self.runway + 180) % 360, s.psi)) < 5)
         ):
             self._set("base", s.t)
         elif self.phase == "base" and abs(heading_error(self.runway, s.psi)) < 5:

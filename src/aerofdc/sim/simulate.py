@@ -49,11 +49,15 @@ def flight_seed(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(name.encode())])
 
 
-def inject_seeded(clean: pd.DataFrame, inject: Inject, seed: int, name: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+def inject_seeded(
+    clean: pd.DataFrame, inject: Inject, seed: int, name: str
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Table 3's faults on flight `name` flown with simulation seed `seed` (the fresh flights of
     `make generalize`, `aerofdc simulate-log`): drawn from (seed, "<name>:faults"), so one seed
     repeats a flight and its faults together. Returns (faulty table, fault plan)."""
-    return plan_and_inject(clean, inject.block_s, inject.min_duration_s, flight_seed(seed, f"{name}:faults"))
+    return plan_and_inject(
+        clean, inject.block_s, inject.min_duration_s, flight_seed(seed, f"{name}:faults")
+    )
 
 
 def _ned_scale(lat0: float) -> tuple[float, float]:
@@ -106,7 +110,10 @@ def _check(name: str, s: State, env: dict) -> None:
         raise FlightDiverged(f"flight {name}: NaN in the simulated state at t={s.t:.1f} s")
     problems = (
         (s.h_agl < env["min_agl_m"], f"crashed: {s.h_agl:.1f} m above ground"),
-        (s.alpha > env["alpha_max_deg"], f"stalled: alpha {s.alpha:.1f} deg > {env['alpha_max_deg']}"),
+        (
+            s.alpha > env["alpha_max_deg"],
+            f"stalled: alpha {s.alpha:.1f} deg > {env['alpha_max_deg']}",
+        ),
         (abs(s.phi) > env["bank_max_deg"], f"left its envelope: bank {s.phi:.1f} deg"),
         (abs(s.theta) > env["pitch_max_deg"], f"left its envelope: pitch {s.theta:.1f} deg"),
         (s.V < env["speed_min_mps"], f"left its envelope: airspeed {s.V:.1f} m/s"),
@@ -116,13 +123,22 @@ def _check(name: str, s: State, env: dict) -> None:
             raise FlightDiverged(f"flight {name} {what} at t={s.t:.1f} s")
 
 
-def control_pilot(flight: Flight, aircraft: Aircraft, sim: Simulate, rng: np.random.Generator, psi0: float) -> Pilot:
+def control_pilot(
+    flight: Flight, aircraft: Aircraft, sim: Simulate, rng: np.random.Generator, psi0: float
+) -> Pilot:
     """The flight's pilot at `sim.control_hz`: its loops and its stick noise share that step
     (built at JSBSim's 120 Hz, the noise's time constant was 4x the configured one)."""
     return PILOTS[flight.pilot](flight, Gains(**aircraft.gains), rng, 1.0 / sim.control_hz, psi0)
 
 
-def fly(name: str, flight: Flight, aircraft: Aircraft, sim: Simulate, seed: int, workdir: str | None = None) -> FlightResult:
+def fly(
+    name: str,
+    flight: Flight,
+    aircraft: Aircraft,
+    sim: Simulate,
+    seed: int,
+    workdir: str | None = None,
+) -> FlightResult:
     """Fly `flight` with `aircraft`; returns the recorded table or raises FlightDiverged."""
     import jsbsim
 
@@ -152,7 +168,9 @@ def fly(name: str, flight: Flight, aircraft: Aircraft, sim: Simulate, seed: int,
         # JSBSim's MIL-HDBK-1797 Dryden model, seeded for reproducibility.
         fdm["atmosphere/randomseed"] = int(rng.integers(1, 2**31 - 1))
         fdm["atmosphere/turb-type"] = 3
-        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = turbulence.wind_20ft_mps / FT
+        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = (
+            turbulence.wind_20ft_mps / FT
+        )
         fdm["atmosphere/turbulence/milspec/severity"] = turbulence.severity
     mass_kg = _set_mass(fdm, float(aircraft.mass_kg))
     if not fdm.run_ic():
@@ -191,7 +209,11 @@ def fly(name: str, flight: Flight, aircraft: Aircraft, sim: Simulate, seed: int,
             for k in range(n_engines):
                 fdm[f"fcs/throttle-cmd-norm[{k}]"] = c.throttle
         if t >= settle_s and step % record_every == 0:
-            lat, lon, h = fdm["position/lat-geod-rad"], fdm["position/long-gc-rad"], fdm["position/h-sl-ft"] * FT
+            lat, lon, h = (
+                fdm["position/lat-geod-rad"],
+                fdm["position/long-gc-rad"],
+                fdm["position/h-sl-ft"] * FT,
+            )
             if origin is None:
                 origin = (lat, lon, h, *_ned_scale(lat))
             lat0, lon0, h0, m_lat, m_lon = origin
@@ -278,16 +300,37 @@ def check_flights(cfg: Config) -> None:
     gain_names = {f.name for f in fields(Gains)}
     for name, a in cfg.aircraft.items():
         k = f"aircraft.{name}"
-        check((jsbsim_models.installed_root() / "aircraft" / a.model / f"{a.model}.xml").is_file(),
-              f"{k}.model", f"no JSBSim model {a.model!r} in the installed jsbsim package")
+        check(
+            (jsbsim_models.installed_root() / "aircraft" / a.model / f"{a.model}.xml").is_file(),
+            f"{k}.model",
+            f"no JSBSim model {a.model!r} in the installed jsbsim package",
+        )
         for p in a.patches:
-            check(p in jsbsim_models.PATCHES, f"{k}.patches",
-                  f"unknown patch {p!r}; known: {', '.join(jsbsim_models.PATCHES)}")
-        check(0 < a.recorder_hz <= SIM_HZ and SIM_HZ % a.recorder_hz == 0, f"{k}.recorder_hz",
-              f"must divide JSBSim's {SIM_HZ} Hz, got {a.recorder_hz}")
+            check(
+                p in jsbsim_models.PATCHES,
+                f"{k}.patches",
+                f"unknown patch {p!r}; known: {', '.join(jsbsim_models.PATCHES)}",
+            )
+        check(
+            0 < a.recorder_hz <= SIM_HZ and SIM_HZ % a.recorder_hz == 0,
+            f"{k}.recorder_hz",
+            f"must divide JSBSim's {SIM_HZ} Hz, got {a.recorder_hz}",
+        )
         for g in a.gains:
-            check(g in gain_names, f"{k}.gains.{g}", f"unknown gain; known: {', '.join(sorted(gain_names))}")
+            check(
+                g in gain_names,
+                f"{k}.gains.{g}",
+                f"unknown gain; known: {', '.join(sorted(gain_names))}",
+            )
     hz = cfg.simulate.control_hz
-    check(0 < hz <= SIM_HZ and SIM_HZ % hz == 0, "simulate.control_hz", f"must divide JSBSim's {SIM_HZ} Hz, got {hz}")
+    check(
+        0 < hz <= SIM_HZ and SIM_HZ % hz == 0,
+        "simulate.control_hz",
+        f"must divide JSBSim's {SIM_HZ} Hz, got {hz}",
+    )
     for name, f in cfg.flights.items():
-        check(f.pilot in PILOTS, f"flights.{name}.pilot", f"unknown pilot {f.pilot!r}; known: {', '.join(PILOTS)}")
+        check(
+            f.pilot in PILOTS,
+            f"flights.{name}.pilot",
+            f"unknown pilot {f.pilot!r}; known: {', '.join(PILOTS)}",
+        )

@@ -13,7 +13,8 @@ is scored on that fold's validation part only: the test parts stay held out for 
   profile's own values (the base): `python pipelines/ablate.py -m model.arch=vgg16,vgg16_bn`.
 
 Each setting is one nested MLflow run under the parent `ablation` run that `make ablate`
-opens (`ablate.parent_run`), and one row file under `ablate.rows` (data/ablate/rows), named by a digest of
+opens (`ablate.parent_run`), and one row file under `ablate.rows` (data/ablate/rows), named by
+a digest of
 what shapes training: a rerun skips the settings already done. `report` gathers the rows
 into `reports/ablation.csv` and `.md`.
 """
@@ -88,11 +89,20 @@ IMAGE_SIZES = [64]
 
 def setting(cfg: Config) -> dict[str, Any]:
     """What shapes a setting's training (its row digest and MLflow params)."""
-    train = {k: v for k, v in as_dict(cfg.train).items() if k not in ("accelerator", "threads", "eval_batch_size")}
+    train = {
+        k: v
+        for k, v in as_dict(cfg.train).items()
+        if k not in ("accelerator", "threads", "eval_batch_size")
+    }
     # the folder the SDIs come from (an image-size folder shares the base's)
-    return {"data": (Path(cfg.paths.data) / "sdi").resolve().parent.name, "method": cfg.augment.methods[0],
-            "image_size": cfg.augment.image_size, "model": as_dict(cfg.model), "train": train,
-            "splitters": list(cfg.ablate.splitters)}
+    return {
+        "data": (Path(cfg.paths.data) / "sdi").resolve().parent.name,
+        "method": cfg.augment.methods[0],
+        "image_size": cfg.augment.image_size,
+        "model": as_dict(cfg.model),
+        "train": train,
+        "splitters": list(cfg.ablate.splitters),
+    }
 
 
 def _digest(values: dict[str, Any]) -> str:
@@ -106,8 +116,11 @@ class _Progress(L.Callback):
     def on_validation_epoch_end(self, trainer: L.Trainer, module) -> None:
         if module.history and not trainer.sanity_checking:
             row = module.history[-1]
-            print(f"ablate: {self.label} epoch {row['epoch']}: train acc {row['train_acc']:.3f}, "
-                  f"val acc {row['val_acc']:.3f}", flush=True)
+            print(
+                f"ablate: {self.label} epoch {row['epoch']}: train acc {row['train_acc']:.3f}, "
+                f"val acc {row['val_acc']:.3f}",
+                flush=True,
+            )
 
 
 def train_fold0(cfg: Config, splitter: str) -> dict[str, float]:
@@ -124,10 +137,17 @@ def train_fold0(cfg: Config, splitter: str) -> dict[str, float]:
     seconds = time.perf_counter() - started
     last = module.history[-1]
     for row in module.history:
-        mlflow.log_metrics({f"{splitter}_{k}": v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"]))
-    return {f"{splitter}_val_acc": last["val_acc"], f"{splitter}_val_f1": last["val_f1"],
-            f"{splitter}_train_acc": last["train_acc"], f"{splitter}_seconds": seconds,
-            f"{splitter}_train_windows": len(datamodule.windows["train"]), "parameters": count_parameters(net)}
+        mlflow.log_metrics(
+            {f"{splitter}_{k}": v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"])
+        )
+    return {
+        f"{splitter}_val_acc": last["val_acc"],
+        f"{splitter}_val_f1": last["val_f1"],
+        f"{splitter}_train_acc": last["train_acc"],
+        f"{splitter}_seconds": seconds,
+        f"{splitter}_train_windows": len(datamodule.windows["train"]),
+        "parameters": count_parameters(net),
+    }
 
 
 def run(cfg: Config) -> dict[str, Any]:
@@ -146,21 +166,35 @@ def run(cfg: Config) -> dict[str, Any]:
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     row: dict[str, Any] = {"data": values["data"], "setting": json.dumps(values, sort_keys=True)}
     parent = cfg.ablate.parent_run
-    with mlflow.start_run(run_name=f"ablate/{values['data']}", parent_run_id=parent, nested=parent is not None,
-                          tags={"stage": "ablate", "git_commit": tracking.git_commit(), "data": values["data"]}):
+    with mlflow.start_run(
+        run_name=f"ablate/{values['data']}",
+        parent_run_id=parent,
+        nested=parent is not None,
+        tags={"stage": "ablate", "git_commit": tracking.git_commit(), "data": values["data"]},
+    ):
         mlflow.log_params(tracking.flatten(values))
         for splitter in cfg.ablate.splitters:
             row.update(train_fold0(cfg, splitter))
-            print(f"ablate: {values['data']}: {splitter} val acc {row[f'{splitter}_val_acc']:.3f} "
-                  f"(train {row[f'{splitter}_train_acc']:.3f}, {row[f'{splitter}_seconds']:.0f} s)", flush=True)
+            print(
+                f"ablate: {values['data']}: {splitter} val acc {row[f'{splitter}_val_acc']:.3f} "
+                f"(train {row[f'{splitter}_train_acc']:.3f}, {row[f'{splitter}_seconds']:.0f} s)",
+                flush=True,
+            )
         mlflow.log_metrics({k: v for k, v in row.items() if isinstance(v, float)})
     write_text(row_file, json.dumps(row, indent=2))
     return row
 
 
 def _stage(stage: str, data: Path, overrides: list[str]) -> None:
-    cmd = [sys.executable, str(ROOT / "pipelines" / f"{stage}.py"), "--params", "params.yaml",
-           f"paths.data={data}", f"paths.reports={data / 'reports'}", *overrides]
+    cmd = [
+        sys.executable,
+        str(ROOT / "pipelines" / f"{stage}.py"),
+        "--params",
+        "params.yaml",
+        f"paths.data={data}",
+        f"paths.reports={data / 'reports'}",
+        *overrides,
+    ]
     print("ablate:", " ".join(cmd[1:]), flush=True)
     subprocess.run(cmd, cwd=ROOT, check=True)
 
@@ -182,7 +216,9 @@ def prepare(names: list[str]) -> None:
             (ROOT / data).mkdir(parents=True, exist_ok=True)
             link = ROOT / data / "injected"
             if not link.exists():
-                link.symlink_to(Path("..") / flights.name / "injected")  # the stride stages read paths.data/injected
+                link.symlink_to(
+                    Path("..") / flights.name / "injected"
+                )  # the stride stages read paths.data/injected
             _stage("stack", data, stride)
             _stage("augment", data, [f"augment.methods=[{','.join(METHODS)}]"])
             _stage("folds", data, [])
@@ -206,7 +242,11 @@ def prepare_sizes(sizes: list[int], base: str) -> None:
             link = ROOT / data / part
             if not link.exists():
                 link.symlink_to(Path("..") / base / part)
-        _stage("augment", data, [f"augment.methods=[{','.join(METHODS)}]", f"augment.image_size={size}"])
+        _stage(
+            "augment",
+            data,
+            [f"augment.methods=[{','.join(METHODS)}]", f"augment.image_size={size}"],
+        )
 
 
 def factor_of(values: dict[str, Any], base: dict[str, Any]) -> str:
@@ -218,8 +258,15 @@ def factor_of(values: dict[str, Any], base: dict[str, Any]) -> str:
 
 def base_setting(params: Path) -> dict[str, Any]:
     """The base: the profile's training settings on the first data setting, with BASE_METHOD."""
-    return setting(load_params(params, [f"paths.data={ABLATE_DIR / next(iter(DATA_SETTINGS))}",
-                                        f"augment.methods=[{BASE_METHOD}]"]))
+    return setting(
+        load_params(
+            params,
+            [
+                f"paths.data={ABLATE_DIR / next(iter(DATA_SETTINGS))}",
+                f"augment.methods=[{BASE_METHOD}]",
+            ],
+        )
+    )
 
 
 def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
@@ -239,27 +286,40 @@ def report(base: dict[str, Any], rows_dir: Path, out_dir: Path) -> pd.DataFrame:
     df[cols + ["setting"]].to_csv(out_dir / "ablation.csv", index=False)
     shown = df[cols].copy()
     for c in numbers:
-        shown[c] = shown[c].map(lambda v, c=c: "–" if pd.isna(v) else f"{v:.0f}" if c.endswith("_seconds") else f"{100 * v:.1f}")
+        shown[c] = shown[c].map(
+            lambda v, c=c: (
+                "–" if pd.isna(v) else f"{v:.0f}" if c.endswith("_seconds") else f"{100 * v:.1f}"
+            )
+        )
     for c in [f"{sp}_train_windows" for sp in splitters]:  # a setting run on one splitter only
         shown[c] = shown[c].map(lambda v: "–" if pd.isna(v) else f"{v:.0f}")
     shown.columns = [c.replace("_", " ") for c in cols]
     base_text = ", ".join(f"{k}={v}" for k, v in tracking.flatten(base).items() if k != "splitters")
-    write_text(out_dir / "ablation.md",
+    write_text(
+        out_dir / "ablation.md",
         "# Ablation: fold-0 validation accuracy [%], one factor at a time from the base\n\n"
-        f"Base: {base_text}.\n\nAccuracy of the last epoch on fold 0's validation part (never the test part); "
-        "`grouped` folds hold whole 300 s flight segments out, so overlapping windows cannot leak (the number "
-        "that matters), `random` folds are the paper's shuffled windows. Seconds: wall time of training and "
-        "validation on this machine (2 cores). Data settings (`data=<flights>_stride<s>`) are flight "
-        "minutes (table1: the paper's Table 1 durations, x2/x4: twice/four times) and SDI stride.\n\n"
-        + shown.to_markdown(index=False) + "\n")
+        f"Base: {base_text}.\n\nAccuracy of the last epoch on fold 0's validation part (never "
+        "the test part); "
+        "`grouped` folds hold whole 300 s flight segments out, so overlapping windows cannot "
+        "leak (the number "
+        "that matters), `random` folds are the paper's shuffled windows. Seconds: wall time of "
+        "training and "
+        "validation on this machine (2 cores). Data settings (`data=<flights>_stride<s>`) are "
+        "flight "
+        "minutes (table1: the paper's Table 1 durations, x2/x4: twice/four times) and SDI "
+        "stride.\n\n" + shown.to_markdown(index=False) + "\n",
+    )
     return df
 
 
 def parent_run() -> str:
     """The id of the study's parent MLflow run `ablation`: the existing one, so that a rerun
     (which adds only the missing settings) nests them beside the others, or a new one."""
-    found = mlflow.search_runs(filter_string="tags.stage = 'ablate' and tags.mlflow.runName = 'ablation'",
-                               order_by=["attributes.start_time ASC"], max_results=1)
+    found = mlflow.search_runs(
+        filter_string="tags.stage = 'ablate' and tags.mlflow.runName = 'ablation'",
+        order_by=["attributes.start_time ASC"],
+        max_results=1,
+    )
     if len(found):
         return str(found.run_id.iloc[0])
     with tracking.stage_run("ablation", {}, {"stage": "ablate"}) as parent:
@@ -274,11 +334,21 @@ def _sweep(params: list[str]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default="params.yaml", type=Path, help="the base (default: the cpu profile)")
-    parser.add_argument("--data", nargs="*", default=list(DATA_SETTINGS), help="data settings to run")
-    parser.add_argument("--factors", nargs="*", default=list(TRAINING_FACTORS), help="training factors to sweep")
-    parser.add_argument("--sizes", nargs="*", type=int, default=IMAGE_SIZES, help="image sizes to train")
-    parser.add_argument("--sizes-on", default=next(iter(DATA_SETTINGS)), help="the data setting of --sizes")
+    parser.add_argument(
+        "--params", default="params.yaml", type=Path, help="the base (default: the cpu profile)"
+    )
+    parser.add_argument(
+        "--data", nargs="*", default=list(DATA_SETTINGS), help="data settings to run"
+    )
+    parser.add_argument(
+        "--factors", nargs="*", default=list(TRAINING_FACTORS), help="training factors to sweep"
+    )
+    parser.add_argument(
+        "--sizes", nargs="*", type=int, default=IMAGE_SIZES, help="image sizes to train"
+    )
+    parser.add_argument(
+        "--sizes-on", default=next(iter(DATA_SETTINGS)), help="the data setting of --sizes"
+    )
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--out", default="reports", type=Path)
     args = parser.parse_args(argv)
@@ -294,10 +364,24 @@ def main(argv: list[str] | None = None) -> int:
             _sweep([f"paths.data={ABLATE_DIR / name}", base_method, f"ablate.parent_run={pid}"])
         for key in args.factors:  # one Hydra multirun per training factor on the base data
             values = f"{key}={','.join(map(str, TRAINING_FACTORS[key]))}"
-            _sweep(["-m", base_data, f"ablate.parent_run={pid}", values, *([base_method] if key != "augment" else [])])
+            _sweep(
+                [
+                    "-m",
+                    base_data,
+                    f"ablate.parent_run={pid}",
+                    values,
+                    *([base_method] if key != "augment" else []),
+                ]
+            )
         for size in args.sizes:  # the image size needs its own maps: one folder per size
-            _sweep([f"paths.data={sized_data(size, args.sizes_on)}", f"augment.image_size={size}", base_method,
-                    f"ablate.parent_run={pid}"])
+            _sweep(
+                [
+                    f"paths.data={sized_data(size, args.sizes_on)}",
+                    f"augment.image_size={size}",
+                    base_method,
+                    f"ablate.parent_run={pid}",
+                ]
+            )
     table = report(base_setting(args.params), Path(load_params(args.params).ablate.rows), args.out)
     print(table.drop(columns="setting").to_string(index=False))
     return 0

@@ -54,7 +54,10 @@ def run(cfg: Config) -> None:
         counts = np.bincount(index.ravel(), minlength=sdi.shape[1] * sdi.shape[2] + 1)
         gathered = inflate(torch.from_numpy(sample), torch.from_numpy(index))[:, 0].numpy()
         check = {
-            "method": METHODS[method], "image_size": size, "copies_down": lay.a, "copies_across": lay.b,
+            "method": METHODS[method],
+            "image_size": size,
+            "copies_down": lay.a,
+            "copies_across": lay.b,
             "pad_top_bottom": [lay.top, size - lay.top - lay.a * M_ROWS],
             "pad_left_right": [lay.left, size - lay.left - lay.b * N_COLS],
             "every_cell_copied_a_times_b": bool((counts[:-1] == lay.a * lay.b).all()),
@@ -67,8 +70,14 @@ def run(cfg: Config) -> None:
         write_text(reports / f"{method}.json", json.dumps(check, indent=2) + "\n")
         row = meta.iloc[example]
         region = fault_region(row)
-        plot_inflation(np.asarray(sdi[example]), inflate_numpy(np.asarray(sdi[example : example + 1]), index)[0],
-                       region, np.append(region.ravel(), False)[index],
-                       f"{METHODS[method]}: {CLASS_NAMES[int(row.case)]} ({row.flight}, t_end {row.t_end:.0f} s); "
-                       f"cf. paper Fig. 7", reports / f"{method}.png")
+        plot_inflation(
+            np.asarray(sdi[example]),
+            inflate_numpy(np.asarray(sdi[example : example + 1]), index)[0],
+            region,
+            np.append(region.ravel(), False)[index],
+            f"{METHODS[method]}: {CLASS_NAMES[int(row.case)]} ({row.flight}, t_end "
+            f"{row.t_end:.0f} s); "
+            f"cf. paper Fig. 7",
+            reports / f"{method}.png",
+        )
         print(f"augment: {METHODS[method]}: {size}x{size}, {lay.a}x{lay.b} copies, check passed")

@@ -29,31 +29,65 @@ def run(cfg: Config) -> None:
                 raise InputError(f"{path}: missing; run finetune for {method} fold {fold} first")
             summary = json.loads(path.read_text())
             if summary["splitter"] != cfg.cv.splitter:
-                raise InputError(f"{path}: trained on {summary['splitter']} folds, cv.splitter is {cfg.cv.splitter}")
+                raise InputError(
+                    f"{path}: trained on {summary['splitter']} folds, cv.splitter is "
+                    f"{cfg.cv.splitter}"
+                )
             summaries.append(summary)
             histories[(method, fold)] = pd.read_csv(path.with_name("history.csv"))
     table = compare.comparison(summaries)
     picked = compare.pick(table)
     s0 = summaries[0]
-    header = (f"Profile {cfg.profile}: {len(cfg.folds_to_run())} of {cfg.cv.n_folds} folds, {s0['epochs']} epochs, "
-              f"{cfg.augment.image_size}x{cfg.augment.image_size} images, VGG16 width {cfg.model.width}, "
-              f"{s0['weights']} initialisation, {s0['train_windows']} training windows per fold.")
+    header = (
+        f"Profile {cfg.profile}: {len(cfg.folds_to_run())} of {cfg.cv.n_folds} folds, "
+        f"{s0['epochs']} epochs, "
+        f"{cfg.augment.image_size}x{cfg.augment.image_size} images, VGG16 width {cfg.model.width}, "
+        f"{s0['weights']} initialisation, {s0['train_windows']} training windows per fold."
+    )
     reports = Artifacts.of(cfg).reports
     reports.mkdir(parents=True, exist_ok=True)
     table.to_csv(reports / "augment_comparison.csv", index=False, float_format="%.4f")
-    write_text(reports / "augment_comparison.md", compare.markdown(table, picked, cfg.cv.splitter, header))
+    write_text(
+        reports / "augment_comparison.md", compare.markdown(table, picked, cfg.cv.splitter, header)
+    )
     best = table[table.key == picked].iloc[0]
-    write_text(Artifacts.of(cfg).augment_pick, json.dumps({
-        "method": picked, "splitter": cfg.cv.splitter, "folds": cfg.folds_to_run(),
-        "val_mean": best.val_mean, "test_mean": best["mean"], "test_std": None if pd.isna(best["std"]) else best["std"],
-    }, indent=2) + "\n")
+    write_text(
+        Artifacts.of(cfg).augment_pick,
+        json.dumps(
+            {
+                "method": picked,
+                "splitter": cfg.cv.splitter,
+                "folds": cfg.folds_to_run(),
+                "val_mean": best.val_mean,
+                "test_mean": best["mean"],
+                "test_std": None if pd.isna(best["std"]) else best["std"],
+            },
+            indent=2,
+        )
+        + "\n",
+    )
     plot_method_curves(histories, reports / "finetune_curves.png")
     print(table.drop(columns="key").to_string(index=False, float_format="%.2f"))
-    print(f"compare: picked {picked} (mean val acc {best.val_mean:.2f}%); test macro-F1 {best.test_macro_f1:.3f} "
-          f"beside a majority-class rate of {best.majority_rate:.1f}%")
+    print(
+        f"compare: picked {picked} (mean val acc {best.val_mean:.2f}%); test macro-F1 "
+        f"{best.test_macro_f1:.3f} "
+        f"beside a majority-class rate of {best.majority_rate:.1f}%"
+    )
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
-    with tracking.stage_run("compare", {"profile": cfg.profile, "splitter": cfg.cv.splitter}, {"picked": picked}):
-        mlflow.log_metrics({"picked_val_mean": best.val_mean, "picked_test_mean": best["mean"],
-                            "picked_test_macro_f1": best.test_macro_f1})
-        for name in ("augment_comparison.csv", "augment_comparison.md", "augment_pick.json", "finetune_curves.png"):
+    with tracking.stage_run(
+        "compare", {"profile": cfg.profile, "splitter": cfg.cv.splitter}, {"picked": picked}
+    ):
+        mlflow.log_metrics(
+            {
+                "picked_val_mean": best.val_mean,
+                "picked_test_mean": best["mean"],
+                "picked_test_macro_f1": best.test_macro_f1,
+            }
+        )
+        for name in (
+            "augment_comparison.csv",
+            "augment_comparison.md",
+            "augment_pick.json",
+            "finetune_curves.png",
+        ):
             mlflow.log_artifact(str(reports / name))

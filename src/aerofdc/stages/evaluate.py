@@ -48,10 +48,17 @@ def _pruned_file(cfg: Config, criterion: str, fold: int) -> Path:
     return path
 
 
-def _net_row(name: str, net, meta, path: Path, sdi, labels, size: int) -> tuple[dict[str, Any], dict]:
+def _net_row(
+    name: str, net, meta, path: Path, sdi, labels, size: int
+) -> tuple[dict[str, Any], dict]:
     predicted = predict(net, meta, sdi).argmax(1)
     s = scores(labels, predicted)
-    return {"net": name, "accuracy": s["accuracy"], "macro_f1": s["macro_f1"], **footprint(net, path, size)}, s
+    return {
+        "net": name,
+        "accuracy": s["accuracy"],
+        "macro_f1": s["macro_f1"],
+        **footprint(net, path, size),
+    }, s
 
 
 def _latencies(cfg: Config, before, after, size: int) -> tuple[dict[str, float], dict[str, float]]:
@@ -60,9 +67,16 @@ def _latencies(cfg: Config, before, after, size: int) -> tuple[dict[str, float],
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     for device in devices:
         for s in dict.fromkeys([size, *ev.latency_sizes]):
-            suffix = "" if (s == size and device == "cpu") else f"_{s}" if device == "cpu" else f"_{device}_{s}"
+            suffix = (
+                ""
+                if (s == size and device == "cpu")
+                else f"_{s}"
+                if device == "cpu"
+                else f"_{device}_{s}"
+            )
             b[f"latency_ms{suffix}"], a[f"latency_ms{suffix}"] = paired_latency(
-                before, after, s, ev.latency_runs, ev.latency_warmup, device=device)
+                before, after, s, ev.latency_runs, ev.latency_warmup, device=device
+            )
     before.cpu(), after.cpu()
     if ev.onnx:
         a["onnx_latency_ms"] = onnx_latency(after, size, ev.latency_runs, ev.latency_warmup)
@@ -84,7 +98,9 @@ def run(cfg: Config) -> None:
     (reports / "confusion").mkdir(parents=True, exist_ok=True)
     rows, per_class = [], []
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
-    with tracking.stage_run("evaluate", {"profile": cfg.profile, "method": method, "threads": threads}):
+    with tracking.stage_run(
+        "evaluate", {"profile": cfg.profile, "method": method, "threads": threads}
+    ):
         for fold in cfg.folds_to_run():
             test = windows(table, cfg.cv.splitter, fold, "test")
             x, y = np.asarray(sdi[test]), labels[test]
@@ -93,8 +109,11 @@ def run(cfg: Config) -> None:
             brow, bscores = _net_row("unpruned", before, bmeta, parent, x, y, size)
             per_class.append(bscores["per_class"].assign(net="unpruned", fold=fold))
             if fold == cfg.folds_to_run()[0]:
-                plot_confusion(bscores["confusion"], f"unpruned {method}, fold {fold} test part",
-                               reports / "confusion" / "unpruned.png")
+                plot_confusion(
+                    bscores["confusion"],
+                    f"unpruned {method}, fold {fold} test part",
+                    reports / "confusion" / "unpruned.png",
+                )
             for criterion in cfg.prune.criteria:
                 path = _pruned_file(cfg, criterion, fold)
                 after, ameta = load_model_file(path)
@@ -102,22 +121,47 @@ def run(cfg: Config) -> None:
                 blat, alat = _latencies(cfg, before, after, size)
                 summary = json.loads((path.parent / "summary.json").read_text())
                 val_acc = next(f["val_acc"] for f in summary["folds"] if f["fold"] == fold)
-                common = {"criterion": criterion, "fold": fold, "threads": threads, "test_windows": len(test)}
+                common = {
+                    "criterion": criterion,
+                    "fold": fold,
+                    "threads": threads,
+                    "test_windows": len(test),
+                }
                 rows.append({**common, "stage": "before", **brow, **blat})
-                rows.append({**common, "stage": "after", **arow, **alat, "ratio": ameta.ratio, "val_acc": val_acc})
+                rows.append(
+                    {
+                        **common,
+                        "stage": "after",
+                        **arow,
+                        **alat,
+                        "ratio": ameta.ratio,
+                        "val_acc": val_acc,
+                    }
+                )
                 per_class.append(ascores["per_class"].assign(net=criterion, fold=fold))
                 if fold == cfg.folds_to_run()[0]:
-                    plot_confusion(ascores["confusion"], f"{criterion}-pruned {method}, fold {fold} test part",
-                                   reports / "confusion" / f"{criterion}.png")
-                print(f"evaluate: fold {fold} {criterion}: accuracy {brow['accuracy']:.3f} -> {arow['accuracy']:.3f}, "
-                      f"{brow['parameters']:,} -> {arow['parameters']:,} parameters, "
-                      f"{blat['latency_ms']:.2f} -> {alat['latency_ms']:.2f} ms ({threads} threads)")
+                    plot_confusion(
+                        ascores["confusion"],
+                        f"{criterion}-pruned {method}, fold {fold} test part",
+                        reports / "confusion" / f"{criterion}.png",
+                    )
+                print(
+                    f"evaluate: fold {fold} {criterion}: accuracy {brow['accuracy']:.3f} -> "
+                    f"{arow['accuracy']:.3f}, "
+                    f"{brow['parameters']:,} -> {arow['parameters']:,} parameters, "
+                    f"{blat['latency_ms']:.2f} -> {alat['latency_ms']:.2f} ms ({threads} threads)"
+                )
         folds = pd.DataFrame(rows)
         t5 = table5(folds)
-        header = (f"Profile {cfg.profile}, method {method}, {cfg.cv.splitter} folds {cfg.folds_to_run()}, "
-                  f"{size}x{size} input; latency: CPU, batch 1, median of {cfg.evaluate.latency_runs} runs after "
-                  f"{cfg.evaluate.latency_warmup} warm-up, {threads} threads, before/after measured alternately "
-                  f"in one process.")
+        header = (
+            f"Profile {cfg.profile}, method {method}, {cfg.cv.splitter} folds "
+            f"{cfg.folds_to_run()}, "
+            f"{size}x{size} input; latency: CPU, batch 1, median of {cfg.evaluate.latency_runs} "
+            "runs after "
+            f"{cfg.evaluate.latency_warmup} warm-up, {threads} threads, before/after measured "
+            "alternately "
+            f"in one process."
+        )
         folds.to_csv(reports / "pruning_folds.csv", index=False, float_format="%.6g")
         t5.to_csv(reports / "pruning.csv", index=False, float_format="%.6g")
         write_text(reports / "pruning.md", table5_markdown(t5, header))
@@ -129,37 +173,74 @@ def run(cfg: Config) -> None:
         best_file = _pruned_file(cfg, best, cfg.folds_to_run()[0])
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
         _, best_meta = load_model_file(best_file)
-        write_text(art.best_model, json.dumps({
-            "criterion": best, "pruned": str(best_file), "parent": best_meta.parent,
-            "registered_model": cfg.evaluate.registered_model, "alias": cfg.evaluate.alias, "version": version,
-            "uri": f"models:/{cfg.evaluate.registered_model}@{cfg.evaluate.alias}",
-        }, indent=2) + "\n")
-        _feature_maps(best_file, Path(best_meta.parent), np.asarray(sdi[windows(table, cfg.cv.splitter,
-                      cfg.folds_to_run()[0], "test")[0]]), reports / "feature_maps.png")
-        for name in ("pruning.csv", "pruning.md", "pruning_folds.csv", "per_class.csv", "metrics.json",
-                     "best_model.json", "feature_maps.png"):
+        write_text(
+            art.best_model,
+            json.dumps(
+                {
+                    "criterion": best,
+                    "pruned": str(best_file),
+                    "parent": best_meta.parent,
+                    "registered_model": cfg.evaluate.registered_model,
+                    "alias": cfg.evaluate.alias,
+                    "version": version,
+                    "uri": f"models:/{cfg.evaluate.registered_model}@{cfg.evaluate.alias}",
+                },
+                indent=2,
+            )
+            + "\n",
+        )
+        _feature_maps(
+            best_file,
+            Path(best_meta.parent),
+            np.asarray(sdi[windows(table, cfg.cv.splitter, cfg.folds_to_run()[0], "test")[0]]),
+            reports / "feature_maps.png",
+        )
+        for name in (
+            "pruning.csv",
+            "pruning.md",
+            "pruning_folds.csv",
+            "per_class.csv",
+            "metrics.json",
+            "best_model.json",
+            "feature_maps.png",
+        ):
             mlflow.log_artifact(str(reports / name))
         mlflow.log_artifacts(str(reports / "confusion"), "confusion")
     print(table5_markdown(t5, header))
-    print(f"evaluate: best pruned net: {best} (registered as {cfg.evaluate.registered_model}@{cfg.evaluate.alias}, "
-          f"version {version})")
+    print(
+        f"evaluate: best pruned net: {best} (registered as "
+        f"{cfg.evaluate.registered_model}@{cfg.evaluate.alias}, "
+        f"version {version})"
+    )
 
 
 def _best(folds: pd.DataFrame) -> str:
     """Highest mean validation accuracy over folds, then lowest latency (never test accuracy)."""
-    after = folds[folds.stage == "after"].groupby("criterion", sort=False)[["val_acc", "latency_ms"]].mean()
+    after = (
+        folds[folds.stage == "after"]
+        .groupby("criterion", sort=False)[["val_acc", "latency_ms"]]
+        .mean()
+    )
     return str(after.assign(neg=-after.val_acc).sort_values(["neg", "latency_ms"]).index[0])
 
 
 def _metrics(folds: pd.DataFrame, best: str) -> dict[str, Any]:
     out: dict[str, Any] = {"best_criterion": best}
     unpruned = folds[folds.stage == "before"].drop_duplicates("fold")
-    out["unpruned"] = {"accuracy": unpruned.accuracy.mean(), "macro_f1": unpruned.macro_f1.mean(),
-                       "parameters": int(unpruned.parameters.iloc[0])}
+    out["unpruned"] = {
+        "accuracy": unpruned.accuracy.mean(),
+        "macro_f1": unpruned.macro_f1.mean(),
+        "parameters": int(unpruned.parameters.iloc[0]),
+    }
     for criterion, part in folds[folds.stage == "after"].groupby("criterion", sort=False):
-        out[criterion] = {"accuracy": part.accuracy.mean(), "macro_f1": part.macro_f1.mean(),
-                          "parameters": int(part.parameters.mean()), "latency_ms": part.latency_ms.mean(),
-                          "size_mb": part.size_mb.mean(), "ratio": part.ratio.iloc[0]}
+        out[criterion] = {
+            "accuracy": part.accuracy.mean(),
+            "macro_f1": part.macro_f1.mean(),
+            "parameters": int(part.parameters.mean()),
+            "latency_ms": part.latency_ms.mean(),
+            "size_mb": part.size_mb.mean(),
+            "ratio": part.ratio.iloc[0],
+        }
     return out
 
 
@@ -171,5 +252,10 @@ def _feature_maps(pruned: Path, parent: Path, sdi: np.ndarray, path: Path) -> No
         image = net_input(sdi[None], meta)
         first = list(net.features).index(conv_blocks(net)[0]) + 1  # through its BN in vgg16_bn
         maps.append(torch.relu(net.features[:first](image))[0].numpy())
-    plot_feature_maps(image[0, 0].numpy(), maps[0], maps[1],
-                      f"first conv layer's feature maps for one test SDI ({pruned.parent.name} pruning)", path)
+    plot_feature_maps(
+        image[0, 0].numpy(),
+        maps[0],
+        maps[1],
+        f"first conv layer's feature maps for one test SDI ({pruned.parent.name} pruning)",
+        path,
+    )

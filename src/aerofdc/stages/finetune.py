@@ -61,8 +61,14 @@ def training_config(cfg: Config, method: str, fold: int) -> dict[str, Any]:
     """Everything that shapes what a fold learns (logged to MLflow, fingerprinted)."""
     train = {k: v for k, v in as_dict(cfg.train).items() if k not in _RUNTIME_KEYS}
     cv = {k: v for k, v in as_dict(cfg.cv).items() if k not in ("folds", "fold")}
-    return {"method": method, "fold": fold, "image_size": cfg.augment.image_size,
-            "model": as_dict(cfg.model), "train": train, "cv": cv}
+    return {
+        "method": method,
+        "fold": fold,
+        "image_size": cfg.augment.image_size,
+        "model": as_dict(cfg.model),
+        "train": train,
+        "cv": cv,
+    }
 
 
 def fingerprint(cfg: Config, method: str, fold: int) -> str:
@@ -99,7 +105,13 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
     net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
     module = fdc_module(net, t, seed=t.seed + fold)
-    tags = {"method": method, "fold": str(fold), "splitter": splitter, "weights": weights, "profile": cfg.profile}
+    tags = {
+        "method": method,
+        "fold": str(fold),
+        "splitter": splitter,
+        "weights": weights,
+        "profile": cfg.profile,
+    }
     with tracking.child_run(f"{method}/fold{fold}", tags) as run:
         mlflow.log_params(tracking.flatten(training_config(cfg, method, fold)))
         logged = 0
@@ -107,43 +119,86 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
         def on_epoch(history: list[dict[str, float]]) -> None:
             nonlocal logged  # a resumed fold replays its earlier epochs into the new run
             for row in history[logged:]:
-                mlflow.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"]))
+                mlflow.log_metrics(
+                    {k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"])
+                )
             logged = len(history)
             write_text(out / "history.csv", pd.DataFrame(history).to_csv(index=False))
 
-        trainer = make_trainer(t, callbacks=[EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})],
-                               root=out)
+        trainer = make_trainer(
+            t,
+            callbacks=[
+                EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})
+            ],
+            root=out,
+        )
         if resumed:
             print(f"finetune: {method} fold {fold}: resuming from {checkpoint}")
         started = time.perf_counter()
-        trainer.fit(module, datamodule=datamodule, ckpt_path=checkpoint if resumed else None, weights_only=True)
+        trainer.fit(
+            module,
+            datamodule=datamodule,
+            ckpt_path=checkpoint if resumed else None,
+            weights_only=True,
+        )
         seconds = time.perf_counter() - started
         history = module.history
         if len(history) != t.epochs:
-            raise RuntimeError(f"finetune: {method} fold {fold}: {len(history)} of {t.epochs} epochs in the history")
+            raise RuntimeError(
+                f"finetune: {method} fold {fold}: {len(history)} of {t.epochs} epochs in the "
+                "history"
+            )
         last = history[-1]
         summary = {
-            "method": method, "fold": fold, "splitter": splitter, "epochs": t.epochs, "weights": weights,
+            "method": method,
+            "fold": fold,
+            "splitter": splitter,
+            "epochs": t.epochs,
+            "weights": weights,
             "table4_test_acc": table4_accuracy(history),
-            "val_acc": last["val_acc"], "val_f1": last["val_f1"],
-            "test_acc": last["test_acc"], "test_f1": last["test_f1"],
+            "val_acc": last["val_acc"],
+            "val_f1": last["val_f1"],
+            "test_acc": last["test_acc"],
+            "test_f1": last["test_f1"],
             "test_majority_rate": majority_rate(datamodule.labels[datamodule.windows["test"]]),
-            "train_windows": len(datamodule.windows["train"]), "val_windows": len(datamodule.windows["val"]),
+            "train_windows": len(datamodule.windows["train"]),
+            "val_windows": len(datamodule.windows["val"]),
             "test_windows": len(datamodule.windows["test"]),
-            "parameters": count_parameters(net), "seconds_this_run": round(seconds, 1),
+            "parameters": count_parameters(net),
+            "seconds_this_run": round(seconds, 1),
             "mlflow_run_id": run.info.run_id,
         }
-        save_model_file(out / "model.pt", module.net, ModelMeta(
-            augment_method=method, image_size=cfg.augment.image_size, mean=cfg.model.mean, std=cfg.model.std,
-            class_names=CLASS_NAMES, arch=cfg.model.arch, width=cfg.model.width, weights=weights,
-            splitter=splitter, fold=fold))
+        save_model_file(
+            out / "model.pt",
+            module.net,
+            ModelMeta(
+                augment_method=method,
+                image_size=cfg.augment.image_size,
+                mean=cfg.model.mean,
+                std=cfg.model.std,
+                class_names=CLASS_NAMES,
+                arch=cfg.model.arch,
+                width=cfg.model.width,
+                weights=weights,
+                splitter=splitter,
+                fold=fold,
+            ),
+        )
         write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-        plot_training_curves(pd.DataFrame(history), f"{method}, fold {fold} ({splitter} folds, {weights} init)",
-                             out / "curves.png")
+        plot_training_curves(
+            pd.DataFrame(history),
+            f"{method}, fold {fold} ({splitter} folds, {weights} init)",
+            out / "curves.png",
+        )
         # the last epoch's numbers under their own names: the per-epoch series keep their steps
-        mlflow.log_metrics({"table4_test_acc": summary["table4_test_acc"], "parameters": summary["parameters"],
-                            "test_majority_rate": summary["test_majority_rate"],
-                            **{f"last_{k}": summary[k] for k in ("val_acc", "val_f1", "test_acc", "test_f1")}})
+        mlflow.log_metrics(
+            {
+                "table4_test_acc": summary["table4_test_acc"],
+                "parameters": summary["parameters"],
+                "test_majority_rate": summary["test_majority_rate"],
+                **{f"last_{k}": summary[k] for k in ("val_acc", "val_f1", "test_acc", "test_f1")},
+            }
+        )
         for name in ("summary.json", "history.csv", "curves.png"):
             mlflow.log_artifact(str(out / name))
     return summary
@@ -159,13 +214,21 @@ def run(cfg: Config) -> list[dict[str, Any]]:
         torch.set_num_threads(cfg.train.threads)
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     summaries = []
-    with tracking.stage_run("finetune", {"profile": cfg.profile, "methods": ",".join(cfg.augment.methods),
-                                         "folds": ",".join(map(str, cfg.folds_to_run()))}):
+    with tracking.stage_run(
+        "finetune",
+        {
+            "profile": cfg.profile,
+            "methods": ",".join(cfg.augment.methods),
+            "folds": ",".join(map(str, cfg.folds_to_run())),
+        },
+    ):
         for method in cfg.augment.methods:
             for fold in cfg.folds_to_run():
                 s = finetune_fold(cfg, method, fold)
-                print(f"finetune: {method} fold {fold}: Table 4 test acc {s['table4_test_acc']:.3f}, "
-                      f"last epoch test acc {s['test_acc']:.3f}, macro-F1 {s['test_f1']:.3f} "
-                      f"(majority class {s['test_majority_rate']:.3f}), val acc {s['val_acc']:.3f}")
+                print(
+                    f"finetune: {method} fold {fold}: Table 4 test acc {s['table4_test_acc']:.3f}, "
+                    f"last epoch test acc {s['test_acc']:.3f}, macro-F1 {s['test_f1']:.3f} "
+                    f"(majority class {s['test_majority_rate']:.3f}), val acc {s['val_acc']:.3f}"
+                )
                 summaries.append(s)
     return summaries

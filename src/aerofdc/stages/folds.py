@@ -5,7 +5,6 @@ reports/folds.csv (windows per splitter, fold and role, and each test part's maj
 rate). Every later stage reads its folds from this file.
 """
 
-
 import numpy as np
 import pandas as pd
 

@@ -54,12 +54,15 @@ def read_best(art: Artifacts) -> dict[str, Any]:
     best = json.loads(path.read_text())
     for key in ("pruned", "parent"):
         if not best.get(key) or not Path(best[key]).is_file():
-            raise InputError(f"{path}: {key}: model file {best.get(key)!r} not found; rerun evaluate")
+            raise InputError(
+                f"{path}: {key}: model file {best.get(key)!r} not found; rerun evaluate"
+            )
     return best
 
 
-def pick_windows(test: np.ndarray, labels: np.ndarray, meta: pd.DataFrame, per_class: int,
-                 seed: int) -> np.ndarray:
+def pick_windows(
+    test: np.ndarray, labels: np.ndarray, meta: pd.DataFrame, per_class: int, seed: int
+) -> np.ndarray:
     """Up to `per_class` test windows of every fault class whose fault region is not empty,
     drawn at random (seeded), sorted by class then window."""
     rng = np.random.default_rng(seed)
@@ -79,8 +82,16 @@ def _example(chosen: np.ndarray, meta: pd.DataFrame) -> int:
     return int(np.argmax(overlap))
 
 
-def explain_net(net, model_meta: ModelMeta, sdi: np.ndarray, labels: np.ndarray, regions: np.ndarray,
-                layers: list[int], method: str, target: str) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
+def explain_net(
+    net,
+    model_meta: ModelMeta,
+    sdi: np.ndarray,
+    labels: np.ndarray,
+    regions: np.ndarray,
+    layers: list[int],
+    method: str,
+    target: str,
+) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
     """CAMs [L, B, S, S], back-projections [L, B, 15, 31] and one score row per layer x window."""
     index = index_map(model_meta.augment_method, model_meta.image_size)  # for the back-projection
     images = net_input(sdi, model_meta)
@@ -96,19 +107,30 @@ def explain_net(net, model_meta: ModelMeta, sdi: np.ndarray, labels: np.ndarray,
     for i, region in enumerate(regions):
         region_img = region_image(region, index)
         sensor_rows = region.any(axis=1)
-        sensor_uniform = float(region_image(np.repeat(sensor_rows[:, None], region.shape[1], 1), index).mean())
+        sensor_uniform = float(
+            region_image(np.repeat(sensor_rows[:, None], region.shape[1], 1), index).mean()
+        )
         for li, layer in enumerate(layers):
             cam = cams[li, i]
             grids[li, i], _ = back_project(cam, index)
             total = cam.sum()
-            rows.append({
-                "layer": layer, "window": i, "class": CLASS_NAMES[labels[i]], "predicted": CLASS_NAMES[predicted[i]],
-                "relevance_mass": relevance_mass(cam, region_img), "pointing": pointing_hit(cam, region_img),
-                "uniform": float(region_img.mean()),
-                "sensor_mass": float(grids[li, i][sensor_rows].sum() / total) if total > 0 else float("nan"),
-                "sensor_uniform": sensor_uniform,
-                "empty": not total > 0, "output_spread": spread,
-            })
+            rows.append(
+                {
+                    "layer": layer,
+                    "window": i,
+                    "class": CLASS_NAMES[labels[i]],
+                    "predicted": CLASS_NAMES[predicted[i]],
+                    "relevance_mass": relevance_mass(cam, region_img),
+                    "pointing": pointing_hit(cam, region_img),
+                    "uniform": float(region_img.mean()),
+                    "sensor_mass": float(grids[li, i][sensor_rows].sum() / total)
+                    if total > 0
+                    else float("nan"),
+                    "sensor_uniform": sensor_uniform,
+                    "empty": not total > 0,
+                    "output_spread": spread,
+                }
+            )
     return cams, grids, pd.DataFrame(rows)
 
 
@@ -130,52 +152,107 @@ def summarise(per_window: pd.DataFrame) -> pd.DataFrame:
     return pd.concat([overall, by_class], ignore_index=True)[order]
 
 
-def sensor_shares(grids: dict[str, np.ndarray], labels: np.ndarray, layers: list[int]) -> pd.DataFrame:
-    """Mean share of each net's back-projected CAM on every SDI row (sensor), per layer and class."""
+def sensor_shares(
+    grids: dict[str, np.ndarray], labels: np.ndarray, layers: list[int]
+) -> pd.DataFrame:
+    """Mean share of each net's back-projected CAM on every SDI row (sensor), per layer and
+    class."""
     rows = []
     for net, grid in grids.items():
         totals = grid.sum(axis=(2, 3), keepdims=True)
-        shares = np.divide(grid, totals, out=np.zeros_like(grid), where=totals > 0).sum(axis=3)  # [L, B, 15]
+        shares = np.divide(grid, totals, out=np.zeros_like(grid), where=totals > 0).sum(
+            axis=3
+        )  # [L, B, 15]
         for li, layer in enumerate(layers):
             for cls in dict.fromkeys(labels):
                 mean = shares[li, labels == cls].mean(axis=0)
-                rows.append({"net": net, "layer": layer, "class": CLASS_NAMES[cls], **dict(zip(signals.NAMES, mean))})
+                rows.append(
+                    {
+                        "net": net,
+                        "layer": layer,
+                        "class": CLASS_NAMES[cls],
+                        **dict(zip(signals.NAMES, mean, strict=True)),
+                    }
+                )
     return pd.DataFrame(rows)
 
 
 def markdown(summary: pd.DataFrame, header: str, last: int, resolving: int | None) -> str:
     overall = summary[summary["class"] == ALL]
-    header += (f" A sensor row is one pixel row of the inflated image; the deepest listed layer whose map resolves "
-               f"it is layer {resolving} (deeper maps pool 2^b x 2^b pixels per cell)." if resolving else
-               " No listed layer's map resolves one sensor row (only layers 1 and 2 keep full resolution).")
-    lines = [header, "", ("All fault classes, per layer (relevance mass = share of the CAM inside the fault "
-             "region; pointing = share of maps whose maximum lies inside it; uniform = the region's area share):"),
-             "", "| layer | net | windows | relevance mass | uniform | pointing | uniform | faulty-sensor rows | uniform |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    header += (
+        " A sensor row is one pixel row of the inflated image; the deepest listed layer whose "
+        "map resolves "
+        f"it is layer {resolving} (deeper maps pool 2^b x 2^b pixels per cell)."
+        if resolving
+        else " No listed layer's map resolves one sensor row (only layers 1 and 2 keep full "
+        "resolution)."
+    )
+    lines = [
+        header,
+        "",
+        (
+            "All fault classes, per layer (relevance mass = share of the CAM inside the fault "
+            "region; pointing = share of maps whose maximum lies inside it; uniform = the "
+            "region's area share):"
+        ),
+        "",
+        (
+            "| layer | net | windows | relevance mass | uniform | pointing | uniform | "
+            "faulty-sensor rows | uniform |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in overall.sort_values(["layer", "net"]).itertuples():
-        lines.append(f"| {r.layer} | {r.net} | {r.windows} | {r.relevance_mass:.3f} | {r.uniform:.3f} | "
-                     f"{r.pointing:.3f} | {r.uniform:.3f} | {r.sensor_mass:.3f} | {r.sensor_uniform:.3f} |")
+        lines.append(
+            f"| {r.layer} | {r.net} | {r.windows} | {r.relevance_mass:.3f} | {r.uniform:.3f} | "
+            f"{r.pointing:.3f} | {r.uniform:.3f} | {r.sensor_mass:.3f} | {r.sensor_uniform:.3f} |"
+        )
     for r in overall[overall.empty_maps == overall.windows].drop_duplicates("net").itertuples():
-        lines += ["", (f"**{r.net}: every map is empty.** Its class scores do not vary over these windows "
-                  f"(largest standard deviation of a logit: {r.output_spread:.2g}), so every gradient is zero and "
-                  "there is nothing to explain; a net that has not learned the faults cannot look at them.")]
-    lines += ["", f"Layer {last}, per class:", "",
-              "| class | net | windows | relevance mass | uniform | pointing | faulty-sensor rows | uniform |",
-              "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            (
+                f"**{r.net}: every map is empty.** Its class scores do not vary over these windows "
+                f"(largest standard deviation of a logit: {r.output_spread:.2g}), so every "
+                "gradient is zero and "
+                "there is nothing to explain; a net that has not learned the faults cannot look "
+                "at them."
+            ),
+        ]
+    lines += [
+        "",
+        f"Layer {last}, per class:",
+        "",
+        (
+            "| class | net | windows | relevance mass | uniform | pointing | faulty-sensor rows | "
+            "uniform |"
+        ),
+        "|---|---|---|---|---|---|---|---|",
+    ]
     per_class = summary[(summary["class"] != ALL) & (summary.layer == last)]
     for r in per_class.to_dict("records"):  # by name: "class" is not a namedtuple field
-        lines.append(f"| {r['class']} | {r['net']} | {r['windows']} | {r['relevance_mass']:.3f} | {r['uniform']:.3f} | "
-                     f"{r['pointing']:.3f} | {r['sensor_mass']:.3f} | {r['sensor_uniform']:.3f} |")
+        lines.append(
+            f"| {r['class']} | {r['net']} | {r['windows']} | {r['relevance_mass']:.3f} | "
+            f"{r['uniform']:.3f} | "
+            f"{r['pointing']:.3f} | {r['sensor_mass']:.3f} | {r['sensor_uniform']:.3f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def _layer_metrics(summary: pd.DataFrame, layer: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for r in summary[(summary["class"] == ALL) & (summary.layer == layer)].itertuples():
-        scores = {"relevance_mass": r.relevance_mass, "pointing": r.pointing, "uniform": r.uniform,
-                  "sensor_mass": r.sensor_mass, "output_spread": r.output_spread}
-        out[r.net] = {**{k: float(v) if np.isfinite(v) else None for k, v in scores.items()},
-                      "windows": int(r.windows), "empty_maps": int(r.empty_maps)}
+        scores = {
+            "relevance_mass": r.relevance_mass,
+            "pointing": r.pointing,
+            "uniform": r.uniform,
+            "sensor_mass": r.sensor_mass,
+            "output_spread": r.output_spread,
+        }
+        out[r.net] = {
+            **{k: float(v) if np.isfinite(v) else None for k, v in scores.items()},
+            "windows": int(r.windows),
+            "empty_maps": int(r.empty_maps),
+        }
     return out
 
 
@@ -183,7 +260,10 @@ def metrics(summary: pd.DataFrame, last: int, resolving: int | None) -> dict[str
     """DVC metrics of the last layer and, under `resolving`, of the deepest layer that resolves
     a sensor row; a score with no map to average is null (JSON has no NaN)."""
     out: dict[str, Any] = {"layer": last, **_layer_metrics(summary, last)}
-    out["resolving"] = {"layer": resolving, **(_layer_metrics(summary, resolving) if resolving else {})}
+    out["resolving"] = {
+        "layer": resolving,
+        **(_layer_metrics(summary, resolving) if resolving else {}),
+    }
     return out
 
 
@@ -192,7 +272,10 @@ def run(cfg: Config) -> None:
     art = Artifacts.of(cfg)
     reports = art.reports
     best = read_best(art)
-    nets = {"unpruned": load_model_file(Path(best["parent"])), "pruned": load_model_file(Path(best["pruned"]))}
+    nets = {
+        "unpruned": load_model_file(Path(best["parent"])),
+        "pruned": load_model_file(Path(best["pruned"])),
+    }
     model_meta = nets["pruned"][1]
     sdi, labels = read_store(art.sdi)
     meta = pd.read_parquet(art.sdi / "meta.parquet")
@@ -208,13 +291,25 @@ def run(cfg: Config) -> None:
     out = reports / "gradcam"
     out.mkdir(parents=True, exist_ok=True)
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
-    with tracking.stage_run("gradcam", {"profile": cfg.profile, "gradcam": vars(gc) | {"layers": str(layers)},
-                                        "pruned": best["pruned"], "parent": best["parent"]}):
+    with tracking.stage_run(
+        "gradcam",
+        {
+            "profile": cfg.profile,
+            "gradcam": vars(gc) | {"layers": str(layers)},
+            "pruned": best["pruned"],
+            "parent": best["parent"],
+        },
+    ):
         cams, grids, scored = {}, {}, []
         for name, (net, net_meta) in nets.items():
-            cams[name], grids[name], rows = explain_net(net, net_meta, x, y, regions, layers, gc.method, gc.target)
+            cams[name], grids[name], rows = explain_net(
+                net, net_meta, x, y, regions, layers, gc.method, gc.target
+            )
             scored.append(rows.assign(net=name))
-            print(f"gradcam: {name}: {len(chosen)} windows x {len(layers)} layers ({gc.method}, target {gc.target})")
+            print(
+                f"gradcam: {name}: {len(chosen)} windows x {len(layers)} layers ({gc.method}, "
+                f"target {gc.target})"
+            )
         per_window = pd.concat(scored, ignore_index=True)
         summary = summarise(per_window)
         index = index_map(model_meta.augment_method, model_meta.image_size)
@@ -225,25 +320,47 @@ def run(cfg: Config) -> None:
                 continue
             i = members[_example(chosen[members], meta)]
             w = meta.iloc[chosen[i]]
-            plot_gradcam(x[i], images[i], regions[i], region_image(regions[i], index),
-                         {n: (cams[n][:, i], grids[n][-1, i]) for n in nets}, layers,
-                         f"{CLASS_NAMES[cls]}: {w.flight}, t_end {w.t_end:.0f} s, fold {model_meta.fold} test "
-                         f"window; {gc.method} of class {gc.target}", out / f"{cls}_{CLASS_NAMES[cls].replace(' ', '_')}.png")
+            plot_gradcam(
+                x[i],
+                images[i],
+                regions[i],
+                region_image(regions[i], index),
+                {n: (cams[n][:, i], grids[n][-1, i]) for n in nets},
+                layers,
+                f"{CLASS_NAMES[cls]}: {w.flight}, t_end {w.t_end:.0f} s, fold {model_meta.fold} "
+                "test "
+                f"window; {gc.method} of class {gc.target}",
+                out / f"{cls}_{CLASS_NAMES[cls].replace(' ', '_')}.png",
+            )
         plot_relevance(summary[summary["class"] == ALL], out / "relevance.png")
-        header = (f"Grad-CAM ({gc.method}, target: {gc.target}) of {best['pruned']} and its unpruned parent "
-                  f"{best['parent']} on {len(chosen)} fold-{model_meta.fold} test windows "
-                  f"(up to {gc.windows_per_class} per fault class), profile {cfg.profile}. Empty maps "
-                  f"(all zero) are left out of the means and counted.")
+        header = (
+            f"Grad-CAM ({gc.method}, target: {gc.target}) of {best['pruned']} and its unpruned "
+            "parent "
+            f"{best['parent']} on {len(chosen)} fold-{model_meta.fold} test windows "
+            f"(up to {gc.windows_per_class} per fault class), profile {cfg.profile}. Empty maps "
+            f"(all zero) are left out of the means and counted."
+        )
         summary.to_csv(reports / "gradcam_scores.csv", index=False, float_format="%.4f")
         write_text(reports / "gradcam_scores.md", markdown(summary, header, last, resolving))
-        sensor_shares(grids, y, layers).to_csv(reports / "gradcam_sensors.csv", index=False,
-                                                        float_format="%.4f")
+        sensor_shares(grids, y, layers).to_csv(
+            reports / "gradcam_sensors.csv", index=False, float_format="%.4f"
+        )
         m = metrics(summary, last, resolving)
-        write_text(reports / "gradcam_metrics.json", json.dumps(m, indent=2, allow_nan=False) + "\n")
+        write_text(
+            reports / "gradcam_metrics.json", json.dumps(m, indent=2, allow_nan=False) + "\n"
+        )
         mlflow.log_metrics(tracking.metric_values(m))
-        for name in ("gradcam_scores.csv", "gradcam_scores.md", "gradcam_sensors.csv", "gradcam_metrics.json"):
+        for name in (
+            "gradcam_scores.csv",
+            "gradcam_scores.md",
+            "gradcam_sensors.csv",
+            "gradcam_metrics.json",
+        ):
             mlflow.log_artifact(str(reports / name))
         mlflow.log_artifacts(str(out), "gradcam")
     for r in summary[(summary["class"] == ALL) & (summary.layer == last)].itertuples():
-        print(f"gradcam: {r.net}, layer {last}: relevance mass {r.relevance_mass:.3f} (uniform {r.uniform:.3f}), "
-              f"pointing {r.pointing:.3f}, {r.empty_maps} empty maps of {r.windows}")
+        print(
+            f"gradcam: {r.net}, layer {last}: relevance mass {r.relevance_mass:.3f} (uniform "
+            f"{r.uniform:.3f}), "
+            f"pointing {r.pointing:.3f}, {r.empty_maps} empty maps of {r.windows}"
+        )

@@ -5,7 +5,6 @@ Writes data/injected/<flight>.parquet (time_s, measured signals with faults, per
 start_s, end_s, magnitudes), data/injected/flights.csv, and reports/injection.png.
 """
 
-
 import pandas as pd
 
 from aerofdc.artifacts import Artifacts
@@ -28,13 +27,20 @@ def run(cfg: Config) -> None:
     plans = []
     with atomic_dir(art.injected) as out:
         for row in flights.itertuples():
-            clean = pd.read_parquet(source / f"{row.flight}.parquet", columns=[signals.TIME_COLUMN, *signals.COLUMNS])
+            clean = pd.read_parquet(
+                source / f"{row.flight}.parquet", columns=[signals.TIME_COLUMN, *signals.COLUMNS]
+            )
             rng = flight_seed(cfg.inject.seed, row.flight)
-            faulty, plan = plan_and_inject(clean, cfg.inject.block_s, cfg.inject.min_duration_s, rng)
+            faulty, plan = plan_and_inject(
+                clean, cfg.inject.block_s, cfg.inject.min_duration_s, rng
+            )
             write_table(faulty, out / f"{row.flight}.parquet")
             plans.append(plan.assign(flight=row.flight, aircraft=row.aircraft))
             if row.Index == 0:
                 plot_injection(clean, faulty, plan, Artifacts.of(cfg).reports / "injection.png")
-            print(f"inject: {row.flight}: {len(plan)} faults, cases {plan.case.value_counts().sort_index().to_dict()}")
+            print(
+                f"inject: {row.flight}: {len(plan)} faults, cases "
+                f"{plan.case.value_counts().sort_index().to_dict()}"
+            )
         write_table(pd.concat(plans, ignore_index=True), out / "faults.parquet")
         flights.to_csv(out / "flights.csv", index=False)

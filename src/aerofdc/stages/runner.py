@@ -2,7 +2,8 @@
 
 Under DVC a stage runs as `python pipelines/NAME.py --params params.yaml [key=value ...]`
 and reads the composed config that DVC tracks (a DVC `foreach` stage narrows it with
-dotted overrides, e.g. `augment.methods=[all_tile]`). Without `--params` the same script is a Hydra app over
+dotted overrides, e.g. `augment.methods=[all_tile]`). Without `--params` the same script is a
+Hydra app over
 conf/ (`python pipelines/NAME.py profile=smoke sdi.stride_s=1`, `-m` for sweeps).
 Either way the config is validated first, and a bad value or input file ends the run with
 one line on stderr and exit status 2.

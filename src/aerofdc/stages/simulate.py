@@ -19,7 +19,10 @@ from aerofdc.sim.simulate import FlightDiverged, check_flights, fly_all
 def run(cfg: Config) -> None:
     check_flights(cfg)
     rows, failures = [], []
-    with atomic_dir(Artifacts.of(cfg).flights) as out, atomic_dir(Artifacts.of(cfg).reports / "flights") as figs:
+    with (
+        atomic_dir(Artifacts.of(cfg).flights) as out,
+        atomic_dir(Artifacts.of(cfg).reports / "flights") as figs,
+    ):
         for result in fly_all(cfg):
             if isinstance(result, FlightDiverged):
                 failures.append(str(result))
@@ -27,15 +30,29 @@ def run(cfg: Config) -> None:
                 continue
             flight = cfg.flights[result.name]
             write_table(result.table, out / f"{result.name}.parquet")
-            plot_flight_trace(result.table, f"{result.name}: {flight.aircraft} ({cfg.aircraft[flight.aircraft].model}), "
-                              f"{flight.condition}", figs / f"{result.name}.png")
+            plot_flight_trace(
+                result.table,
+                f"{result.name}: {flight.aircraft} ({cfg.aircraft[flight.aircraft].model}), "
+                f"{flight.condition}",
+                figs / f"{result.name}.png",
+            )
             speed = result.sim_s / result.wall_s
-            print(f"simulate: {result.name}: {result.sim_s:.0f} sim-s in {result.wall_s:.1f} s "
-                  f"({speed:.0f} sim-s per wall-s), mass {result.mass_kg / 1000:.1f} t")
-            rows.append({"flight": result.name, "aircraft": flight.aircraft, "model": cfg.aircraft[flight.aircraft].model,
-                         "condition": flight.condition, "duration_s": float(result.table.time_s.iloc[-1]),
-                         "recorder_hz": cfg.aircraft[flight.aircraft].recorder_hz, "mass_kg": round(result.mass_kg),
-                         "sim_s_per_wall_s": round(speed)})
+            print(
+                f"simulate: {result.name}: {result.sim_s:.0f} sim-s in {result.wall_s:.1f} s "
+                f"({speed:.0f} sim-s per wall-s), mass {result.mass_kg / 1000:.1f} t"
+            )
+            rows.append(
+                {
+                    "flight": result.name,
+                    "aircraft": flight.aircraft,
+                    "model": cfg.aircraft[flight.aircraft].model,
+                    "condition": flight.condition,
+                    "duration_s": float(result.table.time_s.iloc[-1]),
+                    "recorder_hz": cfg.aircraft[flight.aircraft].recorder_hz,
+                    "mass_kg": round(result.mass_kg),
+                    "sim_s_per_wall_s": round(speed),
+                }
+            )
         if failures:
             raise SystemExit(f"simulate: {len(failures)} flight(s) diverged; nothing was written")
         summary = pd.DataFrame(rows).sort_values("flight").drop(columns="sim_s_per_wall_s")

@@ -32,9 +32,14 @@ def run(cfg: Config) -> None:
     started = time.perf_counter()
     for row in flights.itertuples():
         sdi, y, meta = stack_flight(
-            pd.read_parquet(source / f"{row.flight}.parquet"), faults[faults.flight == row.flight],
-            aircraft=row.aircraft, flight=row.flight, stride_s=cfg.sdi.stride_s,
-            min_fault_s=cfg.sdi.min_fault_s, segment_s=cfg.sdi.segment_s)
+            pd.read_parquet(source / f"{row.flight}.parquet"),
+            faults[faults.flight == row.flight],
+            aircraft=row.aircraft,
+            flight=row.flight,
+            stride_s=cfg.sdi.stride_s,
+            min_fault_s=cfg.sdi.min_fault_s,
+            segment_s=cfg.sdi.segment_s,
+        )
         images.append(sdi), labels.append(y), metas.append(meta)
     sdi, y = np.concatenate(images), np.concatenate(labels)
     meta = pd.concat(metas, ignore_index=True)
@@ -45,10 +50,15 @@ def run(cfg: Config) -> None:
         write_table(meta, out / "meta.parquet")
     reports = Artifacts.of(cfg).reports
     plot_sdi_examples(sdi, y, reports / "sdi_examples.png", meta)
-    counts = pd.crosstab(meta["flight"], meta["case"]).reindex(columns=range(len(CLASS_NAMES)), fill_value=0)
+    counts = pd.crosstab(meta["flight"], meta["case"]).reindex(
+        columns=range(len(CLASS_NAMES)), fill_value=0
+    )
     counts.columns = [f"{c}:{CLASS_NAMES[c]}" for c in counts.columns]
     counts.loc["total"] = counts.sum()
     counts.to_csv(reports / "sdi_classes.csv")
-    print(f"stack: {len(y)} SDIs from {len(flights)} flights in {elapsed:.1f} s "
-          f"({len(y) / max(elapsed, 1e-9):.0f} SDIs/s); {int(meta.fully_covered.sum())} fully covered by a drift")
+    print(
+        f"stack: {len(y)} SDIs from {len(flights)} flights in {elapsed:.1f} s "
+        f"({len(y) / max(elapsed, 1e-9):.0f} SDIs/s); {int(meta.fully_covered.sum())} fully "
+        "covered by a drift"
+    )
     print(counts.to_string())
