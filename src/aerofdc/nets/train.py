@@ -24,16 +24,16 @@ from torchmetrics import MeanMetric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
 
 from aerofdc.config import Config, Train, check
+from aerofdc.data.augment import check_augment
 from aerofdc.data.datamodule import TEST, VAL
 from aerofdc.data.faults import N_CLASSES
+from aerofdc.data.folds import check_splitters
 from aerofdc.io import atomic_file
+from aerofdc.nets.model import check_model
 
 OPTIMIZERS = ("sgd", "adam")
-SCHEDULERS = (
-    "none",
-    "onecycle",
-    "cosine",
-)  # per-step lr schedules (FdcModule.configure_optimizers)
+# per-step lr schedules (FdcModule.configure_optimizers)
+SCHEDULERS = ("none", "onecycle", "cosine")
 
 SPLITS = ("train", "val", "test")
 
@@ -289,6 +289,14 @@ def resolve_precision(precision: str, accelerator: str) -> str:
         return precision
     gpu = accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
     return "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
+
+
+def check_training(cfg: Config) -> None:
+    """Every section a training run reads: `augment`, the splitters, `model`, `train`."""
+    check_augment(cfg)
+    check_splitters(cfg)
+    check_model(cfg)
+    check_train(cfg)
 
 
 def check_train(cfg: Config) -> None:

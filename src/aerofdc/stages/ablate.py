@@ -37,12 +37,10 @@ import torch
 
 from aerofdc import tracking
 from aerofdc.config import Config, as_dict, load_params
-from aerofdc.data.augment import check_augment
 from aerofdc.data.datamodule import datamodule_for
-from aerofdc.data.folds import check_splitters
 from aerofdc.io import write_text
-from aerofdc.nets.model import build_vgg16_fdc, check_model, count_parameters, init_weights
-from aerofdc.nets.train import check_train, fdc_module, fit
+from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
+from aerofdc.nets.train import check_training, fdc_module, fit
 
 ROOT = Path(__file__).resolve().parents[2]
 ABLATE_DIR = Path("data") / "ablate"
@@ -152,10 +150,7 @@ def train_fold0(cfg: Config, splitter: str) -> dict[str, float]:
 
 def run(cfg: Config) -> dict[str, Any]:
     """One setting (every splitter), unless its row exists; returns the row."""
-    check_augment(cfg)
-    check_splitters(cfg)
-    check_model(cfg)
-    check_train(cfg)
+    check_training(cfg)
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     values = setting(cfg)

@@ -28,17 +28,15 @@ import torch
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, as_dict
-from aerofdc.data.augment import check_augment
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.faults import CLASS_NAMES, N_CLASSES, majority_rate
-from aerofdc.data.folds import check_splitters
 from aerofdc.errors import InputError
 from aerofdc.io import sha256_file, write_text
-from aerofdc.nets.model import build_vgg16_fdc, check_model, count_parameters, init_weights
+from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import (
     EpochEnd,
-    check_train,
+    check_training,
     fdc_module,
     make_trainer,
     read_checkpoint_extra,
@@ -206,10 +204,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
 
 def run(cfg: Config) -> list[dict[str, Any]]:
     """Every configured method x fold, under one parent MLflow run."""
-    check_augment(cfg)
-    check_splitters(cfg)
-    check_model(cfg)
-    check_train(cfg)
+    check_training(cfg)
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)

@@ -37,7 +37,7 @@ from aerofdc.config import Config
 from aerofdc.data import signals
 from aerofdc.data.datamodule import SdiDataModule, read_folds, read_store
 from aerofdc.data.faults import N_CLASSES, majority_rate
-from aerofdc.data.folds import check_splitters, segment_key, windows
+from aerofdc.data.folds import segment_key, windows
 from aerofdc.data.sdi import check_sdi, stack_flight
 from aerofdc.errors import InputError
 from aerofdc.io import write_table, write_text
@@ -45,9 +45,9 @@ from aerofdc.logs.detect import classify_log, default_model, load_detector, log_
 from aerofdc.logs.flightlog import FlightLog
 from aerofdc.nets.baselines import ShallowSdiCnn, boosting, row_features
 from aerofdc.nets.evaluate import predict, scores
-from aerofdc.nets.model import build_vgg16_fdc, check_model, init_weights
+from aerofdc.nets.model import build_vgg16_fdc, init_weights
 from aerofdc.nets.modelfile import ModelMeta, load_model_file
-from aerofdc.nets.train import check_train, fdc_module, fit
+from aerofdc.nets.train import check_training, fdc_module, fit
 from aerofdc.sim.simulate import FlightDiverged, check_flights, fly_all, inject_seeded
 
 LOAO = "leave-one-aircraft-out"
@@ -337,9 +337,7 @@ def markdown(
 def run(cfg: Config) -> None:
     check_flights(cfg)
     check_sdi(cfg)
-    check_splitters(cfg)
-    check_model(cfg)
-    check_train(cfg)
+    check_training(cfg)
     art = Artifacts.of(cfg)
     reports = art.reports
     method = art.require_picked_method()
