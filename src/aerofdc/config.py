@@ -201,9 +201,8 @@ class Evaluate:
 
 @dataclass
 class Gradcam:
-    layers: list[int] = field(
-        default_factory=lambda: [1, 2, 6, 10, 13]
-    )  # 1-based conv positions (paper Fig. 8)
+    # 1-based conv positions (paper Fig. 8)
+    layers: list[int] = field(default_factory=lambda: [1, 2, 6, 10, 13])
     method: str = "gradcam"  # gradcam | gradcam++
     windows_per_class: int = 20  # fold-0 test windows explained per fault class
     target: str = "label"  # label (explain the true class) | predicted
