@@ -116,7 +116,7 @@ generalize:           # `make generalize`: random vs grouped vs leave-one-aircra
   clean_seed: 2       # every flight again without faults: false alarms per flight hour
   flight_scale: 1.0   # the fresh and fault-free flights fly this share of each flight's duration
 
-ablate:               # `make ablate` (aerofdc.ablation): one factor at a time on fold 0
+ablate:               # `make ablate` (aerofdc.stages.ablate): one factor at a time on fold 0
   splitters: [random, grouped]  # validation accuracy of fold 0 of each
   parent_run: null    # set by `make ablate`: the MLflow run every setting nests under
   rows: data/ablate/rows  # one JSON file per setting done; a rerun skips those
