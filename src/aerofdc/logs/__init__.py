@@ -1,0 +1,1 @@
+"""Flight logs and the detector that runs a trained net on them."""

@@ -1,0 +1,1 @@
+"""Structured pruning with Torch-Pruning: the criteria and the pruning call."""

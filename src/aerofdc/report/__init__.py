@@ -1,0 +1,1 @@
+"""Figures (one module per concept) and the Table 4 comparison."""

@@ -1,0 +1,1 @@
+"""JSBSim flights: the simulation, its pilots and the patched JSBSim models."""
