@@ -28,7 +28,6 @@ from aerofdc.data.augment import (
 )
 from aerofdc.data.faults import CLASS_NAMES
 from aerofdc.data.sdi import fault_region
-from aerofdc.errors import InputError
 from aerofdc.io import write_array, write_text
 from aerofdc.report.sdi_figures import plot_inflation
 
@@ -37,8 +36,7 @@ def run(cfg: Config) -> None:
     check_augment(cfg)
     art = Artifacts.of(cfg)
     store = art.sdi
-    if not (store / "sdi.npy").is_file():
-        raise InputError(f"{store / 'sdi.npy'}: missing; run the stack stage first")
+    art.require(store / "sdi.npy", "stack")
     sdi = np.load(store / "sdi.npy", mmap_mode="r")
     meta = pd.read_parquet(store / "meta.parquet")
     # Preview the paper's Fig. 7 case: a beta drift, the window that shows most of it.

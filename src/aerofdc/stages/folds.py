@@ -11,15 +11,14 @@ import pandas as pd
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data import folds
-from aerofdc.errors import ConfigError, InputError
+from aerofdc.errors import ConfigError
 from aerofdc.io import atomic_dir, write_table
 
 
 def run(cfg: Config) -> None:
     art = Artifacts.of(cfg)
     store = art.sdi
-    if not (store / "meta.parquet").is_file():
-        raise InputError(f"{store / 'meta.parquet'}: missing; run the stack stage first")
+    art.require(store / "meta.parquet", "stack")
     meta = pd.read_parquet(store / "meta.parquet")
     labels = np.load(store / "labels.npy")
     try:

@@ -11,7 +11,6 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data import signals
 from aerofdc.data.faults import plan_and_inject
-from aerofdc.errors import InputError
 from aerofdc.io import atomic_dir, write_table
 from aerofdc.report.flight_figures import plot_injection
 from aerofdc.sim.simulate import flight_seed
@@ -21,8 +20,7 @@ def run(cfg: Config) -> None:
     art = Artifacts.of(cfg)
     source = art.flights
     summary_path = source / "flights.csv"
-    if not summary_path.is_file():
-        raise InputError(f"{summary_path}: missing; run the simulate stage first")
+    art.require(summary_path, "simulate")
     flights = pd.read_csv(summary_path)
     plans = []
     with atomic_dir(art.injected) as out:

@@ -15,7 +15,6 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.faults import CLASS_NAMES
 from aerofdc.data.sdi import check_sdi, stack_flight
-from aerofdc.errors import InputError
 from aerofdc.io import atomic_dir, write_array, write_table
 from aerofdc.report.sdi_figures import plot_sdi_examples
 
@@ -24,8 +23,7 @@ def run(cfg: Config) -> None:
     check_sdi(cfg)
     art = Artifacts.of(cfg)
     source = art.injected
-    if not (source / "flights.csv").is_file():
-        raise InputError(f"{source / 'flights.csv'}: missing; run the inject stage first")
+    art.require(source / "flights.csv", "inject")
     flights = pd.read_csv(source / "flights.csv")
     faults = pd.read_parquet(source / "faults.parquet")
     images, labels, metas = [], [], []
