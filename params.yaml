@@ -214,8 +214,8 @@ ablate:
   splitters:
   - random
   - grouped
-  parent_run: null
   rows: data/ablate/rows
 tracking:
   uri: sqlite:///mlflow.db
   experiment: aerofdc
+  parent_run: null

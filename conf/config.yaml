@@ -118,14 +118,17 @@ generalize:           # `make generalize`: random vs grouped vs leave-one-aircra
 
 ablate:               # `make ablate` (aerofdc.stages.ablate): one factor at a time on fold 0
   splitters: [random, grouped]  # validation accuracy of fold 0 of each
-  parent_run: null    # set by `make ablate`: the MLflow run every setting nests under
   rows: data/ablate/rows  # one JSON file per setting done; a rerun skips those
 
 tracking:
   uri: sqlite:///mlflow.db  # MLFLOW_TRACKING_URI in the environment overrides it
   experiment: aerofdc
+  parent_run: null    # an MLflow run id the stage's run (or a sweep's parent run) nests under; `make ablate` sets it
 
 hydra:
+  callbacks:          # a multirun is one parent MLflow run, each job a member run under it
+    sweep_run:
+      _target_: aerofdc.stages.sweep.SweepRun
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

@@ -33,11 +33,14 @@ def stage_env() -> dict[str, str]:
     }
 
 
-def run_pipeline_script(stage: str, *overrides: str, cwd: Path) -> subprocess.CompletedProcess:
+def run_pipeline_script(
+    stage: str, *overrides: str, cwd: Path, multirun: bool = False
+) -> subprocess.CompletedProcess:
     """Run pipelines/<stage>.py as a Hydra app (profile smoke unless overridden) in `cwd`."""
     args = [
         sys.executable,
         str(ROOT / "pipelines" / f"{stage}.py"),
+        *(["-m"] if multirun else []),
         "profile=smoke",
         f"hydra.run.dir={cwd}/hydra",
         *overrides,

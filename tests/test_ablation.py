@@ -33,7 +33,7 @@ def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, mo
     mlflow.set_experiment(cfg.tracking.experiment)
     with mlflow.start_run(run_name="ablation") as parent:
         pass
-    cfg.ablate.parent_run = parent.info.run_id
+    cfg.tracking.parent_run = parent.info.run_id
     row = ablate.run(cfg)
     for splitter in ("random", "grouped"):
         assert 0 <= row[f"{splitter}_val_acc"] <= 1 and row[f"{splitter}_seconds"] > 0

@@ -224,7 +224,6 @@ class Generalize:
 @dataclass
 class Ablate:
     splitters: list[str] = field(default_factory=lambda: ["random", "grouped"])  # fold 0 of each
-    parent_run: str | None = None  # the MLflow run `make ablate` opens; each setting nests below it
     rows: str = "data/ablate/rows"  # one JSON file per setting done (a rerun skips those)
 
 
@@ -232,6 +231,7 @@ class Ablate:
 class Tracking:
     uri: str = "sqlite:///mlflow.db"  # MLFLOW_TRACKING_URI in the environment wins
     experiment: str = "aerofdc"
+    parent_run: str | None = None  # a run id the stage's (or a sweep's) parent run nests under
 
 
 @dataclass

@@ -3,6 +3,10 @@
 The tracking URI defaults to a SQLite file in the project (`sqlite:///mlflow.db`): MLflow's
 file store raises on MLflow >= 3.13. `MLFLOW_TRACKING_URI` in the environment wins over the
 config, so a shared tracking server (PostgreSQL backend) needs no config change.
+
+A Hydra multirun is one more level (aerofdc.stages.sweep): a parent run `sweep <stage> ...`,
+and one member run per job, named and tagged by the job's overrides; the stage logs into its
+member run instead of opening its own parent run.
 """
 
 from __future__ import annotations
@@ -30,11 +34,22 @@ def git_commit() -> str:
     return done.stdout.strip() or "unknown"
 
 
+# MLflow 3 opens an experiment of unknown kind on its GenAI overview ("Send your first trace");
+# this kind opens it on its training runs.
+EXPERIMENT_KIND = "custom_model_development"
+MEMBER_TAG = "sweep_member"  # on a sweep's member runs, which a stage logs into
+_hosting: set[str] = set()  # member runs a stage run already logs into (a second one nests)
+
+
 def setup(uri: str, experiment: str) -> None:
     mlflow.set_tracking_uri(os.environ.get("MLFLOW_TRACKING_URI") or uri)
     # Alembic logs every schema migration of a fresh SQLite store at INFO: noise in stage logs.
     logging.getLogger("alembic").setLevel(logging.WARNING)
-    mlflow.set_experiment(experiment)
+    found = mlflow.set_experiment(experiment)
+    if found.tags.get("mlflow.experimentKind") != EXPERIMENT_KIND:
+        mlflow.MlflowClient().set_experiment_tag(
+            found.experiment_id, "mlflow.experimentKind", EXPERIMENT_KIND
+        )
 
 
 def flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -60,11 +75,25 @@ def metric_values(metrics: dict[str, Any]) -> dict[str, float]:
 
 @contextlib.contextmanager
 def stage_run(
-    stage: str, params: dict[str, Any], tags: dict[str, str] | None = None
+    name: str,
+    params: dict[str, Any],
+    tags: dict[str, str] | None = None,
+    parent_run_id: str | None = None,
 ) -> Iterator[mlflow.ActiveRun]:
-    """The parent run of one stage invocation, tagged with the stage and the git commit."""
+    """The parent run of one stage invocation, `name` saying what it ran (`prune l2`), tagged
+    with the stage (the name's first word) and the git commit. In a sweep member it is the
+    member's run; `parent_run_id` nests it under another run (e.g. `make ablate`'s)."""
+    all_tags = {"stage": name.split()[0], "git_commit": git_commit(), **(tags or {})}
+    active = mlflow.active_run()
+    member = active is not None and active.data.tags.get(MEMBER_TAG)
+    if member and active.info.run_id not in _hosting:
+        _hosting.add(active.info.run_id)
+        mlflow.set_tags(all_tags)
+        mlflow.log_params(flatten(params))
+        yield active
+        return
     with mlflow.start_run(
-        run_name=stage, tags={"stage": stage, "git_commit": git_commit(), **(tags or {})}
+        run_name=name, tags=all_tags, parent_run_id=parent_run_id, nested=active is not None
     ) as run:
         mlflow.log_params(flatten(params))
         yield run

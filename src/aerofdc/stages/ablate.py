@@ -13,9 +13,9 @@ is scored on that fold's validation part only: the test parts stay held out for 
   profile's own values (the base): `python pipelines/ablate.py -m model.arch=vgg16,vgg16_bn`.
 
 Each setting is one nested MLflow run under the parent `ablation` run that `make ablate`
-opens (`ablate.parent_run`), and one row file under `ablate.rows` (data/ablate/rows), named by
-a digest of
-what shapes training: a rerun skips the settings already done. `report` gathers the rows
+opens (`tracking.parent_run`; a training factor's multirun is a sweep run between them), and
+one row file under `ablate.rows` (data/ablate/rows), named by a digest of what shapes
+training: a rerun skips the settings already done. `report` gathers the rows
 into `reports/ablation.csv` and `.md`.
 """
 
@@ -160,14 +160,12 @@ def run(cfg: Config) -> dict[str, Any]:
         return json.loads(row_file.read_text())
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     row: dict[str, Any] = {"data": values["data"], "setting": json.dumps(values, sort_keys=True)}
-    parent = cfg.ablate.parent_run
-    with mlflow.start_run(
-        run_name=f"ablate/{values['data']}",
-        parent_run_id=parent,
-        nested=parent is not None,
-        tags={"stage": "ablate", "git_commit": tracking.git_commit(), "data": values["data"]},
+    with tracking.stage_run(
+        f"ablate data={values['data']}",
+        values,
+        {"data": values["data"]},
+        parent_run_id=cfg.tracking.parent_run,
     ):
-        mlflow.log_params(tracking.flatten(values))
         for splitter in cfg.ablate.splitters:
             row.update(train_fold0(cfg, splitter))
             print(
@@ -356,14 +354,14 @@ def main(argv: list[str] | None = None) -> int:
         base_data = f"paths.data={ABLATE_DIR / next(iter(DATA_SETTINGS))}"
         base_method = f"augment={BASE_METHOD}"
         for name in args.data:  # every data setting with the base training
-            _sweep([f"paths.data={ABLATE_DIR / name}", base_method, f"ablate.parent_run={pid}"])
+            _sweep([f"paths.data={ABLATE_DIR / name}", base_method, f"tracking.parent_run={pid}"])
         for key in args.factors:  # one Hydra multirun per training factor on the base data
             values = f"{key}={','.join(map(str, TRAINING_FACTORS[key]))}"
             _sweep(
                 [
                     "-m",
                     base_data,
-                    f"ablate.parent_run={pid}",
+                    f"tracking.parent_run={pid}",
                     values,
                     *([base_method] if key != "augment" else []),
                 ]
@@ -374,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"paths.data={sized_data(size, args.sizes_on)}",
                     f"augment.image_size={size}",
                     base_method,
-                    f"ablate.parent_run={pid}",
+                    f"tracking.parent_run={pid}",
                 ]
             )
     table = report(base_setting(args.params), Path(load_params(args.params).ablate.rows), args.out)

@@ -99,7 +99,7 @@ def run(cfg: Config) -> None:
     rows, per_class = [], []
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     with tracking.stage_run(
-        "evaluate", {"profile": cfg.profile, "method": method, "threads": threads}
+        f"evaluate {method}", {"profile": cfg.profile, "method": method, "threads": threads}
     ):
         for fold in cfg.folds_to_run():
             test = windows(table, cfg.cv.splitter, fold, "test")

@@ -18,6 +18,7 @@ import json
 import logging
 import time
 from pathlib import Path
+from statistics import fmean
 from typing import Any
 
 import lightning as L
@@ -110,7 +111,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
         "weights": weights,
         "profile": cfg.profile,
     }
-    with tracking.child_run(f"{method}/fold{fold}", tags) as run:
+    with tracking.child_run(f"finetune {method} fold {fold}", tags) as run:
         mlflow.log_params(tracking.flatten(training_config(cfg, method, fold)))
         logged = 0
 
@@ -209,12 +210,13 @@ def run(cfg: Config) -> list[dict[str, Any]]:
         torch.set_num_threads(cfg.train.threads)
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     summaries = []
+    folds = ",".join(map(str, cfg.folds_to_run()))
     with tracking.stage_run(
-        "finetune",
+        f"finetune {','.join(cfg.augment.methods)} fold {folds}",
         {
             "profile": cfg.profile,
             "methods": ",".join(cfg.augment.methods),
-            "folds": ",".join(map(str, cfg.folds_to_run())),
+            "folds": folds,
         },
     ):
         for method in cfg.augment.methods:
@@ -226,4 +228,7 @@ def run(cfg: Config) -> list[dict[str, Any]]:
                     f"(majority class {s['test_majority_rate']:.3f}), val acc {s['val_acc']:.3f}"
                 )
                 summaries.append(s)
+        # the run's own metrics: what a sweep's compare view lines its members up by
+        for key in ("table4_test_acc", "val_acc", "test_f1"):
+            mlflow.log_metric(f"mean_{key}", fmean(s[key] for s in summaries))
     return summaries

@@ -104,7 +104,7 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
     def objective(trial: optuna.Trial):
         ratio = trial.suggest_float("ratio", tu.ratio_min, tu.ratio_max)
         with tracking.child_run(
-            f"{criterion}/trial{trial.number}",
+            f"tune {criterion} trial {trial.number}",
             {"criterion": criterion, "trial": str(trial.number), "method": method},
         ):
             net, history = prune_and_finetune(
@@ -163,7 +163,7 @@ def run(cfg: Config) -> None:
     method = Artifacts.of(cfg).require_picked_method()
     for criterion in cfg.prune.criteria:
         with tracking.stage_run(
-            "prune",
+            f"prune {criterion}",
             {"profile": cfg.profile, "criterion": criterion, "method": method},
             {"criterion": criterion, "method": method},
         ):
@@ -205,7 +205,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
         for fold in cfg.folds_to_run():
             parent = Artifacts.of(cfg).require_parent(method, fold)
             with tracking.child_run(
-                f"{criterion}/fold{fold}",
+                f"prune {criterion} fold {fold}",
                 {
                     "criterion": criterion,
                     "fold": str(fold),

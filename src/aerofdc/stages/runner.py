@@ -6,16 +6,27 @@ dotted overrides, e.g. `augment.methods=[all_tile]`). Without `--params` the sam
 Hydra app over
 conf/ (`python pipelines/NAME.py profile=smoke sdi.stride_s=1`, `-m` for sweeps).
 Either way the config is validated first, and a bad value or input file ends the run with
-one line on stderr and exit status 2.
+one line on stderr and exit status 2; in a multirun it fails that job's MLflow member run
+only, and the sweep goes on (the Hydra callback aerofdc.stages.sweep.SweepRun, which this
+module does not import: DVC stages never load MLflow for it).
 """
 
 from __future__ import annotations
 
 import sys
+import traceback
 from collections.abc import Callable
+from typing import NamedTuple
 
 from aerofdc.config import CONF_DIR, Config, load_params, validate
 from aerofdc.errors import ConfigError, InputError
+
+
+class Failed(NamedTuple):
+    """What a failed multirun job returns to Hydra: the sweep goes on, and the job's MLflow
+    member run is marked FAILED with `error` (aerofdc.stages.sweep.SweepRun.on_job_end)."""
+
+    error: str
 
 
 def _guarded(name: str, fn: Callable[[Config], None], load: Callable[[], Config]) -> None:
@@ -26,6 +37,22 @@ def _guarded(name: str, fn: Callable[[Config], None], load: Callable[[], Config]
         sys.exit(2)  # SystemExit passes through Hydra's own error report
 
 
+def _sweep_job(
+    name: str, fn: Callable[[Config], None], load: Callable[[], Config]
+) -> None | Failed:
+    """One multirun job: a failure is reported and returned, not raised, since Hydra's sweeper
+    would end the sweep on an exception (or on SystemExit) before its end-of-sweep callbacks."""
+    try:
+        fn(load())
+    except (ConfigError, InputError) as e:
+        print(f"{name}: error: {e}", file=sys.stderr)
+        return Failed(str(e))
+    except Exception as e:  # a bug, not a bad value: its traceback, and the sweep goes on
+        traceback.print_exc()
+        return Failed(f"{type(e).__name__}: {e}")
+    return None
+
+
 def run_stage(name: str, fn: Callable[[Config], None]) -> None:
     argv = sys.argv[1:]
     if argv[:1] == ["--params"]:
@@ -34,10 +61,17 @@ def run_stage(name: str, fn: Callable[[Config], None]) -> None:
         _guarded(name, fn, lambda: load_params(argv[1], overrides=argv[2:]))
         return
     import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
     from omegaconf import DictConfig
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-    def app(raw: DictConfig) -> None:
+    def app(raw: DictConfig) -> None | Failed:
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
+            return _sweep_job(name, fn, lambda: validate(raw))
         _guarded(name, fn, lambda: validate(raw))
+        return None
 
-    app()
+    # Hydra names the job after the module of its task function: the calling pipelines/ script,
+    # not this file (the name of the job's log file and of the sweep's MLflow runs)
+    app.__module__ = f"pipelines.{name}"
+    hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")(app)()
