@@ -69,8 +69,15 @@ def test_a_fixed_ratio_skips_tuning(pruned):
 def test_trials_and_folds_are_nested_mlflow_runs(pruned):
     runs = mlflow_runs(pruned, "tags.stage = 'prune'")
     names = {r.data.tags.get("mlflow.runName") for r in runs}
-    assert {"taylor/trial0", "taylor/trial1", "taylor/fold0", "taylor/fold1", "l1/fold0"} <= names
-    children = [r for r in runs if r.data.tags.get("mlflow.runName") == "taylor/fold0"]
+    assert {
+        "prune taylor",
+        "tune taylor trial 0",
+        "tune taylor trial 1",
+        "prune taylor fold 0",
+        "prune taylor fold 1",
+        "prune l1 fold 0",
+    } <= names
+    children = [r for r in runs if r.data.tags.get("mlflow.runName") == "prune taylor fold 0"]
     assert children and all(r.data.tags.get("mlflow.parentRunId") for r in children)
 
 
