@@ -114,6 +114,18 @@ def test_unknown_key_in_params_file_is_refused(tmp_path):
         validate(OmegaConf.create(text))
 
 
+def test_a_config_that_is_a_list_is_refused_in_one_line(tmp_path):
+    # once a TypeError from ListConfig.pop and an OmegaConf merge error, not ConfigError
+    from omegaconf import OmegaConf
+
+    with pytest.raises(ConfigError, match="^config: a mapping of sections expected, got a list$"):
+        validate(OmegaConf.create("[1, 2]"))
+    path = tmp_path / "params.yaml"
+    path.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="params.yaml: a mapping of sections expected"):
+        load_params(path)
+
+
 def test_stage_reports_a_bad_value_in_one_line_and_exits_2(tmp_path):
     done = run_pipeline_script("stack", "sdi.min_fault_s=45", cwd=tmp_path)
     assert done.returncode == 2

@@ -24,11 +24,11 @@ from aerofdc.io import atomic_file
 from aerofdc.logs.flightlog import MAX_GAP_S, FlightLog, read_log, write_log
 
 
-def _read(args) -> FlightLog:
+def _read(args: argparse.Namespace) -> FlightLog:
     return read_log(args.log, args.map, max_gap_s=args.max_gap_s, allow_gaps=args.allow_gaps)
 
 
-def _classify(args):
+def _classify(args: argparse.Namespace) -> tuple[FlightLog, str, pd.DataFrame, float]:
     from aerofdc.logs.detect import classify_log, default_model, load_detector
 
     log = _read(args)
@@ -47,7 +47,7 @@ def _classify(args):
     return log, model, windows, rate
 
 
-def detect(args) -> None:
+def detect(args: argparse.Namespace) -> None:
     from aerofdc.logs.detect import episodes
 
     log, model, windows, rate = _classify(args)
@@ -71,7 +71,7 @@ def detect(args) -> None:
         print(found.to_string(index=False))
 
 
-def simulate_log(args) -> None:
+def simulate_log(args: argparse.Namespace) -> None:
     from aerofdc.config import compose, validate
     from aerofdc.sim.simulate import FlightDiverged, check_flights, fly, inject_seeded
 
@@ -101,7 +101,7 @@ def simulate_log(args) -> None:
     )
 
 
-def evaluate_log(args) -> None:
+def evaluate_log(args: argparse.Namespace) -> None:
     from aerofdc.logs.detect import log_measures, read_labels
 
     faults = read_labels(Path(args.labels))

@@ -16,9 +16,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from aerofdc.errors import ConfigError
@@ -289,17 +289,19 @@ def check(ok: bool, key: str, message: str) -> None:
         raise ConfigError(f"{key}: {message}")
 
 
-def validate(raw: DictConfig | dict) -> Config:
+def validate(raw: DictConfig | ListConfig | dict[str, Any]) -> Config:
     """Typed, checked config; raises ConfigError with one line naming the key."""
-    raw = (
-        OmegaConf.create(OmegaConf.to_container(raw, resolve=True))
-        if isinstance(raw, DictConfig)
-        else OmegaConf.create(raw)
-    )
-    raw.pop("hydra", None)
+    if isinstance(raw, ListConfig):  # a YAML list where the sections belong
+        raise ConfigError("config: a mapping of sections expected, got a list")
+    if isinstance(raw, DictConfig):
+        # to_container's stubs allow a list or None; a DictConfig gives a dict
+        raw = cast(dict[str, Any], OmegaConf.to_container(raw, resolve=True))
+    conf = OmegaConf.create(raw)
+    conf.pop("hydra", None)
     try:
-        typed = OmegaConf.merge(OmegaConf.structured(Config), raw)
-        cfg: Config = OmegaConf.to_object(typed)
+        typed = OmegaConf.merge(OmegaConf.structured(Config), conf)
+        # to_object's stubs allow any container; a structured Config merge gives a Config
+        cfg = cast(Config, OmegaConf.to_object(typed))
     except OmegaConfBaseException as e:
         key = getattr(e, "full_key", None) or "config"
         reason = str(e).splitlines()[0]
@@ -314,10 +316,10 @@ def validate(raw: DictConfig | dict) -> Config:
     for name, a in cfg.aircraft.items():
         k = f"aircraft.{name}"
         check(a.mass_kg > 0, f"{k}.mass_kg", f"must be > 0, got {a.mass_kg}")
-        for e in a.envelope:
+        for limit in a.envelope:
             check(
-                e in envelope_names,
-                f"{k}.envelope.{e}",
+                limit in envelope_names,
+                f"{k}.envelope.{limit}",
                 f"unknown limit; known: {', '.join(sorted(envelope_names))}",
             )
     s = cfg.simulate
@@ -444,11 +446,11 @@ def _validate_training(cfg: Config) -> None:
     for layer in gc.layers:
         check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
     ge = cfg.generalize
-    for m in ge.models:
+    for name in ge.models:
         check(
-            m in GENERALIZE_MODELS,
+            name in GENERALIZE_MODELS,
             "generalize.models",
-            f"unknown model {m!r}; known: {', '.join(GENERALIZE_MODELS)}",
+            f"unknown model {name!r}; known: {', '.join(GENERALIZE_MODELS)}",
         )
     check(
         ge.shallow_epochs >= 1,
@@ -480,7 +482,10 @@ def _validate_training(cfg: Config) -> None:
 
 def as_dict(obj: Any) -> Any:
     """A dataclass config section as plain dicts and lists (for pickling to workers)."""
-    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+    # is_dataclass is true of a dataclass type too, which asdict refuses
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.asdict(obj)
+    return obj
 
 
 def load_params(path: str | Path, overrides: list[str] | None = None) -> Config:
@@ -489,6 +494,8 @@ def load_params(path: str | Path, overrides: list[str] | None = None) -> Config:
     if not path.is_file():
         raise ConfigError(f"{path}: no such params file (run `make params`)")
     raw = OmegaConf.load(path)
+    if not isinstance(raw, DictConfig):  # OmegaConf would fail to merge a list, naming no key
+        raise ConfigError(f"{path}: a mapping of sections expected, got a list")
     absent = object()
     for item in overrides or []:
         key, sep, _ = item.partition("=")

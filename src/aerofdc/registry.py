@@ -4,9 +4,11 @@ project's own model file (widths + metadata + state dict) and classifies raw 15 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import mlflow
 import numpy as np
+from mlflow.pyfunc import PythonModel, PythonModelContext
 
 from aerofdc.data.sdi import N_COLUMNS, N_ROWS
 from aerofdc.io import sha256_file
@@ -16,13 +18,20 @@ from aerofdc.nets.modelfile import load_model_file
 FILE_TAG = "model_sha256"  # a version's model file, so a rerun of the same net reuses it
 
 
-class FdcPyfunc(mlflow.pyfunc.PythonModel):
+class FdcPyfunc(PythonModel):
     """predict(SDIs [N, 15, 31] or [N, 465]) -> class probabilities [N, 10]."""
 
-    def load_context(self, context) -> None:
+    def load_context(self, context: PythonModelContext) -> None:
         self.net, self.meta = load_model_file(context.artifacts["model_file"])
 
-    def predict(self, context, model_input, params=None):
+    # MLflow reads these hints: an ndarray input turns its schema inference and input checks
+    # off, as no hints did
+    def predict(
+        self,
+        context: PythonModelContext,
+        model_input: np.ndarray,
+        params: dict[str, Any] | None = None,
+    ) -> np.ndarray:
         sdi = np.asarray(model_input, dtype=np.float32).reshape(-1, N_ROWS, N_COLUMNS)
         return predict(self.net, self.meta, sdi)
 

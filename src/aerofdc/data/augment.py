@@ -24,11 +24,15 @@ Choices where the paper is ambiguous:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from aerofdc.config import Config, check
 from aerofdc.data.sdi import N_COLUMNS, N_ROWS
+
+if TYPE_CHECKING:  # for the annotations only: inflate imports torch where it runs
+    import torch
 
 M_ROWS, N_COLS = N_ROWS, N_COLUMNS  # the SDI's m x n, in the paper's letters
 
@@ -102,7 +106,7 @@ def index_map(method: str, size: int = 224) -> np.ndarray:
     return out
 
 
-def inflate(sdi, index):
+def inflate(sdi: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     """Gather a batch of SDIs [B, 15, 31] into images [B, 1, S, S] (torch, on sdi's device).
 
     `index` is an `index_map` as a torch LongTensor on the same device."""
@@ -120,7 +124,7 @@ def inflate_numpy(sdi: np.ndarray, index: np.ndarray) -> np.ndarray:
     return flat[:, index]
 
 
-def to_images(sdi, index, mean: float, std: float):
+def to_images(sdi: torch.Tensor, index: torch.Tensor, mean: float, std: float) -> torch.Tensor:
     """Network input from a batch of SDIs [B, 15, 31]: the gather, then the net's normalisation.
 
     Zero padding becomes (0 - mean) / std, exactly as a black border of a normalised photo.

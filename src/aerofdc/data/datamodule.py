@@ -9,6 +9,7 @@ end of every epoch, and both parts are seen together after each training epoch.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import lightning as L
@@ -18,14 +19,16 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from aerofdc.artifacts import Artifacts
+from aerofdc.config import Config
 from aerofdc.data import folds as folds_mod
 from aerofdc.data.augment import to_images
 from aerofdc.errors import InputError
 
 VAL, TEST = 0, 1  # indices of the validation loaders
+Batch = tuple[torch.Tensor, torch.Tensor]  # (SDIs or images, labels)
 
 
-class WindowDataset(Dataset):
+class WindowDataset(Dataset[tuple[torch.Tensor, int]]):
     """(SDI [15, 31] float32, label) for the chosen window indices of the store."""
 
     def __init__(self, sdi: np.ndarray, labels: np.ndarray, windows: np.ndarray):
@@ -34,7 +37,7 @@ class WindowDataset(Dataset):
     def __len__(self) -> int:
         return len(self.windows)
 
-    def __getitem__(self, i: int):
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, int]:
         w = self.windows[i]
         return torch.from_numpy(np.array(self.sdi[w])), int(self.labels[w])
 
@@ -52,7 +55,7 @@ class EpochShuffle(Sampler[int]):
     def __len__(self) -> int:
         return self.n
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[int]:
         generator = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
         return iter(torch.randperm(self.n, generator=generator).tolist())
 
@@ -163,11 +166,11 @@ class SdiDataModule(L.LightningDataModule):
             loaders.append(self._loader("test", self.eval_batch_size, False))
         return loaders
 
-    def images(self, batch):
+    def images(self, batch: Batch) -> Batch:
         """A (SDIs, labels) batch from a loader as network input, on the SDIs' device."""
         return self.on_after_batch_transfer(batch, 0)
 
-    def on_after_batch_transfer(self, batch, dataloader_idx: int):
+    def on_after_batch_transfer(self, batch: Batch, dataloader_idx: int) -> Batch:
         sdi, labels = batch
         if self.index is None:
             return ((sdi - self.mean) / self.std)[:, None], labels
@@ -177,7 +180,7 @@ class SdiDataModule(L.LightningDataModule):
 
 
 def datamodule_for(
-    cfg, method: str, fold: int, score_test: bool = True, train_fraction: float = 1.0
+    cfg: Config, method: str, fold: int, score_test: bool = True, train_fraction: float = 1.0
 ) -> SdiDataModule:
     """The SDI store of a Config (`cfg`) as one method x fold of `cfg.cv.splitter` (test part
     scored unless tuning; `train_fraction` < 1 keeps a seeded random subset of the training

@@ -141,7 +141,7 @@ def plan_faults(
         start = rng.uniform(b0, b1 - min_duration_s)
         end = rng.uniform(start + min_duration_s, b1)
         rows.append((i, int(case), start, end, *_draw_magnitudes(FAULT_CASES[int(case)], rng)))
-    dtypes = {"fault_id": np.int64, "case": np.int64}
+    dtypes: dict[str, type[np.generic]] = {"fault_id": np.int64, "case": np.int64}
     dtypes |= dict.fromkeys(("start_s", "end_s", *MAG_COLUMNS), np.float64)
     return pd.DataFrame(rows, columns=list(PLAN_COLUMNS)).astype(dtypes)
 

@@ -40,7 +40,7 @@ META_COLUMNS = (
 )
 
 
-def fault_region(meta_row) -> np.ndarray:
+def fault_region(meta_row: pd.Series) -> np.ndarray:
     """[15, 31] mask of one window's fault: the faulty sensor rows x the columns where it is active.
 
     `meta_row` is a row of the stack stage's meta table; a fault-free window has an empty mask.

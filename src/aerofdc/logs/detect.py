@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import torch
+from torch import nn
 
 from aerofdc.artifacts import Artifacts
 from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
@@ -44,7 +45,7 @@ def default_model(art: Artifacts | None = None) -> str:
     return json.loads(best.read_text())["pruned"]
 
 
-def load_detector(model: str):
+def load_detector(model: str) -> tuple[nn.Module, ModelMeta]:
     """(net, metadata) from a model file (aerofdc.nets.modelfile) or an MLflow model URI
     (`models:/aerofdc-vgg16-fdc@best`, `runs:/<id>/model`) of the registry's pyfunc."""
     if ":/" in model:
@@ -89,7 +90,7 @@ def log_windows(
 
 def classify_log(
     log: FlightLog,
-    net,
+    net: nn.Module,
     meta: ModelMeta,
     rule: tuple[int, int] | None = None,
 ) -> tuple[pd.DataFrame, float]:
@@ -274,7 +275,7 @@ def validation_spans(
 
 
 def choose_rule(
-    net, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]], min_fault_s: float
+    net: nn.Module, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]], min_fault_s: float
 ) -> tuple[dict[str, int], pd.DataFrame]:
     """The persistence rule for `net` on validation `spans` (aerofdc.logs.persistence.choose)."""
     scored = [(classify_log(log, net, meta, rule=(1, 1))[0], faults) for log, faults in spans]

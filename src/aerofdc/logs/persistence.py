@@ -8,6 +8,9 @@ model file's metadata (`persistence: {k, n}`); `aerofdc detect --k --n` override
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
@@ -50,7 +53,9 @@ def declare(case: np.ndarray, run: np.ndarray, k: int, n: int) -> np.ndarray:
 
 
 def choose(
-    scored: list[tuple[pd.DataFrame, pd.DataFrame]], measure, stride_s: float
+    scored: list[tuple[pd.DataFrame, pd.DataFrame]],
+    measure: Callable[[pd.DataFrame, pd.DataFrame], tuple[dict[str, Any], pd.DataFrame]],
+    stride_s: float,
 ) -> tuple[dict[str, int], pd.DataFrame]:
     """The rule of GRID that detects most faults with at most MAX_FALSE_ALARMS_PER_HOUR on the
     fault-free windows, then the shortest median delay (if none is within it: fewest false

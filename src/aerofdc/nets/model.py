@@ -14,7 +14,9 @@ import contextlib
 import logging
 import socket
 from collections import OrderedDict
+from collections.abc import Iterator
 from pathlib import Path
+from typing import cast
 from urllib.parse import urlparse
 
 import torch
@@ -49,7 +51,8 @@ def _init_like_torchvision(model: nn.Module) -> None:
     for m in model.modules():
         if isinstance(m, nn.Conv2d):
             nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
-            nn.init.zeros_(m.bias)
+            if m.bias is not None:  # make_layers' convs have one; a Conv2d may not
+                nn.init.zeros_(m.bias)
         elif isinstance(m, nn.BatchNorm2d):
             nn.init.ones_(m.weight)
             nn.init.zeros_(m.bias)
@@ -124,16 +127,33 @@ def build_from_widths(
     return model
 
 
+# torch types a submodule reached as an attribute as `Tensor | Module`; these three name what
+# build_from_widths put there, once.
+def features_of(model: nn.Module) -> nn.Sequential:
+    """The 13 convs (with their ReLUs, max-pools and, in vgg16_bn, BatchNorm2ds) of a VGG16-FDC."""
+    return cast(nn.Sequential, model.features)
+
+
+def classifier_of(model: nn.Module) -> nn.Sequential:
+    """Linear-ReLU-Dropout-Linear-ReLU-Dropout-Linear of a VGG16-FDC."""
+    return cast(nn.Sequential, model.classifier)
+
+
+def head_of(model: nn.Module) -> nn.Linear:
+    """The `num_classes`-way last Linear of a VGG16-FDC."""
+    return cast(nn.Linear, classifier_of(model)[-1])
+
+
 def widths_of(model: nn.Module) -> tuple[list[int], list[int]]:
     """The 13 conv and 2 hidden Linear widths of a VGG16-FDC (pruned or not)."""
-    convs = [m.out_channels for m in model.features if isinstance(m, nn.Conv2d)]
-    linears = [m for m in model.classifier if isinstance(m, nn.Linear)]
+    convs = [m.out_channels for m in features_of(model) if isinstance(m, nn.Conv2d)]
+    linears = [m for m in classifier_of(model) if isinstance(m, nn.Linear)]
     return convs, [m.out_features for m in linears[:-1]]
 
 
 def has_batch_norm(model: nn.Module) -> bool:
     """Whether a VGG16-FDC is the vgg16_bn layout."""
-    return any(isinstance(m, nn.BatchNorm2d) for m in model.features)
+    return any(isinstance(m, nn.BatchNorm2d) for m in features_of(model))
 
 
 def arch_of(model: nn.Module) -> str:
@@ -141,7 +161,7 @@ def arch_of(model: nn.Module) -> str:
 
 
 def dropout_of(model: nn.Module) -> float:
-    return next(m.p for m in model.classifier if isinstance(m, nn.Dropout))
+    return next(m.p for m in classifier_of(model) if isinstance(m, nn.Dropout))
 
 
 def conv_blocks(model: nn.Module) -> list[nn.Module]:
@@ -151,8 +171,8 @@ def conv_blocks(model: nn.Module) -> list[nn.Module]:
     with batch norm the conv's own output has an arbitrary scale and offset, the BN output
     is what the ReLU and every later layer see.
     """
-    layers = list(model.features)
-    blocks = []
+    layers = list(features_of(model))
+    blocks: list[nn.Module] = []
     for i, m in enumerate(layers):
         if isinstance(m, nn.Conv2d):
             follows = layers[i + 1] if i + 1 < len(layers) else None
@@ -190,7 +210,7 @@ def _unavailable_message(arch: str) -> str:
 
 
 @contextlib.contextmanager
-def _socket_timeout(seconds: float):
+def _socket_timeout(seconds: float) -> Iterator[None]:
     """torch.hub opens its download with no timeout, i.e. the process-wide socket default."""
     old = socket.getdefaulttimeout()
     socket.setdefaulttimeout(seconds)
@@ -203,7 +223,7 @@ def _socket_timeout(seconds: float):
 def _check_full_width(model: nn.Module) -> None:
     """Raise ValueError unless `model` has width-1.0 shapes (head aside); costs no memory."""
     with torch.device("meta"):
-        ref = build_vgg16_fdc(num_classes=model.classifier[-1].out_features, arch=arch_of(model))
+        ref = build_vgg16_fdc(num_classes=head_of(model).out_features, arch=arch_of(model))
     ref_shapes = {k: v.shape for k, v in ref.state_dict().items()}
     shapes = {k: v.shape for k, v in model.state_dict().items()}
     if shapes != ref_shapes:

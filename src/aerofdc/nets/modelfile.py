@@ -22,7 +22,14 @@ from torch import nn
 
 from aerofdc.data.augment import index_map, to_images
 from aerofdc.io import atomic_file
-from aerofdc.nets.model import DROPOUT, build_from_widths, dropout_of, has_batch_norm, widths_of
+from aerofdc.nets.model import (
+    DROPOUT,
+    build_from_widths,
+    dropout_of,
+    has_batch_norm,
+    head_of,
+    widths_of,
+)
 
 FORMAT = "aerofdc.vgg16_fdc/1"
 
@@ -69,7 +76,7 @@ def save_model_file(path: str | Path, model: nn.Module, meta: ModelMeta) -> None
         "hidden_widths": hidden,
         "batch_norm": has_batch_norm(model),
         "dropout": dropout_of(model),
-        "num_classes": model.classifier[-1].out_features,
+        "num_classes": head_of(model).out_features,
         "metadata": meta.to_dict(),
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
     }

@@ -14,18 +14,20 @@ import logging
 import math
 import pickle
 import warnings
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import lightning as L
 import torch
+from lightning.pytorch.utilities.types import OptimizerLRSchedulerConfig
 from torch import nn
 from torchmetrics import MeanMetric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
 
 from aerofdc.config import Config, Train, check
 from aerofdc.data.augment import check_augment
-from aerofdc.data.datamodule import TEST, VAL
+from aerofdc.data.datamodule import TEST, VAL, Batch
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.data.folds import check_splitters
 from aerofdc.io import atomic_file
@@ -93,14 +95,21 @@ class FdcModule(L.LightningModule):
             images = images.contiguous(memory_format=torch.channels_last)
         return self.net(images)
 
-    def _score(self, split: str, batch) -> torch.Tensor:
+    # ModuleDict's items are typed Module; these name what __init__ put there
+    def _loss(self, split: str) -> MeanMetric:
+        return cast(MeanMetric, self.losses[f"{split}_split"])
+
+    def _metrics(self, split: str) -> MetricCollection:
+        return cast(MetricCollection, self.metrics[f"{split}_split"])
+
+    def _score(self, split: str, batch: Batch) -> torch.Tensor:
         images, labels = batch
         logits = self(images)
         # label smoothing shapes the training loss only; val/test losses stay plain cross-entropy
         smoothing = self.label_smoothing if split == "train" else 0.0
         loss = nn.functional.cross_entropy(logits, labels, label_smoothing=smoothing)
-        self.losses[f"{split}_split"].update(loss.detach(), weight=len(labels))
-        self.metrics[f"{split}_split"].update(logits.detach(), labels)
+        self._loss(split).update(loss.detach(), weight=len(labels))
+        self._metrics(split).update(logits.detach(), labels)
         return loss
 
     def on_train_epoch_start(self) -> None:
@@ -108,12 +117,12 @@ class FdcModule(L.LightningModule):
         # masks the uninterrupted one would (the shuffle is per epoch too: data.EpochShuffle).
         torch.manual_seed(self.seed * 100_003 + self.current_epoch)
 
-    def training_step(self, batch, batch_idx: int) -> torch.Tensor:
+    def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         loss = self._score("train", batch)
         self.log("loss", loss.detach(), prog_bar=True, on_step=True, on_epoch=False)
         return loss
 
-    def validation_step(self, batch, batch_idx: int, dataloader_idx: int = 0) -> None:
+    def validation_step(self, batch: Batch, batch_idx: int, dataloader_idx: int = 0) -> None:
         self._score({VAL: "val", TEST: "test"}[dataloader_idx], batch)
 
     def on_validation_epoch_end(self) -> None:
@@ -122,7 +131,7 @@ class FdcModule(L.LightningModule):
             return
         row: dict[str, float] = {"epoch": self.current_epoch + 1}
         for split in SPLITS:
-            loss, metrics = self.losses[f"{split}_split"], self.metrics[f"{split}_split"]
+            loss, metrics = self._loss(split), self._metrics(split)
             if loss.update_count == 0:  # e.g. no test loader: tuning never sees test data
                 continue
             row[f"{split}_loss"] = float(loss.compute())
@@ -147,12 +156,13 @@ class FdcModule(L.LightningModule):
             f"train.optimizer: unknown {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}"
         )
 
-    def configure_optimizers(self):
+    def configure_optimizers(self) -> torch.optim.Optimizer | OptimizerLRSchedulerConfig:
         optimizer = self._optimizer()
         if self.scheduler == "none":
             return optimizer
         steps = max(1, int(self.trainer.estimated_stepping_batches))
         warmup = self.warmup_fraction
+        schedule: torch.optim.lr_scheduler.LRScheduler
         if (
             self.scheduler == "onecycle"
         ):  # lr rises to train.lr over the warm-up share, then anneals
@@ -186,7 +196,7 @@ class FdcModule(L.LightningModule):
 def fdc_module(net: nn.Module, t: Train, **changes: Any) -> FdcModule:
     """An FdcModule with the recipe of `t` (train config section); `changes` override single
     settings, e.g. the shallow baseline's own optimiser and lr."""
-    recipe = {
+    recipe: dict[str, Any] = {
         "optimizer": t.optimizer,
         "lr": t.lr,
         "momentum": t.momentum,
@@ -205,10 +215,16 @@ class EpochEnd(L.Callback):
     leaves the previous checkpoint intact; Lightning's ModelCheckpoint writes in place), then
     hand the epoch's history row to `on_row` (history.csv, MLflow)."""
 
-    def __init__(self, checkpoint: Path, on_row, extra: dict[str, Any]):
+    def __init__(
+        self,
+        checkpoint: Path,
+        on_row: Callable[[list[dict[str, float]]], None],
+        extra: dict[str, Any],
+    ):
         self.checkpoint, self.on_row, self.extra = Path(checkpoint), on_row, extra
 
-    def on_train_epoch_end(self, trainer: L.Trainer, module: FdcModule) -> None:
+    def on_train_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        assert isinstance(module, FdcModule)  # attached to FdcModule fits only: reads history
         with atomic_file(self.checkpoint) as tmp:
             trainer.save_checkpoint(
                 tmp, weights_only=False
@@ -246,7 +262,7 @@ def table4_accuracy(history: list[dict[str, float]], last: int = 5) -> float:
 def make_trainer(
     t: Train,
     epochs: int | None = None,
-    callbacks=(),
+    callbacks: Iterable[L.Callback] = (),
     progress: bool = True,
     root: Path | None = None,
 ) -> L.Trainer:
@@ -257,7 +273,8 @@ def make_trainer(
         max_epochs=t.epochs if epochs is None else epochs,
         accelerator=t.accelerator,
         devices=1,
-        precision=resolve_precision(t.precision, t.accelerator),
+        # a config string: Trainer checks it against its Literal of names when it starts
+        precision=resolve_precision(t.precision, t.accelerator),  # type: ignore[arg-type]
         logger=False,
         enable_checkpointing=False,
         enable_model_summary=False,
@@ -273,7 +290,7 @@ def fit(
     datamodule: L.LightningDataModule,
     t: Train,
     epochs: int | None = None,
-    callbacks=(),
+    callbacks: Iterable[L.Callback] = (),
     progress: bool = True,
 ) -> FdcModule:
     """Train `module` on `datamodule` with make_trainer's Trainer; returns `module` (its

@@ -28,17 +28,17 @@ import torch_pruning as tp
 from torch import nn
 
 from aerofdc.config import Config, check
-from aerofdc.nets.model import conv_blocks, relus_out_of_place
+from aerofdc.nets.model import conv_blocks, features_of, head_of, relus_out_of_place
 
 CRITERIA = ("random", "l1", "l2", "taylor")  # the importance of each name: importance_for
 
 __all__ = ["CRITERIA", "ActivationTaylorImportance", "check_pruning", "importance_for", "prune"]
 
 
-def _scored_layers(model: nn.Module) -> dict[nn.Module, nn.Module]:
+def _scored_layers(model: nn.Module) -> dict[nn.Conv2d | nn.Linear, nn.Module]:
     """Each pruned layer (every conv, every Linear but the head) -> the module whose output
     is its z: the layer itself, or a conv's BatchNorm2d in vgg16_bn."""
-    convs = [m for m in model.features if isinstance(m, nn.Conv2d)]
+    convs = [m for m in features_of(model) if isinstance(m, nn.Conv2d)]
     linears = [m for m in model.modules() if isinstance(m, nn.Linear)]
     return dict(zip(convs, conv_blocks(model), strict=True)) | {m: m for m in linears[:-1]}
 
@@ -68,8 +68,8 @@ class ActivationTaylorImportance(tp.importance.Importance):
         C is the cross-entropy of the batch."""
         layers = _scored_layers(model)
 
-        def keep_output(module, output):
-            def on_grad(grad):
+        def keep_output(module: nn.Module, output: torch.Tensor) -> None:
+            def on_grad(grad: torch.Tensor) -> None:
                 per_sample = (
                     (grad * output).flatten(2).mean(2) if output.dim() == 4 else grad * output
                 )
@@ -107,7 +107,7 @@ class ActivationTaylorImportance(tp.importance.Importance):
         return self.sums[module] / self.samples
 
     @torch.no_grad()
-    def __call__(self, group) -> torch.Tensor:
+    def __call__(self, group: tp.dependency.Group) -> torch.Tensor:
         dep, idxs = group[0]  # the root: the layer whose output channels the group removes
         return self.scores(dep.target.module)[list(idxs)]
 
@@ -155,7 +155,7 @@ def prune(
         pruning_ratio_dict=_layer_ratios(model, ratio, min_channels),
         global_pruning=False,
         iterative_steps=1,
-        ignored_layers=[model.classifier[-1]],
+        ignored_layers=[head_of(model)],
     )
     pruner.step()
     return model

@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from aerofdc.io import atomic_file
@@ -22,7 +23,7 @@ def save_figure(fig: Figure, path: Path) -> None:
         fig.savefig(tmp, format="png", dpi=150)
 
 
-def outline(ax, mask: np.ndarray, width: float = 0.8) -> None:
+def outline(ax: Axes, mask: np.ndarray, width: float = 0.8) -> None:
     """Outline a boolean mask (a fault region) in red."""
     if mask.any():
         ax.contour(mask.astype(float), levels=[0.5], colors="red", linewidths=width)

@@ -25,7 +25,7 @@ def installed_root() -> Path:
     return Path(jsbsim.get_default_root_dir())
 
 
-def _patch(tree: ET.ElementTree, patches: tuple[str, ...]) -> None:
+def _patch(tree: ET.ElementTree[ET.Element], patches: tuple[str, ...]) -> None:
     root = tree.getroot()
     for name in patches:
         if name not in PATCHES:

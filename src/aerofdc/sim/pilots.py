@@ -171,8 +171,10 @@ class Pilot:
 class Autopilot(Pilot):
     """Altitude, heading and speed holds; new commanded values every `change_every_s`."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(
+        self, cfg: Flight, gains: Gains, rng: np.random.Generator, dt: float, psi0: float
+    ) -> None:
+        super().__init__(cfg, gains, rng, dt, psi0)
         self.base_altitude, self.base_speed = self.altitude, self.speed
         self.next_change = self._interval()
 
@@ -194,8 +196,10 @@ class Autopilot(Pilot):
 class ManualPilot(Pilot):
     """Random pitch/bank targets held a few seconds, followed with lag, in an altitude band."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(
+        self, cfg: Flight, gains: Gains, rng: np.random.Generator, dt: float, psi0: float
+    ) -> None:
+        super().__init__(cfg, gains, rng, dt, psi0)
         self.theta_offset, self.phi_target, self.next_change = 0.0, 0.0, 0.0
         self.theta_cmd = self.phi_cmd = 0.0
 
@@ -222,8 +226,10 @@ class ManualPilot(Pilot):
 class CircuitPilot(ManualPilot):
     """Landing/take-off cycles: climb, downwind, turn to final, approach, go-around."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(
+        self, cfg: Flight, gains: Gains, rng: np.random.Generator, dt: float, psi0: float
+    ) -> None:
+        super().__init__(cfg, gains, rng, dt, psi0)
         self.runway = self.heading
         self.phase, self.phase_t = "climb", 0.0
 

@@ -15,6 +15,7 @@ import time
 import zlib
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -26,6 +27,9 @@ from aerofdc.data.faults import plan_and_inject
 from aerofdc.sim import jsbsim_models
 from aerofdc.sim.pilots import PILOTS, Gains, Pilot, State
 
+if TYPE_CHECKING:  # for the annotations only: fly imports jsbsim where it runs
+    import jsbsim
+
 FT, KT, LB = 0.3048, 0.514444, 0.45359237
 SIM_HZ = 120  # JSBSim's default integration rate
 EARTH_A, EARTH_E2 = 6378137.0, 6.69437999014e-3  # WGS-84
@@ -33,6 +37,8 @@ EARTH_A, EARTH_E2 = 6378137.0, 6.69437999014e-3  # WGS-84
 
 class FlightDiverged(RuntimeError):
     """A flight left its envelope; the message names flight, time and cause."""
+
+    trace: list[tuple[float, ...]]  # set by `fly`: the rows recorded so far
 
 
 @dataclass
@@ -68,7 +74,7 @@ def _ned_scale(lat0: float) -> tuple[float, float]:
     return meridian, normal * math.cos(lat0)
 
 
-def _set_mass(fdm, target_kg: float) -> float:
+def _set_mass(fdm: jsbsim.FGFDMExec, target_kg: float) -> float:
     """Scale the fuel load towards the paper's mass; the model's empty weight is a floor."""
     tanks = [
         line.split()[0]
@@ -87,7 +93,7 @@ def _set_mass(fdm, target_kg: float) -> float:
     return (dry + fuel * scale) * LB
 
 
-def _state(fdm, t: float) -> State:
+def _state(fdm: jsbsim.FGFDMExec, t: float) -> State:
     return State(
         t=t,
         h_agl=fdm["position/h-agl-ft"] * FT,
@@ -190,7 +196,7 @@ def fly(
     n_steps = round((settle_s + duration_s) * SIM_HZ)
     env = {**asdict(sim.envelope), **aircraft.envelope}  # the aircraft's own limits first
 
-    rows: list[tuple] = []
+    rows: list[tuple[float, ...]] = []
     origin = None
     wall0 = time.perf_counter()
     for step in range(n_steps + 1):
@@ -261,7 +267,9 @@ def measure(true: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return measured
 
 
-def _fly_task(task: tuple) -> tuple[str, FlightResult | FlightDiverged]:
+def _fly_task(
+    task: tuple[str, Flight, Aircraft, Simulate, int],
+) -> tuple[str, FlightResult | FlightDiverged]:
     name, flight, aircraft, sim, seed = task
     try:
         return name, fly(name, flight, aircraft, sim, seed)
@@ -269,7 +277,7 @@ def _fly_task(task: tuple) -> tuple[str, FlightResult | FlightDiverged]:
         return name, FlightDiverged(str(diverged))  # without the trace: keep the pickle small
 
 
-def fly_all(cfg) -> Iterator[FlightResult | FlightDiverged]:
+def fly_all(cfg: Config) -> Iterator[FlightResult | FlightDiverged]:
     """Fly every configured flight in `cfg.simulate.workers` processes, with a progress bar.
     Yields results as flights finish; a diverged flight yields its FlightDiverged."""
     tasks = [
@@ -279,6 +287,7 @@ def fly_all(cfg) -> Iterator[FlightResult | FlightDiverged]:
     total_s = sum(f.duration_min * 60 for f in cfg.flights.values())
     workers = min(cfg.simulate.workers, len(tasks))
     with tqdm(total=round(total_s), unit="sim-s", desc="simulate", file=sys.stderr) as bar:
+        results: Iterator[tuple[str, FlightResult | FlightDiverged]]
         if workers == 1:
             results = map(_fly_task, tasks)
             pool = None

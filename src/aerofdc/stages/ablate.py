@@ -40,7 +40,7 @@ from aerofdc.config import Config, as_dict, load_params
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.io import write_text
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
-from aerofdc.nets.train import check_training, fdc_module, fit
+from aerofdc.nets.train import FdcModule, check_training, fdc_module, fit
 
 ROOT = Path(__file__).resolve().parents[2]
 ABLATE_DIR = Path("data") / "ablate"
@@ -71,7 +71,7 @@ DATA_SETTINGS = {
 BASE_METHOD = "all_tile"
 # Training factors, one Hydra multirun each on the base data: key -> the values other than
 # the base's (a value equal to the base's would only find the base's row).
-TRAINING_FACTORS = {
+TRAINING_FACTORS: dict[str, list[str | float]] = {
     "augment": ["all_repeat"],  # a Hydra group: conf/augment/<name>.yaml (All_Flip: Table 4)
     "model.arch": ["vgg16"],
     "model.dropout": [0.5],
@@ -79,7 +79,7 @@ TRAINING_FACTORS = {
     "model.width": [0.0625, 0.25],
     "train.epochs": [6, 24],
 }
-METHODS = [BASE_METHOD, *TRAINING_FACTORS["augment"]]  # the index maps every data setting needs
+METHODS = [BASE_METHOD, *map(str, TRAINING_FACTORS["augment"])]  # the maps every data setting needs
 # Image sizes other than the base's: each needs its own index maps, so each trains on a folder
 # `<data>_<size>px` that shares that data setting's SDIs and folds (symlinks) and holds its maps.
 IMAGE_SIZES = [64]
@@ -111,7 +111,8 @@ class _Progress(L.Callback):
     def __init__(self, label: str):
         self.label = label
 
-    def on_validation_epoch_end(self, trainer: L.Trainer, module) -> None:
+    def on_validation_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        assert isinstance(module, FdcModule)  # train_fold0 fits an FdcModule: reads history
         if module.history and not trainer.sanity_checking:
             row = module.history[-1]
             print(

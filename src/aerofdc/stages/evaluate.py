@@ -17,6 +17,7 @@ import mlflow
 import numpy as np
 import pandas as pd
 import torch
+from torch import nn
 
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
@@ -34,8 +35,8 @@ from aerofdc.nets.evaluate import (
     table5,
     table5_markdown,
 )
-from aerofdc.nets.model import conv_blocks
-from aerofdc.nets.modelfile import load_model_file, net_input
+from aerofdc.nets.model import conv_blocks, features_of
+from aerofdc.nets.modelfile import ModelMeta, load_model_file, net_input
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.registry import register
 from aerofdc.report.evaluation_figures import plot_confusion, plot_feature_maps
@@ -49,8 +50,14 @@ def _pruned_file(cfg: Config, criterion: str, fold: int) -> Path:
 
 
 def _net_row(
-    name: str, net, meta, path: Path, sdi, labels, size: int
-) -> tuple[dict[str, Any], dict]:
+    name: str,
+    net: nn.Module,
+    meta: ModelMeta,
+    path: Path,
+    sdi: np.ndarray,
+    labels: np.ndarray,
+    size: int,
+) -> tuple[dict[str, Any], dict[str, Any]]:
     predicted = predict(net, meta, sdi).argmax(1)
     s = scores(labels, predicted)
     return {
@@ -61,9 +68,12 @@ def _net_row(
     }, s
 
 
-def _latencies(cfg: Config, before, after, size: int) -> tuple[dict[str, float], dict[str, float]]:
+def _latencies(
+    cfg: Config, before: nn.Module, after: nn.Module, size: int
+) -> tuple[dict[str, float], dict[str, float]]:
     ev = cfg.evaluate
-    b, a = {}, {}
+    b: dict[str, float] = {}
+    a: dict[str, float] = {}
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     for device in devices:
         for s in dict.fromkeys([size, *ev.latency_sizes]):
@@ -173,6 +183,11 @@ def run(cfg: Config) -> None:
         best_file = _pruned_file(cfg, best, cfg.folds_to_run()[0])
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
         _, best_meta = load_model_file(best_file)
+        if best_meta.parent is None:  # prune's files name their parent
+            raise InputError(
+                f"{best_file}: names no parent model file (not a file of the prune stage); "
+                "rerun prune"
+            )
         write_text(
             art.best_model,
             json.dumps(
@@ -250,8 +265,9 @@ def _feature_maps(pruned: Path, parent: Path, sdi: np.ndarray, path: Path) -> No
     for file in (parent, pruned):
         net, meta = load_model_file(file)
         image = net_input(sdi[None], meta)
-        first = list(net.features).index(conv_blocks(net)[0]) + 1  # through its BN in vgg16_bn
-        maps.append(torch.relu(net.features[:first](image))[0].numpy())
+        features = features_of(net)
+        first = list(features).index(conv_blocks(net)[0]) + 1  # through its BN in vgg16_bn
+        maps.append(torch.relu(features[:first](image))[0].numpy())
     plot_feature_maps(
         image[0, 0].numpy(),
         maps[0],

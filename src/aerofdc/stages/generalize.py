@@ -30,6 +30,7 @@ import mlflow
 import numpy as np
 import pandas as pd
 import torch
+from torch import nn
 
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
@@ -75,7 +76,9 @@ def split_table(
     return pd.concat(parts, ignore_index=True)
 
 
-def _fit(cfg: Config, net, datamodule: SdiDataModule, epochs: int, **changes):
+def _fit(
+    cfg: Config, net: nn.Module, datamodule: SdiDataModule, epochs: int, **changes: Any
+) -> nn.Module:
     """Train `net` with the train recipe (`changes` override single settings)."""
     t = cfg.train
     L.seed_everything(t.seed, verbose=False)
@@ -84,7 +87,7 @@ def _fit(cfg: Config, net, datamodule: SdiDataModule, epochs: int, **changes):
 
 
 @torch.inference_mode()
-def _predict_raw(net, sdi: np.ndarray, mean: float, std: float) -> np.ndarray:
+def _predict_raw(net: nn.Module, sdi: np.ndarray, mean: float, std: float) -> np.ndarray:
     x = (torch.from_numpy(np.ascontiguousarray(sdi, dtype=np.float32)) - mean) / std
     return torch.cat([net(x[i : i + 1000, None]) for i in range(0, len(x), 1000)]).argmax(1).numpy()
 
@@ -230,7 +233,9 @@ def _as_log(name: str, table: pd.DataFrame) -> FlightLog:
     )
 
 
-def clean_rows(net, meta: ModelMeta, flights) -> pd.DataFrame:
+def clean_rows(
+    net: nn.Module, meta: ModelMeta, flights: list[tuple[str, str, pd.DataFrame]]
+) -> pd.DataFrame:
     """False alarms of the detector (its persistence rule included) on fault-free flights."""
     rows = []
     no_faults = pd.DataFrame(columns=["fault_id", "case", "start_s", "end_s"])
@@ -474,7 +479,13 @@ def run(cfg: Config) -> None:
     print((reports / "generalization.md").read_text())
 
 
-def detector_rows(net, meta: ModelMeta, model: str, flights, min_fault_s: float) -> pd.DataFrame:
+def detector_rows(
+    net: nn.Module,
+    meta: ModelMeta,
+    model: str,
+    flights: list[tuple[str, str, pd.DataFrame, pd.DataFrame]],
+    min_fault_s: float,
+) -> pd.DataFrame:
     """The flight-log detector's measures on each fresh flight: `net` run a window every second."""
     rows = []
     for name, aircraft, faulty, plan in flights:
@@ -497,7 +508,7 @@ def detector_rows(net, meta: ModelMeta, model: str, flights, min_fault_s: float)
 def _metrics(
     split_rows: pd.DataFrame, fresh: pd.DataFrame, detector: pd.DataFrame
 ) -> dict[str, Any]:
-    def clean(v):
+    def clean(v: float) -> float | None:
         return float(v) if np.isfinite(v) else None
 
     out: dict[str, Any] = {}

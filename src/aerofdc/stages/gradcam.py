@@ -23,6 +23,7 @@ import mlflow
 import numpy as np
 import pandas as pd
 import torch
+from torch import nn
 
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
@@ -83,7 +84,7 @@ def _example(chosen: np.ndarray, meta: pd.DataFrame) -> int:
 
 
 def explain_net(
-    net,
+    net: nn.Module,
     model_meta: ModelMeta,
     sdi: np.ndarray,
     labels: np.ndarray,
@@ -277,6 +278,11 @@ def run(cfg: Config) -> None:
         "pruned": load_model_file(Path(best["pruned"])),
     }
     model_meta = nets["pruned"][1]
+    if model_meta.splitter is None or model_meta.fold is None:  # prune's files name both
+        raise InputError(
+            f"{best['pruned']}: names no splitter or fold (not a file of the prune stage); "
+            "rerun prune"
+        )
     sdi, labels = read_store(art.sdi)
     meta = pd.read_parquet(art.sdi / "meta.parquet")
     table = read_folds(art.folds, len(labels))

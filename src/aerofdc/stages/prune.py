@@ -101,7 +101,7 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
         directions=["maximize", "minimize"] if pareto else ["maximize"],
     )
 
-    def objective(trial: optuna.Trial):
+    def objective(trial: optuna.Trial) -> float | tuple[float, float]:
         ratio = trial.suggest_float("ratio", tu.ratio_min, tu.ratio_max)
         with tracking.child_run(
             f"{criterion}/trial{trial.number}",
@@ -234,7 +234,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                         {k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"])
                     )
                 last = history[-1]
-                summary = {
+                summary: dict[str, Any] = {
                     "fold": fold,
                     "parameters": count_parameters(net),
                     "persistence": rule,

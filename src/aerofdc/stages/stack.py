@@ -38,7 +38,9 @@ def run(cfg: Config) -> None:
             min_fault_s=cfg.sdi.min_fault_s,
             segment_s=cfg.sdi.segment_s,
         )
-        images.append(sdi), labels.append(y), metas.append(meta)
+        images.append(sdi)
+        labels.append(y)
+        metas.append(meta)
     sdi, y = np.concatenate(images), np.concatenate(labels)
     meta = pd.concat(metas, ignore_index=True)
     elapsed = time.perf_counter() - started
