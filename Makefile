@@ -39,9 +39,10 @@ generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, f
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
 	$(RUN) python -m aerofdc.stages.ablate
 
-lint: install ## ruff (rules and formatting) over src, tests, pipelines and benchmarks
+lint: install ## ruff (rules and formatting) over src, tests, pipelines and benchmarks; mypy over src
 	$(RUN) ruff check src tests pipelines benchmarks
 	$(RUN) ruff format --check src tests pipelines benchmarks
+	$(RUN) mypy
 
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
 	$(RUN) pytest -q
