@@ -55,7 +55,8 @@ bench: install ## print simulation, stacking, gather, training and pruned-latenc
 	$(RUN) python benchmarks/bench_train.py
 	$(RUN) python benchmarks/bench_prune.py
 
-ui: install ## serve the MLflow UI on 127.0.0.1:5000
+ui: install ## serve the MLflow UI on 127.0.0.1:5000 (the runs: the link it prints)
+	@echo "aerofdc's runs: http://127.0.0.1:5000/#/experiments/1/runs?workflowType=machine_learning"
 	$(RUN) mlflow ui --backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000
 
 clean: ## remove pipeline outputs (data/, reports/ figures are rebuilt by make run)

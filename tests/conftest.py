@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`, as is
 # one marked so that runs the pipeline itself (`make test-fast` leaves those out; `make test`
 # runs everything).
-PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated"}
+PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated", "swept"}
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -87,6 +87,21 @@ def evaluated(smoke_trained, tmp_path_factory) -> Path:
         done = run_pipeline_script(stage, *extra, cwd=work)
         assert done.returncode == 0, done.stdout + done.stderr
     return work
+
+
+# the sweep `swept` runs: finetune's folds 0 and 1 (one epoch) in parallel, and a bad fold
+SWEEP = ["hydra/launcher=parallel", "augment=all_tile", "train.epochs=1", "cv.fold=0,1,7"]
+
+
+@pytest.fixture(scope="session")
+def swept(evaluated, tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """A copy of `evaluated` after a Hydra multirun (SWEEP) into the same MLflow store, and
+    the multirun's result (it exits 2: one member fails)."""
+    work = copy_run(evaluated, tmp_path_factory.mktemp("swept"))
+    done = run_pipeline_script(
+        "finetune", *SWEEP, f"hydra.sweep.dir={work / 'multirun'}", cwd=work, multirun=True
+    )
+    return work, done
 
 
 def copy_run(source: Path, target: Path) -> Path:

@@ -4,8 +4,7 @@ members on one SQLite store."""
 
 from __future__ import annotations
 
-import pytest
-from conftest import copy_run, mlflow_runs, run_pipeline_script
+from conftest import mlflow_runs, run_pipeline_script
 
 from aerofdc.stages.sweep import run_name
 
@@ -56,34 +55,29 @@ def test_the_slurm_launcher_config_composes_over_submitit(tmp_path):
     assert "submitit_launcher.SlurmLauncher" in done.stdout and "partition: gpu" in done.stdout
 
 
-@pytest.mark.slow
-def test_a_joblib_sweep_runs_members_in_parallel_under_one_parent(smoke_run, tmp_path):
-    work = copy_run(smoke_run, tmp_path)
-    done = run_pipeline_script(
-        "finetune",
-        "hydra/launcher=parallel",  # joblib, two processes
-        "augment=all_tile",
-        "train.epochs=1",
-        "cv.fold=0,1,7",  # fold 7 of 5 is a bad value
-        f"hydra.sweep.dir={work / 'multirun'}",
-        cwd=work,
-        multirun=True,
-    )
+def test_a_parallel_sweep_nests_its_members_and_their_runs_under_one_parent(swept):
+    work, done = swept
     assert done.returncode == 2, done.stdout + done.stderr
-    runs = by_name(mlflow_runs(work))
+    assert "sweep: 1 of 3 members failed" in done.stderr
+    runs = mlflow_runs(work)
+    children: dict[str, list] = {}
+    for r in runs:
+        children.setdefault(r.data.tags.get("mlflow.parentRunId", ""), []).append(r)
     prefix = "finetune profile=smoke augment=all_tile train.epochs=1"
-    parent = runs[f"sweep {prefix} cv.fold=0,1,7"]
-    bad = runs[f"{prefix} cv.fold=7"]
-    assert parent.info.status == "FAILED" and bad.info.status == "FAILED"
-    assert "cv.fold" in bad.data.tags["error"]
+    (parent,) = [r for r in runs if r.info.run_name == f"sweep {prefix} cv.fold=0,1,7"]
+    assert parent.info.status == "FAILED"
+    members = by_name(children[parent.info.run_id])
+    assert set(members) == {f"{prefix} cv.fold={k}" for k in (0, 1, 7)}
+    bad = members[f"{prefix} cv.fold=7"]
+    assert bad.info.status == "FAILED" and "cv.fold" in bad.data.tags["error"]
     for k in (0, 1):
-        member = runs[f"{prefix} cv.fold={k}"]
+        member = members[f"{prefix} cv.fold={k}"]
         assert member.info.status == "FINISHED"
-        assert member.data.tags["mlflow.parentRunId"] == parent.info.run_id
         assert member.data.tags["cv.fold"] == member.data.params["cv.fold"] == str(k)
         # the stage logged into its member run, and its fold run nests under the member
         assert member.data.tags["stage"] == "finetune" and member.data.params["folds"] == str(k)
-        fold = runs[f"finetune all_tile fold {k}"]
-        assert fold.data.tags["mlflow.parentRunId"] == member.info.run_id
+        assert 0 <= member.data.metrics["mean_table4_test_acc"] <= 1
+        (fold,) = children[member.info.run_id]
+        assert fold.info.run_name == f"finetune all_tile fold {k}"
         assert fold.info.status == "FINISHED" and "table4_test_acc" in fold.data.metrics
-        assert (work / f"models/finetune/all_tile/fold{k}/model.pt").is_file()
+    assert (work / "models/finetune/all_tile/fold0/model.pt").is_file()

@@ -34,14 +34,17 @@ def git_commit() -> str:
     return done.stdout.strip() or "unknown"
 
 
-# MLflow 3 opens an experiment of unknown kind on its GenAI overview ("Send your first trace");
-# this kind opens it on its training runs.
+# MLflow 3 records what an experiment is for; one of unknown kind is taken for GenAI. The 3.18
+# UI's own GenAI / Model training switch (kept by the browser) still wins over it, so the links
+# this project prints carry UI_QUERY.
 EXPERIMENT_KIND = "custom_model_development"
+UI_QUERY = "?workflowType=machine_learning"
 MEMBER_TAG = "sweep_member"  # on a sweep's member runs, which a stage logs into
 _hosting: set[str] = set()  # member runs a stage run already logs into (a second one nests)
 
 
-def setup(uri: str, experiment: str) -> None:
+def setup(uri: str, experiment: str) -> str:
+    """Point MLflow at the store and the experiment (made if missing); its id."""
     mlflow.set_tracking_uri(os.environ.get("MLFLOW_TRACKING_URI") or uri)
     # Alembic logs every schema migration of a fresh SQLite store at INFO: noise in stage logs.
     logging.getLogger("alembic").setLevel(logging.WARNING)
@@ -50,6 +53,7 @@ def setup(uri: str, experiment: str) -> None:
         mlflow.MlflowClient().set_experiment_tag(
             found.experiment_id, "mlflow.experimentKind", EXPERIMENT_KIND
         )
+    return str(found.experiment_id)
 
 
 def flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -85,8 +89,8 @@ def stage_run(
     member's run; `parent_run_id` nests it under another run (e.g. `make ablate`'s)."""
     all_tags = {"stage": name.split()[0], "git_commit": git_commit(), **(tags or {})}
     active = mlflow.active_run()
-    member = active is not None and active.data.tags.get(MEMBER_TAG)
-    if member and active.info.run_id not in _hosting:
+    member = active is not None and bool(active.data.tags.get(MEMBER_TAG))
+    if active is not None and member and active.info.run_id not in _hosting:
         _hosting.add(active.info.run_id)
         mlflow.set_tags(all_tags)
         mlflow.log_params(flatten(params))

@@ -180,6 +180,10 @@ def run(cfg: Config) -> None:
         metrics = _metrics(folds, best)
         write_text(reports / "metrics.json", json.dumps(metrics, indent=2) + "\n")
         mlflow.log_metrics(tracking.metric_values(metrics))
+        for net, values in metrics.items():
+            if isinstance(values, dict):  # a run per net: the UI's runs table lines them up
+                with tracking.child_run(f"evaluate {net}", {"net": net, "method": method}):
+                    mlflow.log_metrics(tracking.metric_values(values))
         best_file = _pruned_file(cfg, best, cfg.folds_to_run()[0])
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
         _, best_meta = load_model_file(best_file)
@@ -242,10 +246,13 @@ def _best(folds: pd.DataFrame) -> str:
 def _metrics(folds: pd.DataFrame, best: str) -> dict[str, Any]:
     out: dict[str, Any] = {"best_criterion": best}
     unpruned = folds[folds.stage == "before"].drop_duplicates("fold")
+    before = folds[folds.stage == "before"]  # latency measured beside each pruned net
     out["unpruned"] = {
         "accuracy": unpruned.accuracy.mean(),
         "macro_f1": unpruned.macro_f1.mean(),
         "parameters": int(unpruned.parameters.iloc[0]),
+        "latency_ms": before.latency_ms.mean(),
+        "size_mb": before.size_mb.mean(),
     }
     for criterion, part in folds[folds.stage == "after"].groupby("criterion", sort=False):
         out[criterion] = {

@@ -59,11 +59,11 @@ class SweepRun(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         uri, experiment, parent = _tracking(config)
-        tracking.setup(uri, experiment)
+        experiment_id = tracking.setup(uri, experiment)
         overrides = list(config.hydra.overrides.task)
         stage = str(config.hydra.job.name)
         run = mlflow.MlflowClient().create_run(
-            mlflow.get_experiment_by_name(experiment).experiment_id,
+            experiment_id,
             run_name=run_name(f"sweep {stage}", overrides),
             tags={
                 "stage": stage,
@@ -92,7 +92,7 @@ class SweepRun(Callback):
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         if HydraConfig.get().mode != RunMode.MULTIRUN or mlflow.active_run() is None:
             return
-        status = "FINISHED"
+        status, error = "FINISHED", None
         if job_return.status == JobStatus.FAILED:  # an exception the job did not catch
             error = repr(job_return._return_value)
         else:
