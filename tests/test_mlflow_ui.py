@@ -4,6 +4,7 @@ Screenshots of the runs table and the compare view go to reports/ui/ (the README
 
 from __future__ import annotations
 
+import re
 import shutil
 import socket
 import subprocess
@@ -96,7 +97,9 @@ def show_columns(page, names: list[str]) -> None:
     tree = page.get_by_test_id("column-selector-tree")
     for name in names:
         page.get_by_placeholder("Search columns").fill(name)
-        tree.get_by_text(name, exact=True).first.click()
+        # a title that is `name` itself, not one that contains it (`l2.size_mb` for size_mb)
+        whole = re.compile(f"^{re.escape(name)}$")
+        tree.locator("[class*=tree-title]").filter(has_text=whole).first.click()
     page.keyboard.press("Escape")
 
 
@@ -121,7 +124,7 @@ def test_the_runs_table_shows_the_pipeline_with_accuracy_size_and_latency(server
     # a sweep's row expands to its members
     sweep = page.get_by_role("row").filter(has_text="sweep finetune")
     assert sweep.count() == 1
-    members = page.get_by_role("link").filter(has_text="finetune profile=smoke")
+    members = page.get_by_role("link").filter(has_text=re.compile("^finetune profile=smoke"))
     assert members.count() == 0  # nested: hidden until their parent expands
     sweep.get_by_role("button").first.click()
     members.first.wait_for()
@@ -142,8 +145,11 @@ def test_the_compare_view_lines_the_sweep_members_up_by_their_swept_value(server
     ]
     assert len(members) == 2
     ids = ",".join(f'"{r.info.run_id}"' for r in members)
-    page.goto(f'{url}/#/compare-runs?runs=[{ids}]&experiments=["{experiment_id(work)}"]')
+    query = f'runs=[{ids}]&experiments=["{experiment_id(work)}"]&{UI_QUERY[1:]}'
+    page.goto(f"{url}/#/compare-runs?{query}")
     page.get_by_text("cv.fold").first.wait_for()
+    page.locator(".js-plotly-plot").first.wait_for()  # the parallel-coordinates plot
+    page.wait_for_timeout(2000)
     text = page.inner_text("body")
     for r in members:
         assert r.info.run_name in text
