@@ -23,18 +23,23 @@ install: .venv/.installed ## install uv and every dependency from uv.lock into .
 params: install ## regenerate params.yaml from conf/ (the default profile, cpu)
 	$(RUN) python -m aerofdc.params --profile cpu -o params.yaml
 
-# A profile other than cpu reaches DVC through params.yaml for the length of the run only:
-# it is composed from conf/, dvc repro runs, and the default composition is put back, so the
-# committed params.yaml always stays the cpu profile's (dvc.lock records what really ran).
+# The workspace's params.yaml is only ever the cpu profile's composition, so no run, however it
+# ends (Ctrl-C included), can leave it holding another: the cpu profile runs as `dvc repro` in
+# the workspace; another profile as a DVC experiment in a temporary copy of the project
+# (`dvc exp run --temp`: DVC's Hydra composition writes the copy's params.yaml), whose results
+# `dvc exp show` lists and `dvc exp apply NAME` brings in. Every section is checked first.
+ifeq ($(PROFILE),cpu)
+REPRO = $(RUN) python -m aerofdc.params --profile cpu -o params.yaml && $(RUN) dvc repro
+else
+REPRO = $(RUN) python -m aerofdc.params --profile $(PROFILE) >/dev/null && \
+	$(RUN) dvc exp run --temp -S profile=$(PROFILE)
+endif
+
 run: install ## run the pipeline through gradcam (dvc repro gradcam) on PROFILE (default cpu)
-	$(RUN) python -m aerofdc.params --profile $(PROFILE) -o params.yaml
-	status=0; $(RUN) dvc repro gradcam || status=$$?; \
-	  $(RUN) python -m aerofdc.params --profile cpu -o params.yaml; exit $$status
+	$(REPRO) gradcam
 
 generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, fresh flights (after make run)
-	$(RUN) python -m aerofdc.params --profile $(PROFILE) -o params.yaml
-	status=0; $(RUN) dvc repro generalize || status=$$?; \
-	  $(RUN) python -m aerofdc.params --profile cpu -o params.yaml; exit $$status
+	$(REPRO) generalize
 
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
 	$(RUN) python -m aerofdc.stages.ablate

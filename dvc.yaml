@@ -228,6 +228,8 @@ stages:
           cache: false
       - reports/finetune_curves.png:
           cache: false
+      - reports/curves:  # each method x fold's history.csv, for the plots below
+          cache: false
 
   prune:
     foreach: ${prune.criteria}
@@ -286,10 +288,15 @@ stages:
         - model.std
       outs:
         - models/pruned/${item}
-        - reports/prune/${item}_tuning.csv:
-            cache: false
         - reports/prune/${item}_tuning.png:
             cache: false
+      plots:
+        # the Optuna trials: validation accuracy against the pruning ratio
+        - reports/prune/${item}_tuning.csv:
+            cache: false
+            template: scatter
+            x: ratio
+            y: val_acc
 
   evaluate:
     cmd: python pipelines/evaluate.py --params params.yaml
@@ -351,6 +358,13 @@ stages:
     metrics:
       - reports/metrics.json:
           cache: false
+    plots:
+      # the first fold's confusion matrix of each net, from its test windows' class names
+      - reports/predictions:
+          cache: false
+          template: confusion
+          x: actual
+          y: predicted
   gradcam:
     cmd: python pipelines/gradcam.py --params params.yaml
     deps:
@@ -466,3 +480,15 @@ stages:
     metrics:
       - reports/generalization_metrics.json:
           cache: false
+
+# Plots with more than one field (a stage's own plots take one) or of files no stage writes
+plots:
+  - reports/curves:  # training curves per method x fold (compare copies each history.csv)
+      x: epoch
+      y: [train_acc, val_acc, test_acc]
+      y_label: accuracy
+  - reports/ablation.csv:
+      template: bar_horizontal
+      title: "make ablate: fold-0 validation accuracy per setting (grouped folds)"
+      x: grouped_val_acc
+      y: factor

@@ -1,4 +1,3 @@
-# Generated from conf/ (profile cpu) by `make params`; edit conf/, not this file.
 aircraft:
   'Y':
     description: large 4-engine high-wing cargo airplane

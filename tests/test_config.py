@@ -16,6 +16,22 @@ def test_committed_params_yaml_is_the_default_composition():
 
 
 @pytest.mark.parametrize("profile", PROFILES)
+def test_make_params_writes_what_dvc_exp_run_writes(profile, tmp_path):
+    """One format: `dvc exp run -S profile=P`, with DVC's Hydra composition on as .dvc/config
+    has it, writes params.yaml byte for byte as `make params` (params_yaml) does, so a
+    workspace experiment of the cpu profile leaves the committed file unchanged."""
+    from dvc.config import Config as DvcConfig
+    from dvc.utils.hydra import compose_and_dump  # what `dvc exp run` calls
+
+    hydra = DvcConfig(dvc_dir=str(ROOT / ".dvc"), validate=True)["hydra"]
+    assert hydra["enabled"] and hydra["config_dir"] == "conf" and hydra["config_name"] == "config"
+    out = tmp_path / "params.yaml"
+    conf = str(ROOT / hydra["config_dir"])
+    compose_and_dump(out, conf, None, hydra["config_name"], str(ROOT), [f"profile={profile}"])
+    assert out.read_text() == params_yaml(profile)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
 def test_every_profile_composes_and_validates(profile):
     cfg = check_all(validate(compose(profile)))
     assert cfg.profile == profile

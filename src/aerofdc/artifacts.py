@@ -75,8 +75,25 @@ class Artifacts:
         return self.pruned(criterion) / f"fold{fold}.pt"
 
     @property
+    def curves_dir(self) -> Path:
+        return self.reports / "curves"
+
+    def curves(self, method: str, fold: int) -> Path:
+        """A fine-tuned fold's per-epoch history, copied there by compare for `dvc plots`."""
+        return self.curves_dir / f"{method}_fold{fold}.csv"
+
+    @property
     def augment_pick(self) -> Path:
         return self.reports / "augment_pick.json"
+
+    @property
+    def predictions_dir(self) -> Path:
+        return self.reports / "predictions"
+
+    def predictions(self, net: str) -> Path:
+        """`actual,predicted` class names per first-fold test window of one net (`unpruned` or a
+        criterion): evaluate's data for DVC's confusion template."""
+        return self.predictions_dir / f"{net}.csv"
 
     @property
     def best_model(self) -> Path:

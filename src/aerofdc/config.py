@@ -276,10 +276,12 @@ def compose(profile: str = DEFAULT_PROFILE, overrides: list[str] | None = None) 
 
 
 def params_yaml(profile: str = DEFAULT_PROFILE) -> str:
-    header = (
-        f"# Generated from conf/ (profile {profile}) by `make params`; edit conf/, not this file.\n"
-    )
-    return header + OmegaConf.to_yaml(compose(profile), resolve=True)
+    """The composition as params.yaml holds it, byte for byte what `dvc exp run` writes with
+    DVC's Hydra composition on (.dvc/config; dvc.utils.hydra.compose_and_dump:
+    OmegaConf.to_yaml of the resolved composition, no header, no `hydra` keys), so that
+    `make params` and DVC write one format and an experiment of the default profile leaves
+    params.yaml as committed."""
+    return OmegaConf.to_yaml(compose(profile), resolve=True)
 
 
 def check(ok: bool, key: str, message: str) -> None:

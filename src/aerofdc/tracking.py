@@ -3,6 +3,11 @@
 The tracking URI defaults to a SQLite file in the project (`sqlite:///mlflow.db`): MLflow's
 file store raises on MLflow >= 3.13. `MLFLOW_TRACKING_URI` in the environment wins over the
 config, so a shared tracking server (PostgreSQL backend) needs no config change.
+
+A relative SQLite store (`sqlite:///mlflow.db`, and Optuna's `sqlite:///optuna.db`) is a file
+of the project, wherever a stage runs: `dvc exp run --temp` and `--queue` run the stages in a
+copy under .dvc/tmp/exps/, which DVC deletes afterwards, and pass the project's own root in
+DVC_ROOT (measured with DVC 3.67). `store_uri` is the one place such a URI is resolved.
 """
 
 from __future__ import annotations
@@ -30,10 +35,36 @@ def git_commit() -> str:
     return done.stdout.strip() or "unknown"
 
 
+SQLITE = "sqlite:///"
+
+
+def project_root() -> Path:
+    """The directory relative stores live in: the project DVC runs the stage for (DVC_ROOT, set
+    by DVC for every stage; under `dvc exp run --temp`/`--queue` the project the experiment came
+    from, not the temporary copy the stage runs in), else the working directory."""
+    return Path(os.environ.get("DVC_ROOT") or ".")
+
+
+def store_uri(uri: str) -> str:
+    """`uri` with a relative SQLite file resolved against `project_root()`
+    (`sqlite:///mlflow.db` -> `sqlite:////<project>/mlflow.db`); other URIs unchanged."""
+    path = uri.removeprefix(SQLITE)
+    if path == uri or not path or path.startswith(("/", ":memory:")):
+        return uri
+    return SQLITE + str(project_root().resolve() / path)
+
+
 def setup(uri: str, experiment: str) -> None:
-    mlflow.set_tracking_uri(os.environ.get("MLFLOW_TRACKING_URI") or uri)
+    uri = store_uri(os.environ.get("MLFLOW_TRACKING_URI") or uri)
+    mlflow.set_tracking_uri(uri)
     # Alembic logs every schema migration of a fresh SQLite store at INFO: noise in stage logs.
     logging.getLogger("alembic").setLevel(logging.WARNING)
+    if uri.startswith(SQLITE) and mlflow.get_experiment_by_name(experiment) is None:
+        # MLflow's default artifact root is ./mlruns of the process that creates the experiment:
+        # in a `dvc exp run --temp` copy it would vanish with the copy
+        artifacts = project_root().resolve() / "mlruns" / experiment
+        with contextlib.suppress(mlflow.exceptions.MlflowException):  # made by a parallel stage
+            mlflow.create_experiment(experiment, artifact_location=artifacts.as_uri())
     mlflow.set_experiment(experiment)
 
 

@@ -2,11 +2,14 @@
 and the method picked for pruning by mean validation accuracy (then lowest STD).
 
 Reads models/finetune/<method>/fold<k>/summary.json. Writes reports/augment_comparison.csv
-and .md, reports/augment_pick.json (what prune reads) and reports/finetune_curves.png; logs
-them to an MLflow run of stage compare.
+and .md, reports/augment_pick.json (what prune reads), reports/finetune_curves.png and
+reports/curves/<method>_fold<k>.csv (each fold's history.csv, the training curves dvc.yaml
+declares as plots: models/ is not git's, and a folder plot there would take the checkpoints
+too); logs them to an MLflow run of stage compare.
 """
 
 import json
+import shutil
 
 import mlflow
 import pandas as pd
@@ -15,7 +18,7 @@ from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.errors import InputError
-from aerofdc.io import write_text
+from aerofdc.io import atomic_dir, write_text
 from aerofdc.report import compare
 from aerofdc.report.training_figures import plot_method_curves
 
@@ -67,6 +70,11 @@ def run(cfg: Config) -> None:
         + "\n",
     )
     plot_method_curves(histories, reports / "finetune_curves.png")
+    art = Artifacts.of(cfg)
+    with atomic_dir(art.curves_dir) as tmp:
+        for method, fold in histories:
+            history = art.finetuned(method, fold) / "history.csv"
+            shutil.copyfile(history, tmp / art.curves(method, fold).name)
     print(table.drop(columns="key").to_string(index=False, float_format="%.2f"))
     print(
         f"compare: picked {picked} (mean val acc {best.val_mean:.2f}%); test macro-F1 "

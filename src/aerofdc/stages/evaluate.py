@@ -3,8 +3,9 @@ part, Table 5, DVC metrics, MLflow (and the registry entry of the best pruned ne
 
 Writes reports/pruning.csv and .md (Table 5 per criterion), reports/pruning_folds.csv (one row
 per net and fold), reports/per_class.csv, reports/metrics.json, reports/best_model.json (the
-files Grad-CAM and `detect` use by default), reports/confusion/*.png and
-reports/feature_maps.png.
+files Grad-CAM and `detect` use by default), reports/confusion/*.png,
+reports/predictions/<net>.csv (the first fold's test windows, `actual,predicted` class names:
+DVC's confusion template) and reports/feature_maps.png.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.datamodule import read_folds, read_store
+from aerofdc.data.faults import CLASS_NAMES
 from aerofdc.data.folds import check_splitters, windows
 from aerofdc.errors import InputError
-from aerofdc.io import write_text
+from aerofdc.io import atomic_dir, write_text
 from aerofdc.nets.evaluate import (
     footprint,
     onnx_latency,
@@ -50,15 +52,21 @@ def _pruned_file(cfg: Config, criterion: str, fold: int) -> Path:
 
 def _net_row(
     name: str, net, meta, path: Path, sdi, labels, size: int
-) -> tuple[dict[str, Any], dict]:
+) -> tuple[dict[str, Any], dict, pd.DataFrame]:
     predicted = predict(net, meta, sdi).argmax(1)
     s = scores(labels, predicted)
-    return {
-        "net": name,
-        "accuracy": s["accuracy"],
-        "macro_f1": s["macro_f1"],
-        **footprint(net, path, size),
-    }, s
+    names = np.asarray(CLASS_NAMES)
+    pairs = pd.DataFrame({"actual": names[labels], "predicted": names[predicted]})
+    return (
+        {
+            "net": name,
+            "accuracy": s["accuracy"],
+            "macro_f1": s["macro_f1"],
+            **footprint(net, path, size),
+        },
+        s,
+        pairs,
+    )
 
 
 def _latencies(cfg: Config, before, after, size: int) -> tuple[dict[str, float], dict[str, float]]:
@@ -96,7 +104,7 @@ def run(cfg: Config) -> None:
     table = read_folds(art.folds, len(labels))
     size = cfg.augment.image_size
     (reports / "confusion").mkdir(parents=True, exist_ok=True)
-    rows, per_class = [], []
+    rows, per_class, predictions = [], [], {}
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     with tracking.stage_run(
         "evaluate", {"profile": cfg.profile, "method": method, "threads": threads}
@@ -106,9 +114,10 @@ def run(cfg: Config) -> None:
             x, y = np.asarray(sdi[test]), labels[test]
             parent = Artifacts.of(cfg).require_parent(method, fold)
             before, bmeta = load_model_file(parent)
-            brow, bscores = _net_row("unpruned", before, bmeta, parent, x, y, size)
+            brow, bscores, bpairs = _net_row("unpruned", before, bmeta, parent, x, y, size)
             per_class.append(bscores["per_class"].assign(net="unpruned", fold=fold))
             if fold == cfg.folds_to_run()[0]:
+                predictions["unpruned"] = bpairs
                 plot_confusion(
                     bscores["confusion"],
                     f"unpruned {method}, fold {fold} test part",
@@ -117,7 +126,7 @@ def run(cfg: Config) -> None:
             for criterion in cfg.prune.criteria:
                 path = _pruned_file(cfg, criterion, fold)
                 after, ameta = load_model_file(path)
-                arow, ascores = _net_row(criterion, after, ameta, path, x, y, size)
+                arow, ascores, apairs = _net_row(criterion, after, ameta, path, x, y, size)
                 blat, alat = _latencies(cfg, before, after, size)
                 summary = json.loads((path.parent / "summary.json").read_text())
                 val_acc = next(f["val_acc"] for f in summary["folds"] if f["fold"] == fold)
@@ -140,6 +149,7 @@ def run(cfg: Config) -> None:
                 )
                 per_class.append(ascores["per_class"].assign(net=criterion, fold=fold))
                 if fold == cfg.folds_to_run()[0]:
+                    predictions[criterion] = apairs
                     plot_confusion(
                         ascores["confusion"],
                         f"{criterion}-pruned {method}, fold {fold} test part",
@@ -166,6 +176,9 @@ def run(cfg: Config) -> None:
         t5.to_csv(reports / "pruning.csv", index=False, float_format="%.6g")
         write_text(reports / "pruning.md", table5_markdown(t5, header))
         pd.concat(per_class).to_csv(reports / "per_class.csv", index=False, float_format="%.4f")
+        with atomic_dir(art.predictions_dir) as tmp:
+            for net, pairs in predictions.items():
+                pairs.to_csv(tmp / art.predictions(net).name, index=False)
         best = _best(folds)
         metrics = _metrics(folds, best)
         write_text(reports / "metrics.json", json.dumps(metrics, indent=2) + "\n")

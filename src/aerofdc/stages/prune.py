@@ -95,7 +95,7 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name=_study_name(cfg, criterion, parent),
-        storage=tu.storage,
+        storage=tracking.store_uri(tu.storage),
         load_if_exists=True,
         sampler=sampler,
         directions=["maximize", "minimize"] if pareto else ["maximize"],
