@@ -180,6 +180,7 @@ tune:
   objective: accuracy
   storage: sqlite:///optuna.db
   seed: 0
+  worker: 0
 evaluate:
   latency_runs: 30
   latency_warmup: 10

@@ -91,6 +91,7 @@ tune:                 # Optuna: the pruning ratio, once per criterion, on fold 0
   objective: accuracy # accuracy: best validation accuracy within the budget; pareto: vs latency
   storage: sqlite:///optuna.db    # kept outside DVC's outputs; a PostgreSQL URL shares a study
   seed: 0
+  worker: 0           # 0: the stage (tunes, waits for the others, prunes); 1, 2, ...: extra workers on the study, trials only
 
 evaluate:
   latency_runs: 50    # batch-1 forward passes per measurement, after latency_warmup; median kept

@@ -58,11 +58,17 @@ def test_paper_profile_keeps_table_1_durations():
         ("train.scheduler=step", "train.scheduler"),
         ("train.warmup_fraction=1.5", "train.warmup_fraction"),
         ("train.label_smoothing=-0.1", "train.label_smoothing"),
+        ("tune.worker=-1", "tune.worker"),
     ],
 )
 def test_bad_values_name_their_key(override, key):
     with pytest.raises(ConfigError, match=f"^{key}: "):
         check_all(validate(compose("smoke", [override])))
+
+
+def test_an_extra_tuning_worker_with_a_fixed_ratio_is_refused():
+    with pytest.raises(ConfigError, match="^tune.worker: worker 1 only runs tuning trials"):
+        validate(compose("smoke", ["tune.worker=1", "prune.ratio=0.5"]))
 
 
 def test_augment_group_picks_one_method_and_cv_fold_narrows_the_folds():

@@ -10,6 +10,7 @@ from conftest import copy_run, mlflow_runs, run_pipeline_script
 
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file
+from aerofdc.stages.prune import sampler_seed
 
 
 def _stage(work, stage, *overrides):
@@ -91,3 +92,11 @@ def test_more_trials_resume_the_same_study_from_its_storage(pruned):
     (name,) = [n for n in after if n.startswith("prune-taylor-")]
     assert before[name] == 2 and after[name] == 3 and set(after) == set(before)
     assert done.stdout.count("prune: taylor trial") == 1
+
+
+def test_each_worker_draws_from_a_seed_of_its_own():
+    # the first worker of a fresh study keeps tune.seed: a one-worker run draws what it always drew
+    assert sampler_seed(0, worker=0, started=0) == 0 and sampler_seed(7, 0, 0) == 7
+    others = {sampler_seed(0, w, n) for w in range(4) for n in range(4)} - {0}
+    assert len(others) == 15  # other workers, and reruns that extend a study, never share one
+    assert sampler_seed(0, 1, 0) == sampler_seed(0, 1, 0)  # and each is reproducible

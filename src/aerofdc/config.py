@@ -186,6 +186,9 @@ class Tune:
     objective: str = "accuracy"  # accuracy (under the budget) | pareto (accuracy vs latency)
     storage: str = "sqlite:///optuna.db"  # a PostgreSQL URL shares one study among workers
     seed: int = 0
+    # 0: the prune stage's own worker (tunes, waits for the other workers' trials, prunes);
+    # 1, 2, ...: an extra worker on the same study that only runs trials (its own random draws)
+    worker: int = 0
 
 
 @dataclass
@@ -403,6 +406,12 @@ def _validate_training(cfg: Config) -> None:
     check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
     check(1 <= tu.startup_trials, "tune.startup_trials", f"must be >= 1, got {tu.startup_trials}")
     check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")
+    check(tu.worker >= 0, "tune.worker", f"must be >= 0, got {tu.worker}")
+    check(
+        tu.worker == 0 or p.ratio is None,
+        "tune.worker",
+        f"worker {tu.worker} only runs tuning trials, but prune.ratio={p.ratio} fixes the ratio",
+    )
     check(
         0 <= tu.ratio_min < tu.ratio_max < 1,
         "tune.ratio_min",
