@@ -182,7 +182,8 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = _storage(tu.storage)
     name = _study_name(cfg, criterion, parent)
-    directions = ["maximize", "minimize"] if pareto else ["maximize"]
+    maximize, minimize = optuna.study.StudyDirection.MAXIMIZE, optuna.study.StudyDirection.MINIMIZE
+    directions = [maximize, minimize] if pareto else [maximize]
     # load_if_exists: the first of several workers starting together creates it, the rest load it
     study = optuna.create_study(
         study_name=name, storage=storage, load_if_exists=True, directions=directions
@@ -197,7 +198,7 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
     study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
     ran: list[int] = []
 
-    def objective(trial: optuna.Trial):
+    def objective(trial: optuna.Trial) -> float | tuple[float, float]:
         trial.set_user_attr("worker", tu.worker)  # first: _wait_for_other_workers looks for it
         # Trial numbers are drawn under a lock on the study, so the trials numbered below this one
         # are all visible here: if they already fill the study, this trial is one too many.
