@@ -23,6 +23,19 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(pytest.mark.slow)
 
 
+@pytest.fixture(scope="session")
+def postgres():
+    """A PostgreSQL server of this session (tests/postgres.py); skipped, saying why, on a
+    machine without Debian's `postgresql` package (`.ci/run` installs it)."""
+    from postgres import Postgres, missing
+
+    if reason := missing():
+        pytest.skip(reason)
+    server = Postgres().start()
+    yield server
+    server.stop()
+
+
 def stage_env() -> dict[str, str]:
     """The environment for stage subprocesses: `mlflow.set_tracking_uri` in a test exports
     MLFLOW_TRACKING_URI, which would send every later stage's runs to that test's store."""

@@ -1,0 +1,164 @@
+"""Scale-out on a real PostgreSQL server (tests/postgres.py; skipped where Debian's
+`postgresql` package is missing): two Optuna workers on one study, and an MLflow tracking
+server whose backend store is the same server."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from collections import Counter
+from pathlib import Path
+
+import mlflow
+import optuna
+import pandas as pd
+import psycopg2
+import pytest
+from conftest import ROOT, copy_run, stage_env
+from mlflow.tracking import MlflowClient
+from optuna.trial import TrialState
+from postgres import free_port
+
+from aerofdc import tracking
+
+pytestmark = pytest.mark.postgres
+
+TRIALS = 6  # the study's tune.trials, shared by both workers
+
+
+@pytest.fixture(scope="module")
+def mlflow_server(postgres, tmp_path_factory):
+    """`mlflow server` with a PostgreSQL backend store and a local artifact root; its URL."""
+    artifacts = tmp_path_factory.mktemp("mlartifacts")
+    port = free_port()
+    log = open(artifacts.parent / "mlflow-server.log", "w")  # noqa: SIM115 (closed below)
+    backend = postgres.create_database("mlflow")
+    server = subprocess.Popen(
+        [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", backend]
+        + f"--artifacts-destination {artifacts} --host 127.0.0.1 --port {port} --workers 1".split(),
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        # without the GenAI job runner: seven huey consumer processes this test does not use
+        env={**stage_env(), "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 180
+        while True:
+            try:
+                with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                pass
+            assert server.poll() is None, (artifacts.parent / "mlflow-server.log").read_text()
+            assert time.monotonic() < deadline, "mlflow server: no /health within 180 s"
+            time.sleep(0.5)
+        yield url
+    finally:
+        with contextlib.suppress(ProcessLookupError):  # the server and its uvicorn worker
+            os.killpg(server.pid, signal.SIGTERM)
+            try:
+                server.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(server.pid, signal.SIGKILL)
+        server.wait()
+        log.close()
+
+
+def test_mlflow_server_on_postgres_logs_a_run_and_reads_it_back(
+    mlflow_server, postgres, tmp_path, monkeypatch
+):
+    before = mlflow.get_tracking_uri()
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    (tmp_path / "table.csv").write_text("fold,acc\n0,0.9\n")
+    try:
+        tracking.setup("sqlite:///not-used.db", "aerofdc-server-check")  # the environment wins
+        with tracking.stage_run("check", {"train": {"lr": 0.001}}, {"method": "all_tile"}) as run:
+            mlflow.log_metric("val_acc", 0.875, step=3)
+            mlflow.log_artifact(str(tmp_path / "table.csv"))
+    finally:
+        mlflow.set_tracking_uri(before)
+    client = MlflowClient(tracking_uri=mlflow_server)
+    got = client.get_run(run.info.run_id)
+    assert got.data.params == {"train.lr": "0.001"} and got.data.metrics == {"val_acc": 0.875}
+    assert got.data.tags["stage"] == "check" and got.data.tags["method"] == "all_tile"
+    assert [a.path for a in client.list_artifacts(run.info.run_id)] == ["table.csv"]
+    local = client.download_artifacts(run.info.run_id, "table.csv", str(tmp_path / "back"))
+    assert Path(local).read_text() == "fold,acc\n0,0.9\n"
+    # the run is a row of the PostgreSQL backend store, not of some local file
+    conn = psycopg2.connect(host="127.0.0.1", port=postgres.port, user="aerofdc", dbname="mlflow")
+    with conn, conn.cursor() as cur:
+        cur.execute("SELECT name FROM runs WHERE run_uuid = %s", (run.info.run_id,))
+        assert cur.fetchall() == [("check",)]
+    conn.close()
+
+
+def test_two_workers_share_one_study_on_postgres(smoke_trained, postgres, tmp_path_factory):
+    """The prune stage (worker 0) and an extra worker (1) on one study: together they run
+    tune.trials trials, none twice, and the stage prunes at the study's best ratio."""
+    work = copy_run(smoke_trained, tmp_path_factory.mktemp("workers"))
+    storage = postgres.create_database("optuna")
+    common = f"profile=smoke prune=taylor tune.storage={storage} tune.trials={TRIALS}".split()
+    workers = {
+        w: subprocess.Popen(
+            [sys.executable, str(ROOT / "pipelines" / "prune.py"), *common, f"tune.worker={w}"]
+            + [f"tracking.uri=sqlite:///mlflow{w}.db", f"hydra.run.dir={work}/hydra{w}"],
+            cwd=work,
+            env=stage_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for w in (0, 1)
+    }
+    out = {w: p.communicate(timeout=600)[0] for w, p in workers.items()}
+    for w, p in workers.items():
+        assert p.returncode == 0, f"worker {w}:\n{out[w]}"
+
+    (name,) = [s.study_name for s in optuna.get_all_study_summaries(storage)]
+    study = optuna.load_study(study_name=name, storage=storage)
+    trials = study.get_trials()
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == TRIALS
+    # a trial one worker started too many (both finishing at once) fails before drawing a ratio
+    assert all(t.state == TrialState.COMPLETE for t in trials if t.params)
+    assert len({t.number for t in trials}) == len(trials)
+    assert len({t.params["ratio"] for t in complete}) == TRIALS, "two trials drew one ratio"
+    by_worker = Counter(t.user_attrs["worker"] for t in complete)
+    assert set(by_worker) == {0, 1}, f"one worker ran every trial: {by_worker}"
+    for w in (0, 1):
+        assert out[w].count("prune: taylor trial ") == by_worker[w]
+        assert f"worker {w} ran {by_worker[w]} of the study's trials" in out[w]
+    assert f"; {TRIALS} complete\n" in out[0]  # the stage waited for worker 1's trials
+    assert "fold 0" not in out[1]  # the extra worker only tunes
+
+    pruned = json.loads((work / "models/pruned/taylor/summary.json").read_text())
+    feasible = [t for t in complete if t.user_attrs["parameters"] <= pruned["param_budget"]]
+    best = max(feasible, key=lambda t: (t.value, -t.user_attrs["parameters"]))
+    assert best.value == max(t.value for t in feasible)
+    assert pruned["ratio"] == best.params["ratio"] and pruned["ratio_source"] == "optuna"
+    table = pd.read_csv(work / "reports/prune/taylor_tuning.csv")
+    assert sorted(table.trial) == sorted(t.number for t in complete)
+    assert table.trial[table.chosen].tolist() == [best.number]
+
+    # each worker's trials are nested runs of its own MLflow store (a tracking server would
+    # take both: see the test above and the README)
+    names = {}
+    for w in (0, 1):
+        client = MlflowClient(tracking_uri=f"sqlite:///{work / f'mlflow{w}.db'}")
+        experiment = client.get_experiment_by_name("aerofdc")
+        runs = client.search_runs([experiment.experiment_id], "tags.stage = 'prune'")
+        names[w] = {r.info.run_name for r in runs if "/trial" in r.info.run_name}
+        assert len(names[w]) == by_worker[w]
+        parent = [r for r in runs if r.info.run_name == "prune"]
+        assert [r.data.tags.get("tune_worker") for r in parent] == [None if w == 0 else "1"]
+    assert names[0] | names[1] == {f"taylor/trial{t.number}" for t in complete}
+    print(f"trials per worker: {dict(by_worker)}")
