@@ -156,6 +156,9 @@ train:
   epochs: 12
   seed: 0
   accelerator: auto
+  strategy: auto
+  devices: 1
+  num_nodes: 1
   precision: 32-true
   channels_last: false
   threads: 0

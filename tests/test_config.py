@@ -75,6 +75,10 @@ def test_paper_profile_keeps_table_1_durations():
         ("train.warmup_fraction=1.5", "train.warmup_fraction"),
         ("train.label_smoothing=-0.1", "train.label_smoothing"),
         ("tune.worker=-1", "tune.worker"),
+        ("train.strategy=fsdp", "train.strategy"),
+        ("train.devices=0", "train.devices"),
+        ("train.devices=many", "train.devices"),
+        ("train.num_nodes=0", "train.num_nodes"),
     ],
 )
 def test_bad_values_name_their_key(override, key):

@@ -147,6 +147,9 @@ class Train:
     epochs: int = 50
     seed: int = 0
     accelerator: str = "auto"  # Lightning's choice: a GPU when there is one
+    strategy: str = "auto"  # auto | ddp (aerofdc.nets.train.STRATEGIES)
+    devices: Any = 1  # per node: a number or "auto" (OmegaConf 2.3 types no int | str)
+    num_nodes: int = 1
     precision: str = "32-true"  # Lightning precision, e.g. bf16-mixed on a GPU
     channels_last: bool = False
     threads: int = 0  # torch CPU threads; 0 = one per core

@@ -5,11 +5,17 @@ they reach the training device, `on_after_batch_transfer` gathers them through t
 index map into S x S images. Nothing inflated is ever stored (at 224^2 the paper's 112k SDIs
 would be 22 GB). Validation loaders are [val, test]: the paper scores the test part at the
 end of every epoch, and both parts are seen together after each training epoch.
+
+Under DDP each rank loads its share of every part (the Trainer's own sampler swap is off:
+aerofdc.nets.train.make_trainer): the validation and test parts every world-th window, each
+window once (the metrics sum over the ranks), the training part every world-th window of the
+epoch's one shuffle, wrapped round so every rank steps the same number of batches.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import math
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import lightning as L
@@ -44,20 +50,26 @@ class WindowDataset(Dataset[tuple[torch.Tensor, int]]):
 
 class EpochShuffle(Sampler[int]):
     """A shuffle that is a function of (seed, epoch): a fold resumed at epoch k draws epoch k's
-    order, not epoch 1's (Lightning calls `set_epoch` before every training epoch)."""
+    order, not epoch 1's (Lightning calls `set_epoch` before every training epoch). Rank `rank`
+    of `world` DDP ranks takes every world-th index of that order, which is wrapped round to a
+    multiple of `world` (DDP needs as many steps on every rank: up to world - 1 windows repeat)."""
 
-    def __init__(self, n: int, seed: int):
+    def __init__(self, n: int, seed: int, rank: int = 0, world: int = 1):
         self.n, self.seed, self.epoch = n, seed, 0
+        self.rank, self.world = rank, world
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
     def __len__(self) -> int:
-        return self.n
+        return math.ceil(self.n / self.world)
 
     def __iter__(self) -> Iterator[int]:
         generator = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
-        return iter(torch.randperm(self.n, generator=generator).tolist())
+        order = torch.randperm(self.n, generator=generator)
+        if self.world > 1:
+            order = order.repeat(2)[: len(self) * self.world][self.rank :: self.world]
+        return iter(order.tolist())
 
 
 def read_store(store: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +158,17 @@ class SdiDataModule(L.LightningDataModule):
         # 0 workers: the store is small and in the page cache, and on a 2-core CPU a worker
         # process competes with training (measured: more than 2x slower).
         windows = self.windows[role]
-        sampler = EpochShuffle(len(windows), self.seed) if shuffle else None
+        # this rank's share under DDP (the trainer is attached during fit only)
+        rank, world = (
+            (self.trainer.global_rank, self.trainer.world_size) if self.trainer else (0, 1)
+        )
+        if len(windows) < world:  # a rank with nothing to score would never join the sums
+            raise InputError(f"{role} part: {len(windows)} windows for {world} DDP ranks")
+        sampler: Iterable[int] = (
+            EpochShuffle(len(windows), self.seed, rank, world)
+            if shuffle
+            else range(rank, len(windows), world)
+        )
         # A loader's own generator: each iterator draws a seed from it, which would otherwise
         # come from the global generator that dropout uses (and differ on resume).
         return DataLoader(

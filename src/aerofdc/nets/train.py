@@ -6,6 +6,11 @@ warm-up) and label smoothing as config. After every training epoch it scores the
 and the test part (the paper's protocol: the test part is scored at the end of every epoch)
 and appends one row to its history, which travels inside the checkpoint: a resumed fold
 keeps every epoch it already trained.
+
+Past one device (finetune only: `make_trainer(distributed=True)`) every process trains a share
+of each batch with Lightning's DDP; the epoch's metrics are torchmetrics states summed over the
+ranks when computed, so every rank's history holds whole-dataset numbers, and rank 0 alone
+writes files (EpochEnd) and logs.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import logging
 import math
 import pickle
+import sys
 import warnings
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -30,6 +36,7 @@ from aerofdc.data.augment import check_augment
 from aerofdc.data.datamodule import TEST, VAL, Batch
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.data.folds import check_splitters
+from aerofdc.errors import ConfigError
 from aerofdc.io import atomic_file
 from aerofdc.nets.model import check_model
 
@@ -38,6 +45,10 @@ OPTIMIZERS = ("sgd", "adam")
 SCHEDULERS = ("none", "onecycle", "cosine")
 
 SPLITS = ("train", "val", "test")
+# Lightning strategies finetune runs correctly: ddp starts one process per device (its launcher
+# re-runs the command line; under SLURM or torchrun they are started for it), and every process
+# runs the whole stage; auto is Lightning's choice (ddp on more than one device).
+STRATEGIES = ("auto", "ddp")
 
 # Lightning's start-up banner (accelerators, a cloud-logger tip) and a torch-internal
 # deprecation repeat in every fold's log; our own lines say what ran.
@@ -114,8 +125,9 @@ class FdcModule(L.LightningModule):
 
     def on_train_epoch_start(self) -> None:
         # Dropout draws from the global generator: seeded per epoch, a resumed fold draws the
-        # masks the uninterrupted one would (the shuffle is per epoch too: data.EpochShuffle).
-        torch.manual_seed(self.seed * 100_003 + self.current_epoch)
+        # masks the uninterrupted one would (the shuffle is per epoch too: data.EpochShuffle);
+        # each DDP rank draws its own masks (rank 0's are those of a single process).
+        torch.manual_seed(self.seed * 100_003 + self.current_epoch + 10_007 * self.global_rank)
 
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         loss = self._score("train", batch)
@@ -140,7 +152,10 @@ class FdcModule(L.LightningModule):
             loss.reset()
             metrics.reset()
         self.history.append(row)
-        self.log_dict({k: row[k] for k in ("val_acc", "test_acc") if k in row}, prog_bar=True)
+        # for the progress bar; the same on every rank already (sync_dist: Lightning warns without)
+        self.log_dict(
+            {k: row[k] for k in ("val_acc", "test_acc") if k in row}, prog_bar=True, sync_dist=True
+        )
 
     def _optimizer(self) -> torch.optim.Optimizer:
         params = self.net.parameters()
@@ -213,7 +228,7 @@ def fdc_module(net: nn.Module, t: Train, **changes: Any) -> FdcModule:
 class EpochEnd(L.Callback):
     """After each epoch: save `last.ckpt` atomically (write, then rename, so a kill mid-write
     leaves the previous checkpoint intact; Lightning's ModelCheckpoint writes in place), then
-    hand the epoch's history row to `on_row` (history.csv, MLflow)."""
+    hand the epoch's history row to `on_row` (history.csv, MLflow). Under DDP on rank 0 only."""
 
     def __init__(
         self,
@@ -225,6 +240,10 @@ class EpochEnd(L.Callback):
 
     def on_train_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         assert isinstance(module, FdcModule)  # attached to FdcModule fits only: reads history
+        if not trainer.is_global_zero:
+            # every rank takes part (the save ends in a barrier); Lightning writes on rank 0 only
+            trainer.save_checkpoint(self.checkpoint, weights_only=False)
+            return
         with atomic_file(self.checkpoint) as tmp:
             trainer.save_checkpoint(
                 tmp, weights_only=False
@@ -265,14 +284,21 @@ def make_trainer(
     callbacks: Iterable[L.Callback] = (),
     progress: bool = True,
     root: Path | None = None,
+    distributed: bool = False,
 ) -> L.Trainer:
     """A Trainer as every stage uses it, for `epochs` (default `t.epochs`) on `t`'s accelerator and
     precision: no logger (MLflow is written by the stages), no Lightning checkpoints (EpochEnd
-    writes them), no sanity validation (it would add a history row)."""
+    writes them), no sanity validation (it would add a history row). One device unless
+    `distributed` (finetune): then `t`'s strategy, devices and nodes."""
     return L.Trainer(
         max_epochs=t.epochs if epochs is None else epochs,
         accelerator=t.accelerator,
-        devices=1,
+        strategy=t.strategy if distributed else "auto",
+        devices=t.devices if distributed else 1,
+        num_nodes=t.num_nodes if distributed else 1,
+        # SdiDataModule gives each rank its share itself: Lightning's DistributedSampler would
+        # pad the test part (scoring some windows twice) and hide EpochShuffle's set_epoch
+        use_distributed_sampler=False,
         # a config string: Trainer checks it against its Literal of names when it starts
         precision=resolve_precision(t.precision, t.accelerator),  # type: ignore[arg-type]
         logger=False,
@@ -297,6 +323,27 @@ def fit(
     `history` and `net` trained)."""
     make_trainer(t, epochs, callbacks, progress).fit(module, datamodule=datamodule)
     return module
+
+
+def ddp_rank(t: Train) -> int:
+    """This process's global rank among those finetune trains with under `t` (0 when it trains
+    alone), as Lightning numbers it before fit starts: from the variables of whatever started
+    the process (Lightning's own launcher: LOCAL_RANK, NODE_RANK; SLURM: SLURM_PROCID; torchrun:
+    RANK). ConfigError where Lightning's launcher would re-run a Hydra multirun in every rank."""
+    trainer = make_trainer(t, progress=False, distributed=True)
+    environment = getattr(trainer.strategy, "cluster_environment", None)
+    launches = (
+        trainer.world_size > 1
+        and environment is not None
+        and not environment.creates_processes_externally
+    )
+    if launches and {"-m", "--multirun"} & set(sys.argv[1:]):
+        raise ConfigError(
+            f"train.strategy: {t.strategy} on {trainer.world_size} processes in a Hydra multirun: "
+            "Lightning's launcher would rerun the whole sweep in each; run one job at a time, or "
+            "sweep with hydra/launcher=slurm (tasks_per_node = train.devices)"
+        )
+    return trainer.global_rank
 
 
 def resolve_precision(precision: str, accelerator: str) -> str:
@@ -329,3 +376,14 @@ def check_train(cfg: Config) -> None:
         "train.scheduler",
         f"unknown {t.scheduler!r}; known: {', '.join(SCHEDULERS)}",
     )
+    check(
+        t.strategy in STRATEGIES,
+        "train.strategy",
+        f"unknown {t.strategy!r}; known: {', '.join(STRATEGIES)}",
+    )
+    check(
+        t.devices == "auto" or (type(t.devices) is int and t.devices >= 1),
+        "train.devices",
+        f"must be auto or a number >= 1, got {t.devices!r}",
+    )
+    check(t.num_nodes >= 1, "train.num_nodes", f"must be >= 1, got {t.num_nodes}")

@@ -85,13 +85,13 @@ METHODS = [BASE_METHOD, *map(str, TRAINING_FACTORS["augment"])]  # the maps ever
 IMAGE_SIZES = [64]
 
 
+# train keys that change how fast a setting trains, or do not apply (ablate trains on one device)
+_NOT_SHAPING = ("accelerator", "threads", "eval_batch_size", "strategy", "devices", "num_nodes")
+
+
 def setting(cfg: Config) -> dict[str, Any]:
     """What shapes a setting's training (its row digest and MLflow params)."""
-    train = {
-        k: v
-        for k, v in as_dict(cfg.train).items()
-        if k not in ("accelerator", "threads", "eval_batch_size")
-    }
+    train = {k: v for k, v in as_dict(cfg.train).items() if k not in _NOT_SHAPING}
     # the folder the SDIs come from (an image-size folder shares the base's)
     return {
         "data": (Path(cfg.paths.data) / "sdi").resolve().parent.name,

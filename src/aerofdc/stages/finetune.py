@@ -9,10 +9,19 @@ A fold's directory (models/finetune/<method>/fold<k>/) holds:
 - `curves.png`: the training curves.
 An interrupted fold resumes from `last.ckpt` with its history, but only when the fingerprint
 matches; after a config change it starts afresh.
+
+Under DDP (`train.strategy`, `train.devices`, `train.num_nodes`) every rank runs this whole
+stage: Lightning's launcher re-runs the command line for ranks 1.., SLURM (srun, submitit) and
+torchrun start every rank themselves; one design holds for all three. Rank 0 alone writes the
+fold's files and logs to MLflow; the other ranks train beside it and open no MLflow run.
+ddp_spawn was measured and left out: it starts fresh workers for every fit (one smoke fold
+here: 104 s against ddp's 77 s, one process 47 s), runs EpochEnd in them, outside the MLflow
+run (its closure cannot even be pickled), and hands no history back to the stage.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -38,6 +47,7 @@ from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import (
     EpochEnd,
     check_training,
+    ddp_rank,
     fdc_module,
     make_trainer,
     read_checkpoint_extra,
@@ -77,19 +87,21 @@ def fingerprint(cfg: Config, method: str, fold: int) -> str:
     return h.hexdigest()
 
 
-def _resumable(checkpoint: Path, expected: str) -> dict[str, Any] | None:
+def _resumable(checkpoint: Path, expected: str, chief: bool) -> dict[str, Any] | None:
     if not checkpoint.is_file():
         return None
     extra = read_checkpoint_extra(checkpoint)
     if extra and extra.get("fingerprint") == expected:
         return extra
-    print(f"finetune: {checkpoint}: made with another config or data; this fold starts afresh")
-    checkpoint.unlink()
+    if chief:  # every DDP rank comes to the same answer; rank 0 says it and removes the file
+        print(f"finetune: {checkpoint}: made with another config or data; this fold starts afresh")
+        checkpoint.unlink(missing_ok=True)
     return None
 
 
-def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
-    """Train (or resume) one fold; returns its summary. Call inside a parent MLflow run."""
+def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> dict[str, Any] | None:
+    """Train (or resume) one fold; returns its summary. Call inside a parent MLflow run. A DDP
+    rank other than 0 (`chief` false) trains beside rank 0, writes and logs nothing: None."""
     out = Artifacts.of(cfg).finetuned(method, fold)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "last.ckpt"
@@ -99,7 +111,7 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
     splitter, t = cfg.cv.splitter, cfg.train
     datamodule = datamodule_for(cfg, method, fold)
     expected = fingerprint(cfg, method, fold)
-    resumed = _resumable(checkpoint, expected)
+    resumed = _resumable(checkpoint, expected, chief)
     L.seed_everything(t.seed + fold, verbose=False)
     net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
@@ -111,11 +123,13 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
         "weights": weights,
         "profile": cfg.profile,
     }
-    with tracking.child_run(f"finetune {method} fold {fold}", tags) as run:
-        mlflow.log_params(tracking.flatten(training_config(cfg, method, fold)))
+    name = f"finetune {method} fold {fold}"
+    with tracking.child_run(name, tags) if chief else contextlib.nullcontext() as run:
+        if chief:
+            mlflow.log_params(tracking.flatten(training_config(cfg, method, fold)))
         logged = 0
 
-        def on_epoch(history: list[dict[str, float]]) -> None:
+        def on_epoch(history: list[dict[str, float]]) -> None:  # rank 0's EpochEnd only
             nonlocal logged  # a resumed fold replays its earlier epochs into the new run
             for row in history[logged:]:
                 mlflow.log_metrics(
@@ -130,8 +144,9 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
                 EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})
             ],
             root=out,
+            distributed=True,
         )
-        if resumed:
+        if resumed and chief:
             print(f"finetune: {method} fold {fold}: resuming from {checkpoint}")
         started = time.perf_counter()
         trainer.fit(
@@ -147,6 +162,8 @@ def finetune_fold(cfg: Config, method: str, fold: int) -> dict[str, Any]:
                 f"finetune: {method} fold {fold}: {len(history)} of {t.epochs} epochs in the "
                 "history"
             )
+        if run is None:  # not rank 0
+            return None
         last = history[-1]
         summary = {
             "method": method,
@@ -208,6 +225,11 @@ def run(cfg: Config) -> list[dict[str, Any]]:
     check_training(cfg)
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
+    if ddp_rank(cfg.train) != 0:
+        for method in cfg.augment.methods:
+            for fold in cfg.folds_to_run():
+                finetune_fold(cfg, method, fold, chief=False)
+        return []
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     summaries = []
     folds = ",".join(map(str, cfg.folds_to_run()))
@@ -222,6 +244,7 @@ def run(cfg: Config) -> list[dict[str, Any]]:
         for method in cfg.augment.methods:
             for fold in cfg.folds_to_run():
                 s = finetune_fold(cfg, method, fold)
+                assert s is not None  # rank 0's
                 print(
                     f"finetune: {method} fold {fold}: Table 4 test acc {s['table4_test_acc']:.3f}, "
                     f"last epoch test acc {s['test_acc']:.3f}, macro-F1 {s['test_f1']:.3f} "

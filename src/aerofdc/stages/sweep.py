@@ -7,6 +7,9 @@ each inherits the environment). Each job runs in its member run, named and tagge
 overrides, so the UI's compare view lines the members up by the swept values; the stage logs
 into it (tracking.stage_run).
 
+A member job of several SLURM tasks (DDP: tasks_per_node = train.devices) runs in every task;
+the first task alone opens and ends its member run.
+
 A member that fails (a bad value, a missing input, any exception: the runner returns it as
 `Failed`) is marked FAILED with its error and the sweep goes on; at the end the parent run is
 FAILED too, the failed members are listed, and the multirun exits with status 2.
@@ -50,6 +53,11 @@ def run_name(stage: str, overrides: list[str]) -> str:
     return " ".join([stage, *shown])
 
 
+def _later_task() -> bool:
+    """A SLURM task other than a job's first: submitit runs the job in every task."""
+    return os.environ.get("SLURM_PROCID", "0") != "0"
+
+
 def _split(overrides: list[str]) -> dict[str, str]:
     return dict(o.lstrip("+~").split("=", 1) for o in overrides if "=" in o)
 
@@ -75,7 +83,7 @@ class SweepRun(Callback):
         os.environ[SWEEP_RUN_ENV] = run.info.run_id
 
     def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
-        if HydraConfig.get().mode != RunMode.MULTIRUN:
+        if HydraConfig.get().mode != RunMode.MULTIRUN or _later_task():
             return
         uri, experiment, _ = _tracking(config)
         tracking.setup(uri, experiment)
