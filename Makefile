@@ -5,10 +5,10 @@ PROFILE ?= cpu
 UV ?= $(shell command -v uv 2>/dev/null || echo .tools/bin/uv)
 RUN := $(UV) run --frozen
 
-.PHONY: help install params run generalize ablate lint test test-fast bench ui clean
+.PHONY: help install params run generalize ablate lint test test-fast bench bench-gpu ui clean
 
 help: ## list the targets
-	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
 	@echo "  PROFILE=smoke|cpu|paper picks the profile of make run (default cpu)"
 
 .tools/bin/uv:
@@ -59,6 +59,9 @@ bench: install ## print simulation, stacking, gather, training and pruned-latenc
 	$(RUN) python benchmarks/bench_data.py
 	$(RUN) python benchmarks/bench_train.py
 	$(RUN) python benchmarks/bench_prune.py
+
+bench-gpu: install ## the GPU check: paper net at fp32/bf16 x channels_last, images/s, paper epoch time
+	$(RUN) python benchmarks/bench_train.py --gpu
 
 ui: install ## serve the MLflow UI on 127.0.0.1:5000 (the runs: the link it prints)
 	@echo "aerofdc's runs: http://127.0.0.1:5000/#/experiments/1/runs?workflowType=machine_learning"

@@ -1,22 +1,35 @@
-"""Benchmark of fine-tuning on this machine (run: `make bench`).
+"""Benchmark of fine-tuning on this machine (run: `make bench`; the GPU check: `make bench-gpu`).
 
 Prints (1) the augmentation gather's throughput: SDIs inflated per second by `to_images` on a
 batch of 100 at 32^2, 64^2 and 224^2 (median of 20); (2) training images per second of
 VGG16-FDC, one SGD step (forward, backward, update) on a batch, at each profile's width and
 image size (median of 5 steps after 2 warm-up steps). Threads: torch's default (one per core)
 unless --threads. All numbers of one run come from one process, so ratios between them hold.
+
+(3) The GPU check, on a CUDA device only (`--gpu`: this part alone): the paper profile's net,
+image size, batch and SGD recipe, a training step as finetune takes it (the gather from raw
+SDIs on the device, forward, loss, backward, update) and a scoring pass at the evaluation
+batch, at fp32 and bf16-mixed (autocast, as Lightning's precision) with channels_last off and
+on; images per second (median of 10 steps after 3), and the paper-profile epoch projected
+from them: one fold's training part of the paper's 111,965 SDIs, then its validation and test
+parts scored. Torch's defaults otherwise (cudnn.benchmark off, TF32 convolutions), as the
+Trainer leaves them. Without CUDA it says so and exits 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import time
 
 import torch
 
+from aerofdc.config import Config, compose, validate
 from aerofdc.data.augment import index_map, to_images
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters
+
+PAPER_SDIS = 111_965  # the paper's data set; the paper profile makes about as many
 
 
 def median_seconds(fn, repeats: int, warmup: int) -> float:
@@ -64,6 +77,71 @@ def bench_training(device: torch.device, cases: list[tuple[str, str, float, int,
         )
 
 
+def bench_gpu(device: torch.device, cfg: Config) -> None:
+    """The GPU check (module docstring, part 3) of the profile composed in `cfg`."""
+    t, size, cv = cfg.train, cfg.augment.image_size, cfg.cv
+    train_part = PAPER_SDIS * (1 - 1 / cv.n_folds) * (1 - cv.val_fraction)
+    scored = PAPER_SDIS - train_part  # the fold's validation and test parts
+    name = torch.cuda.get_device_name(device) if device.type == "cuda" else str(device)
+    print(
+        f"GPU check ({name}, torch {torch.__version__}): the {cfg.profile} profile's "
+        f"{cfg.model.arch} at width {cfg.model.width}, {size}x{size}, batch {t.batch_size} "
+        f"(scoring {t.eval_batch_size}); paper epoch = {train_part:,.0f} training images + "
+        f"{scored:,.0f} scored (one fold of {PAPER_SDIS:,} SDIs), {t.epochs} epochs a fold"
+    )
+    index = torch.from_numpy(index_map("all_tile", size)).to(device)
+    sdi = torch.rand(t.batch_size, 15, 31, device=device)
+    labels = torch.randint(0, 10, (t.batch_size,), device=device)
+    eval_sdi = torch.rand(t.eval_batch_size, 15, 31, device=device)
+    for precision in ("32-true", "bf16-mixed"):
+        for channels_last in (False, True):
+            model = build_vgg16_fdc(width=cfg.model.width, arch=cfg.model.arch).to(device)
+            opt = torch.optim.SGD(model.parameters(), lr=t.lr, momentum=t.momentum)
+
+            def autocast(precision: str = precision) -> contextlib.AbstractContextManager:
+                on = precision == "bf16-mixed"
+                return torch.autocast(device.type, dtype=torch.bfloat16, enabled=on)
+
+            def images(batch: torch.Tensor, channels_last: bool = channels_last) -> torch.Tensor:
+                x = to_images(batch, index, cfg.model.mean, cfg.model.std)  # as FdcModule
+                return x.contiguous(memory_format=torch.channels_last) if channels_last else x
+
+            def sync() -> None:
+                if device.type == "cuda":
+                    torch.cuda.synchronize(device)
+
+            def step(model=model, opt=opt, autocast=autocast, images=images) -> None:
+                opt.zero_grad()
+                with autocast():
+                    loss = torch.nn.functional.cross_entropy(model(images(sdi)), labels)
+                loss.backward()
+                opt.step()
+                sync()
+
+            def score(model=model, autocast=autocast, images=images) -> None:
+                with torch.inference_mode(), autocast():
+                    model(images(eval_sdi))
+                sync()
+
+            model.train()
+            train_rate = t.batch_size / median_seconds(step, 10, 3)
+            model.eval()
+            score_rate = t.eval_batch_size / median_seconds(score, 10, 3)
+            epoch_s = train_part / train_rate + scored / score_rate
+            print(
+                f"  {precision:10s} channels_last {'on ' if channels_last else 'off'}  "
+                f"train {train_rate:8,.0f} images/s  score {score_rate:8,.0f} images/s  "
+                f"paper epoch {epoch_s / 60:6.1f} min, fold {epoch_s * t.epochs / 3600:6.2f} h"
+            )
+            del model, opt
+            if device.type == "cuda":
+                torch.cuda.empty_cache()
+    print(
+        "  (the paper profile trains with precision auto = bf16-mixed where the GPU has bf16 "
+        "units, channels_last on)"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -72,10 +150,19 @@ def main() -> None:
     parser.add_argument(
         "--full", action="store_true", help="also the paper's full-width net at 224^2 (slow on CPU)"
     )
+    parser.add_argument("--gpu", action="store_true", help="the GPU check alone")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    cuda = torch.cuda.is_available()
+    if not cuda:
+        print("no CUDA device here: the GPU check (bf16, channels_last, paper epoch) does not run")
+        if args.gpu:
+            return
+    device = torch.device("cuda" if cuda else "cpu")
+    if args.gpu:
+        bench_gpu(device, validate(compose("paper")))
+        return
     bench_gather(device)
     # the cpu profile's net at its batch and at the old batch 32, without and with batch norm,
     # then at twice the width and image size: what each costs per image
@@ -91,6 +178,8 @@ def main() -> None:
     if args.full or device.type == "cuda":
         cases.append(("paper", "vgg16", 1.0, 224, 8 if device.type == "cpu" else 100))
     bench_training(device, cases)
+    if cuda:
+        bench_gpu(device, validate(compose("paper")))
 
 
 if __name__ == "__main__":
