@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 import time
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from lightning_utilities.core import rank_zero as utils_rank_zero
 from aerofdc.config import ConfigError, Train
 from aerofdc.data.datamodule import EpochShuffle
 from aerofdc.data.faults import N_CLASSES
+from aerofdc.nets import train
 from aerofdc.nets.modelfile import load_model_file
 from aerofdc.nets.train import ddp_rank
 
@@ -42,14 +42,14 @@ def test_a_lone_process_is_rank_0_and_a_multirun_cannot_launch_ranks(monkeypatch
         monkeypatch.setattr(
             module.rank_zero_only, "rank", getattr(module.rank_zero_only, "rank", 0)
         )
-    monkeypatch.setattr(sys, "argv", ["pipelines/finetune.py", "cv.fold=0"])
     assert ddp_rank(Train(accelerator="cpu")) == 0
     ddp = Train(accelerator="cpu", strategy="ddp", devices=2)
     assert ddp_rank(ddp) == 0  # the launcher, before it starts rank 1
     monkeypatch.setenv("LOCAL_RANK", "1")
     assert ddp_rank(ddp) == 1  # what Lightning's launcher starts
     monkeypatch.delenv("LOCAL_RANK")
-    monkeypatch.setattr(sys, "argv", ["pipelines/finetune.py", "-m", "cv.fold=0,1"])
+    monkeypatch.setattr(train, "_in_hydra_multirun", lambda: True)  # a job of `-m`: run below
+    assert ddp_rank(Train(accelerator="cpu")) == 0  # one process launches nothing
     with pytest.raises(ConfigError, match="^train.strategy: .*multirun"):
         ddp_rank(ddp)
 

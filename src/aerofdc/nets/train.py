@@ -18,7 +18,6 @@ from __future__ import annotations
 import logging
 import math
 import pickle
-import sys
 import warnings
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -325,6 +324,14 @@ def fit(
     return module
 
 
+def _in_hydra_multirun() -> bool:
+    """A job of a Hydra multirun, in this process or a launcher's worker (joblib, submitit)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
 def ddp_rank(t: Train) -> int:
     """This process's global rank among those finetune trains with under `t` (0 when it trains
     alone), as Lightning numbers it before fit starts: from the variables of whatever started
@@ -337,7 +344,7 @@ def ddp_rank(t: Train) -> int:
         and environment is not None
         and not environment.creates_processes_externally
     )
-    if launches and {"-m", "--multirun"} & set(sys.argv[1:]):
+    if launches and _in_hydra_multirun():
         raise ConfigError(
             f"train.strategy: {t.strategy} on {trainer.world_size} processes in a Hydra multirun: "
             "Lightning's launcher would rerun the whole sweep in each; run one job at a time, or "
