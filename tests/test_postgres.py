@@ -156,9 +156,9 @@ def test_two_workers_share_one_study_on_postgres(smoke_trained, postgres, tmp_pa
         client = MlflowClient(tracking_uri=f"sqlite:///{work / f'mlflow{w}.db'}")
         experiment = client.get_experiment_by_name("aerofdc")
         runs = client.search_runs([experiment.experiment_id], "tags.stage = 'prune'")
-        names[w] = {r.info.run_name for r in runs if "/trial" in r.info.run_name}
+        names[w] = {r.info.run_name for r in runs if " trial " in r.info.run_name}
         assert len(names[w]) == by_worker[w]
-        parent = [r for r in runs if r.info.run_name == "prune"]
+        parent = [r for r in runs if r.info.run_name == "prune taylor"]
         assert [r.data.tags.get("tune_worker") for r in parent] == [None if w == 0 else "1"]
-    assert names[0] | names[1] == {f"taylor/trial{t.number}" for t in complete}
+    assert names[0] | names[1] == {f"tune taylor trial {t.number}" for t in complete}
     print(f"trials per worker: {dict(by_worker)}")
