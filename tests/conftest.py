@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
+import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from postgres import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 # Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`, as is
@@ -147,3 +153,43 @@ def mlflow_runs(work: Path, filter_string: str = "") -> list:
         if experiment
         else []
     )
+
+
+@contextlib.contextmanager
+def mlflow_server(backend: str, log: Path, *options: str) -> Iterator[str]:
+    """`mlflow server` over the store `backend` on a free 127.0.0.1 port while the block runs;
+    its URL. Its output goes to `log`; without the GenAI job runner (seven huey consumer
+    processes nothing here uses)."""
+    port = free_port()
+    with log.open("w") as out:
+        server = subprocess.Popen(
+            [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", backend]
+            + f"--host 127.0.0.1 --port {port} --workers 1".split()
+            + list(options),
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env={**stage_env(), "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},
+        )
+        url = f"http://127.0.0.1:{port}"
+        try:
+            deadline = time.monotonic() + 240  # a busy 2-core machine needs a minute or more
+            while True:
+                try:
+                    with urllib.request.urlopen(f"{url}/health", timeout=5) as r:
+                        if r.status == 200:
+                            break
+                except OSError:
+                    pass
+                assert server.poll() is None, log.read_text()
+                assert time.monotonic() < deadline, "mlflow server: no /health within 240 s"
+                time.sleep(1)
+            yield url
+        finally:
+            with contextlib.suppress(ProcessLookupError):  # the server and its uvicorn worker
+                os.killpg(server.pid, signal.SIGTERM)
+                try:
+                    server.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    os.killpg(server.pid, signal.SIGKILL)
+            server.wait()

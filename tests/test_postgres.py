@@ -4,15 +4,11 @@ server whose backend store is the same server."""
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import signal
 import subprocess
 import sys
-import time
-import urllib.request
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
 
 import mlflow
@@ -20,10 +16,9 @@ import optuna
 import pandas as pd
 import psycopg2
 import pytest
-from conftest import ROOT, copy_run, stage_env
+from conftest import ROOT, copy_run, mlflow_server, stage_env
 from mlflow.tracking import MlflowClient
 from optuna.trial import TrialState
-from postgres import free_port
 
 from aerofdc import tracking
 
@@ -33,51 +28,20 @@ TRIALS = 6  # the study's tune.trials, shared by both workers
 
 
 @pytest.fixture(scope="module")
-def mlflow_server(postgres, tmp_path_factory):
+def tracking_server(postgres, tmp_path_factory) -> Iterator[str]:
     """`mlflow server` with a PostgreSQL backend store and a local artifact root; its URL."""
     artifacts = tmp_path_factory.mktemp("mlartifacts")
-    port = free_port()
-    log = open(artifacts.parent / "mlflow-server.log", "w")  # noqa: SIM115 (closed below)
     backend = postgres.create_database("mlflow")
-    server = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", backend]
-        + f"--artifacts-destination {artifacts} --host 127.0.0.1 --port {port} --workers 1".split(),
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-        # without the GenAI job runner: seven huey consumer processes this test does not use
-        env={**stage_env(), "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"},
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 180
-        while True:
-            try:
-                with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            assert server.poll() is None, (artifacts.parent / "mlflow-server.log").read_text()
-            assert time.monotonic() < deadline, "mlflow server: no /health within 180 s"
-            time.sleep(0.5)
+    log = artifacts.parent / "mlflow-server.log"
+    with mlflow_server(backend, log, "--artifacts-destination", str(artifacts)) as url:
         yield url
-    finally:
-        with contextlib.suppress(ProcessLookupError):  # the server and its uvicorn worker
-            os.killpg(server.pid, signal.SIGTERM)
-            try:
-                server.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(server.pid, signal.SIGKILL)
-        server.wait()
-        log.close()
 
 
 def test_mlflow_server_on_postgres_logs_a_run_and_reads_it_back(
-    mlflow_server, postgres, tmp_path, monkeypatch
+    tracking_server, postgres, tmp_path, monkeypatch
 ):
     before = mlflow.get_tracking_uri()
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", tracking_server)
     (tmp_path / "table.csv").write_text("fold,acc\n0,0.9\n")
     try:
         tracking.setup("sqlite:///not-used.db", "aerofdc-server-check")  # the environment wins
@@ -86,7 +50,7 @@ def test_mlflow_server_on_postgres_logs_a_run_and_reads_it_back(
             mlflow.log_artifact(str(tmp_path / "table.csv"))
     finally:
         mlflow.set_tracking_uri(before)
-    client = MlflowClient(tracking_uri=mlflow_server)
+    client = MlflowClient(tracking_uri=tracking_server)
     got = client.get_run(run.info.run_id)
     assert got.data.params == {"train.lr": "0.001"} and got.data.metrics == {"val_acc": 0.875}
     assert got.data.tags["stage"] == "check" and got.data.tags["method"] == "all_tile"
