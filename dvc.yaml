@@ -270,6 +270,7 @@ stages:
         - src/aerofdc/tracking.py
         - reports/augment_pick.json
         - models/finetune
+        - data/flights
         - data/injected
         - data/sdi
         - data/folds

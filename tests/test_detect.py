@@ -4,6 +4,7 @@ simulate-log -> detect -> evaluate-log."""
 
 import json
 import math
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -13,10 +14,12 @@ import yaml
 
 from aerofdc.cli import main
 from aerofdc.data import signals
-from aerofdc.data.sdi import normalise_rows, sample_windows
-from aerofdc.logs.detect import episodes, log_measures, log_windows
+from aerofdc.data.faults import N_CLASSES
+from aerofdc.data.sdi import label_windows, normalise_rows, sample_windows
+from aerofdc.logs.detect import alarm_measures, episodes, log_measures, log_windows
 from aerofdc.logs.flightlog import LOG_COLUMNS, read_log, write_log
-from aerofdc.logs.persistence import choose, declare, runs
+from aerofdc.logs.persistence import Rule, Span, choose, declare, runs
+from aerofdc.nets.modelfile import ModelMeta
 
 
 def flight_table(seconds=120.0, hz=10.0, seed=0) -> pd.DataFrame:
@@ -240,20 +243,44 @@ def test_persistence_declares_a_fault_after_k_of_n_windows_within_a_run():
         declare(case, run, 4, 3)
 
 
+def _span(case: np.ndarray, confidence: np.ndarray, t: np.ndarray, faults: pd.DataFrame) -> Span:
+    """A validation span whose windows answer `case`: a fault answer with probability
+    `confidence`, the rest on no fault."""
+    probs = np.zeros((len(t), N_CLASSES))
+    probs[:, 0] = np.where(case > 0, 1 - confidence, 1.0)
+    probs[np.arange(len(t)), case] += np.where(case > 0, confidence, 0.0)
+    truth = label_windows(t, faults)
+    return probs, runs(t, 1.0), partial(alarm_measures, t_end=t, truth=truth, faults=faults)
+
+
 def test_the_rule_is_the_one_that_detects_most_within_the_false_alarm_limit():
     t = np.arange(30.0, 3630.0)  # an hour of windows
     faults = pd.DataFrame({"fault_id": [0], "case": [2], "start_s": [1000.0], "end_s": [1040.0]})
     case = np.zeros(len(t), dtype=int)
     case[(t >= 1003) & (t < 1060)] = 2
     case[::300] = 7  # a stray answer every 5 minutes: 12 false alarms an hour when taken raw
-    windows = pd.DataFrame({"t_end_s": t, "case": case})
-    rule, table = choose([(windows, faults)], log_measures, 1.0)
-    raw = table[(table.k == 1) & (table.n == 1)].iloc[0]
-    assert raw.false_alarms_per_hour > 10 and rule == {
-        "k": 2,
-        "n": 2,
-    }  # the quickest vote that ignores strays
+    sure = np.full(len(t), 0.99)
+    rule, table = choose([_span(case, sure, t, faults)])
+    raw = table[(table.k == 1) & (table.n == 1) & (table.threshold == 0)].iloc[0]
+    assert raw.false_alarms_per_hour > 10
+    assert rule == Rule(2, 2, 0.0)  # the quickest vote that ignores strays, no threshold needed
     assert table.chosen.sum() == 1 and table[table.chosen].detection_rate.iloc[0] == 1.0
+    # strays the net is unsure of (P(fault) 0.6) are what a threshold removes: the raw answers
+    # above the lowest threshold that does detect the fault a window earlier than any vote
+    unsure = np.where(case == 7, 0.6, 0.99)
+    rule, _ = choose([_span(case, unsure, t, faults)])
+    assert rule == Rule(1, 1, 0.8)
+
+
+def test_the_threshold_turns_unsure_fault_answers_into_no_fault():
+    probs = np.array([[0.5, 0.4, 0.1], [0.05, 0.9, 0.05], [0.3, 0.3, 0.4]])
+    probs = np.pad(probs, ((0, 0), (0, N_CLASSES - 3)))
+    assert Rule().answers(probs).tolist() == [0, 1, 2]
+    assert Rule(threshold=0.8).answers(probs).tolist() == [0, 1, 0]
+    with pytest.raises(ValueError, match="threshold"):
+        Rule(threshold=1.0)
+    meta = ModelMeta("all_tile", 32, 0.4, 0.2, persistence={"k": 3, "n": 5})
+    assert Rule.of(meta) == Rule(3, 5, 0.0)  # a model file from before the threshold
 
 
 @pytest.fixture(scope="module")
@@ -346,7 +373,7 @@ def test_round_trip_simulated_log_detect_and_evaluate(
     pd.testing.assert_frame_equal(pd.read_csv(by_uri), windows)
     # the model file's persistence rule applies unless --k/--n override it
     rule = torch.load(model, weights_only=True)["metadata"]["persistence"]
-    assert set(rule) == {"k", "n"} and 1 <= rule["k"] <= rule["n"]
+    assert set(rule) == {"k", "n", "threshold"} and 1 <= rule["k"] <= rule["n"]
     raw = tmp_path / "raw.csv"
     assert (
         main(["detect", str(log_file), "--model", model, "--out", str(raw), "--k", "1", "--n", "1"])

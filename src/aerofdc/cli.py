@@ -12,6 +12,7 @@ column and row, exit status 2, and no output file written.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -30,11 +31,12 @@ def _read(args: argparse.Namespace) -> FlightLog:
 
 def _classify(args: argparse.Namespace) -> tuple[FlightLog, str, pd.DataFrame, float]:
     from aerofdc.logs.detect import classify_log, default_model, load_detector
+    from aerofdc.logs.persistence import Rule
 
     log = _read(args)
     model = args.model or default_model()
     net, meta = load_detector(model)
-    rule = None
+    rule = Rule.of(meta)
     if (args.k is None) != (args.n is None):
         raise InputError(
             "--k and --n: give both (a fault is declared when k of the last n windows name it)"
@@ -42,7 +44,11 @@ def _classify(args: argparse.Namespace) -> tuple[FlightLog, str, pd.DataFrame, f
     if args.k is not None:
         if not 1 <= args.k <= args.n:
             raise InputError(f"--k {args.k} --n {args.n}: need 1 <= k <= n")
-        rule = (args.k, args.n)
+        rule = dataclasses.replace(rule, k=args.k, n=args.n)
+    if args.threshold is not None:
+        if not 0 <= args.threshold < 1:
+            raise InputError(f"--threshold {args.threshold}: need 0 <= threshold < 1")
+        rule = dataclasses.replace(rule, threshold=args.threshold)
     windows, rate = classify_log(log, net, meta, rule)
     return log, model, windows, rate
 
@@ -157,6 +163,12 @@ def _log_options(p: argparse.ArgumentParser) -> None:
         "(default: the model file's rule)",
     )
     p.add_argument("--n", type=int, help="persistence: the N of --k")
+    p.add_argument(
+        "--threshold",
+        type=float,
+        help="a window names a fault only when its P(fault) = 1 - p0 is at least this "
+        "(default: the model file's; 0 takes the net's answers as they are)",
+    )
 
 
 def parser() -> argparse.ArgumentParser:

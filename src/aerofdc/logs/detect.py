@@ -3,8 +3,9 @@
 `classify_log` slides the 30 s window every second over a checked log (aerofdc.logs.flightlog),
 stacks and normalises each window with the stack stage's own functions (`sample_windows`
 interpolates at the 1 Hz column times, i.e. resamples to 1 Hz; `normalise_rows`) and
-classifies it with a model file or an MLflow model; the persistence rule (aerofdc.logs.persistence,
-k of n windows) turns window answers (`case`) into declared faults (`declared`). `episodes`
+classifies it with a model file or an MLflow model; the decision rule (aerofdc.logs.persistence:
+a P(fault) threshold, then k of n windows) turns class probabilities into window answers
+(`case`) and those into declared faults (`declared`). `episodes`
 turns declared faults into fault episodes; `log_measures` scores them against a log's true
 per-sample labels.
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import json
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +28,7 @@ from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
 from aerofdc.data.sdi import WINDOW_S, label_windows, normalise_rows, sample_windows, window_ends
 from aerofdc.errors import InputError
 from aerofdc.logs.flightlog import FlightLog
-from aerofdc.logs.persistence import choose, declare, rule_of, runs
+from aerofdc.logs.persistence import Rule, Span, choose, runs
 from aerofdc.nets.evaluate import predict, scores
 from aerofdc.nets.modelfile import ModelMeta, load_model_file
 
@@ -92,20 +94,20 @@ def classify_log(
     log: FlightLog,
     net: nn.Module,
     meta: ModelMeta,
-    rule: tuple[int, int] | None = None,
+    rule: Rule | None = None,
 ) -> tuple[pd.DataFrame, float]:
-    """One row per window (t_end_s, case: the window's answer, declared: after the persistence
-    rule `rule` = (k, n), by default the model's; p0..p9) and the windows per second processed
-    (stacking and classification together, on this machine)."""
+    """One row per window (t_end_s; case: the window's answer and declared: the fault declared,
+    both under the decision rule `rule`, by default the model's; p0..p9) and the windows per
+    second processed (stacking and classification together, on this machine)."""
     started = time.perf_counter()
     t_end, sdi = log_windows(log)
     with torch.inference_mode():
         probs = predict(net, meta, sdi)
     rate = len(t_end) / (time.perf_counter() - started)
-    k, n = rule or rule_of(meta)
-    case = probs.argmax(1)
+    rule = rule or Rule.of(meta)
+    case = rule.answers(probs)
     table = pd.DataFrame(
-        {"t_end_s": t_end, "case": case, "declared": declare(case, runs(t_end, STRIDE_S), k, n)}
+        {"t_end_s": t_end, "case": case, "declared": rule.declare(case, runs(t_end, STRIDE_S))}
     )
     for c, name in enumerate(PROB_COLUMNS):
         table[name] = probs[:, c]
@@ -182,15 +184,46 @@ def log_measures(
 
     Truth per window is the stack stage's label rule (`label_windows`). Returns the summary
     (window accuracy, macro-F1, per-class F1 and isolation accuracy of the window answers;
-    episodes detected, median and max detection delay, false alarms per fault-free flight hour
-    of the declared faults) and one row per fault episode (detected, delay_s from onset to the
-    first window declaring the right case).
+    then `alarm_measures` of the declared faults) and one row per fault episode.
     """
     t_end = windows.t_end_s.to_numpy()
     predicted = windows.case.to_numpy()
-    alarms = declared(windows)
     truth = label_windows(t_end, faults, window_s, min_fault_s)
     s = scores(truth.case.to_numpy(), predicted)
+    named_fault = (truth.case.to_numpy() > 0) & (predicted > 0)
+    isolated = [
+        _sensor_set(int(a)) == _sensor_set(int(b))
+        for a, b in zip(truth.case.to_numpy()[named_fault], predicted[named_fault], strict=True)
+    ]
+    alarms, per_fault = alarm_measures(
+        declared(windows), t_end=t_end, truth=truth, faults=faults, window_s=window_s
+    )
+    summary = {
+        "windows": len(t_end),
+        "window_accuracy": s["accuracy"],
+        "macro_f1": s["macro_f1"],
+        "per_class_f1": {
+            CLASS_NAMES[r.cls]: float(r.f1)
+            for r in s["per_class"].rename(columns={"class": "cls"}).itertuples()
+        },
+        **alarms,
+        "isolation_accuracy": float(np.mean(isolated)) if isolated else float("nan"),
+    }
+    return summary, per_fault
+
+
+def alarm_measures(
+    alarms: np.ndarray,
+    *,
+    t_end: np.ndarray,
+    truth: pd.DataFrame,
+    faults: pd.DataFrame,
+    window_s: float = WINDOW_S,
+) -> tuple[dict[str, Any], pd.DataFrame]:
+    """Measures of the declared faults `alarms` [N] of windows ending at `t_end` against their
+    truth (`label_windows`) and fault table: episodes detected, median and max detection delay,
+    false alarms per fault-free flight hour; and one row per fault episode (detected, delay_s
+    from onset to the first window declaring the right case)."""
     rows = []
     for f in faults.itertuples():
         near = (t_end >= f.start_s) & (t_end - window_s < f.end_s)
@@ -213,32 +246,18 @@ def log_measures(
     alarm = clean & (alarms != 0)
     alarm_starts = alarm & ~np.concatenate([[False], alarm[:-1] & clean[:-1]])
     clean_hours = clean.sum() * STRIDE_S / 3600.0
-    named_fault = (truth.case.to_numpy() > 0) & (predicted > 0)
-    isolated = [
-        _sensor_set(int(a)) == _sensor_set(int(b))
-        for a, b in zip(truth.case.to_numpy()[named_fault], predicted[named_fault], strict=True)
-    ]
+    found = per_fault.detected.any()
     summary = {
-        "windows": len(t_end),
-        "window_accuracy": s["accuracy"],
-        "macro_f1": s["macro_f1"],
-        "per_class_f1": {
-            CLASS_NAMES[r.cls]: float(r.f1)
-            for r in s["per_class"].rename(columns={"class": "cls"}).itertuples()
-        },
         "faults": len(per_fault),
         "detected": int(per_fault.detected.sum()),
         "detection_rate": float(per_fault.detected.mean()) if len(per_fault) else float("nan"),
-        "median_delay_s": float(per_fault.delay_s.median())
-        if per_fault.detected.any()
-        else float("nan"),
-        "max_delay_s": float(per_fault.delay_s.max()) if per_fault.detected.any() else float("nan"),
+        "median_delay_s": float(per_fault.delay_s.median()) if found else float("nan"),
+        "max_delay_s": float(per_fault.delay_s.max()) if found else float("nan"),
         "fault_free_hours": clean_hours,
         "false_alarms": int(alarm_starts.sum()),
         "false_alarms_per_hour": float(alarm_starts.sum() / clean_hours)
         if clean_hours
         else float("nan"),
-        "isolation_accuracy": float(np.mean(isolated)) if isolated else float("nan"),
     }
     return summary, per_fault
 
@@ -248,7 +267,11 @@ def validation_spans(
 ) -> list[tuple[FlightLog, pd.DataFrame]]:
     """The validation part of fold `fold` of `splitter` (whole 300 s segments for `grouped`) as
     flight-log stretches of the training flights, each with the flight's faults overlapping
-    it: what a detector's persistence rule is chosen on, never the flights it is scored on."""
+    it, and each stretch again as simulated, before the faults were injected (no faults): what
+    a detector's decision rule is chosen on, never the flights it is scored on. The fault-free
+    stretches give the false-alarm rate hours of flight to be measured on, where the gaps
+    between faults alone give about 1 hour (a single false alarm would then exceed 1 per
+    hour)."""
     from aerofdc.data.datamodule import read_folds
     from aerofdc.data.folds import windows as fold_windows
     from aerofdc.data.signals import COLUMNS, TIME_COLUMN
@@ -256,27 +279,48 @@ def validation_spans(
     meta = pd.read_parquet(art.sdi / "meta.parquet")
     table = read_folds(art.folds, len(meta))
     val = meta.iloc[fold_windows(table, splitter, fold, "val")]
-    injected = art.injected
-    faults = pd.read_parquet(injected / "faults.parquet")
+    faults = pd.read_parquet(art.injected / "faults.parquet")
+    no_faults = faults.iloc[:0][["fault_id", "case", "start_s", "end_s"]]
     out = []
     for flight, part in val.groupby("flight"):
-        if not (injected / f"{flight}.parquet").is_file():
-            raise InputError(f"{injected / f'{flight}.parquet'}: missing; run the inject stage")
-        samples = pd.read_parquet(injected / f"{flight}.parquet")
-        t, values = samples[TIME_COLUMN].to_numpy(), samples[list(COLUMNS)].to_numpy()
+        samples = {}
+        for kind, folder in (("faulty", art.injected), ("fault-free", art.flights)):
+            if not (folder / f"{flight}.parquet").is_file():
+                raise InputError(f"{folder / f'{flight}.parquet'}: missing; run the pipeline")
+            samples[kind] = pd.read_parquet(folder / f"{flight}.parquet")
         mine = faults[faults.flight == flight]
         for _, seg in part.groupby("segment"):
             first, last = seg.t_end.min(), seg.t_end.max()
-            inside = (t >= first - WINDOW_S) & (t <= last + 1e-9)
-            log = FlightLog(Path(f"{flight}@{first:g}s"), t[inside], values[inside], [])
             overlapping = mine[(mine.end_s > first - WINDOW_S) & (mine.start_s < last)]
-            out.append((log, overlapping[["fault_id", "case", "start_s", "end_s"]]))
+            for kind, recorded in samples.items():
+                t = recorded[TIME_COLUMN].to_numpy()
+                inside = (t >= first - WINDOW_S) & (t <= last + 1e-9)
+                log = FlightLog(
+                    Path(f"{flight}@{first:g}s {kind}"),
+                    t[inside],
+                    recorded[list(COLUMNS)].to_numpy()[inside],
+                    [],
+                )
+                truth = overlapping if kind == "faulty" else no_faults
+                out.append((log, truth[["fault_id", "case", "start_s", "end_s"]]))
     return out
 
 
 def choose_rule(
     net: nn.Module, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]], min_fault_s: float
-) -> tuple[dict[str, int], pd.DataFrame]:
-    """The persistence rule for `net` on validation `spans` (aerofdc.logs.persistence.choose)."""
-    scored = [(classify_log(log, net, meta, rule=(1, 1))[0], faults) for log, faults in spans]
-    return choose(scored, lambda w, f: log_measures(w, f, min_fault_s=min_fault_s), STRIDE_S)
+) -> tuple[Rule, pd.DataFrame]:
+    """The decision rule for `net` on validation `spans` (aerofdc.logs.persistence.choose):
+    each span classified once, its truth labelled once, and every candidate rule measured."""
+    scored: list[Span] = []
+    for log, faults in spans:
+        windows, _ = classify_log(log, net, meta, Rule())
+        t_end = windows.t_end_s.to_numpy()
+        truth = label_windows(t_end, faults, WINDOW_S, min_fault_s)
+        scored.append(
+            (
+                windows[list(PROB_COLUMNS)].to_numpy(),
+                runs(t_end, STRIDE_S),
+                partial(alarm_measures, t_end=t_end, truth=truth, faults=faults),
+            )
+        )
+    return choose(scored)

@@ -1,14 +1,19 @@
-"""The detector's persistence rule: a fault is declared once k of the last n windows name it.
+"""The detector's decision rule: a window names a fault only when the net is sure enough of it,
+and a fault is declared once k of the last n windows name it.
 
 A window every second sees 29 s of the previous window again, so one stray answer is rarely
-a fault; a k-of-n vote trades a few seconds of delay for far fewer false alarms. The rule is
-chosen per model on validation windows of its training flights (`choose`) and stored in the
-model file's metadata (`persistence: {k, n}`); `aerofdc detect --k --n` overrides it.
+a fault, and neither is an answer the net gives with little confidence. The `threshold` turns
+a window's fault answer into "no fault" when its probability of some fault, 1 - p(no fault),
+falls below it; the k-of-n vote then trades a few seconds of delay for fewer false alarms.
+The rule is chosen per model on validation windows of its training flights (`choose`) and
+stored in the model file's metadata (`persistence: {k, n, threshold}`); `aerofdc detect --k
+--n --threshold` overrides it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,13 +24,47 @@ from aerofdc.nets.modelfile import ModelMeta
 
 # (k, n) candidates, from the raw answers (1 of 1) to a 9-window vote
 GRID = ((1, 1), (2, 2), (2, 3), (3, 3), (3, 4), (3, 5), (4, 5), (4, 6), (5, 5), (5, 7), (7, 9))
+# P(fault) thresholds: none (the net's plain answers), then 0.80 to 0.98 by 0.02. On the cpu
+# profile's l1 net the coarser 0.8, 0.9, 0.95, 0.98 chose 0.90 (94.5 % of the fresh flights'
+# faults detected, 1.2 false alarms per fault-free hour), where 0.88 is within the limit too
+# (96.2 %, 1.7 per hour)
+THRESHOLDS = (0.0, *(round(0.80 + 0.02 * i, 2) for i in range(10)))
 MAX_FALSE_ALARMS_PER_HOUR = 1.0  # the product's target on fault-free flight
 
 
-def rule_of(meta: ModelMeta) -> tuple[int, int]:
-    """(k, n) of a model file's metadata; raw window answers (1 of 1) when it holds none."""
-    rule = meta.persistence or {}
-    return int(rule.get("k", 1)), int(rule.get("n", 1))
+@dataclass(frozen=True)
+class Rule:
+    """k of the last n windows name the fault; a window names one only when its P(fault) is at
+    least `threshold` (0: the net's answer as it is)."""
+
+    k: int = 1
+    n: int = 1
+    threshold: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.k <= self.n:
+            raise ValueError(f"persistence: need 1 <= k <= n, got k={self.k}, n={self.n}")
+        if not 0.0 <= self.threshold < 1.0:
+            raise ValueError(f"persistence: need 0 <= threshold < 1, got {self.threshold}")
+
+    @classmethod
+    def of(cls, meta: ModelMeta) -> Rule:
+        """A model file's rule; the raw window answers (1 of 1, no threshold) when it holds none
+        (files older than the threshold hold only k and n)."""
+        rule = meta.persistence or {}
+        return cls(int(rule.get("k", 1)), int(rule.get("n", 1)), float(rule.get("threshold", 0)))
+
+    def to_dict(self) -> dict[str, float]:
+        return {"k": self.k, "n": self.n, "threshold": self.threshold}
+
+    def answers(self, probs: np.ndarray) -> np.ndarray:
+        """Each window's answer [N] from its class probabilities [N, 10]: the most probable
+        class, or no fault (0) where the probability of some fault is below the threshold."""
+        case = probs.argmax(axis=1)
+        return np.where((case > 0) & (1.0 - probs[:, 0] < self.threshold), 0, case)
+
+    def declare(self, case: np.ndarray, run: np.ndarray) -> np.ndarray:
+        return declare(case, run, self.k, self.n)
 
 
 def runs(t_end: np.ndarray, stride_s: float) -> np.ndarray:
@@ -52,53 +91,50 @@ def declare(case: np.ndarray, run: np.ndarray, k: int, n: int) -> np.ndarray:
     return out
 
 
-def choose(
-    scored: list[tuple[pd.DataFrame, pd.DataFrame]],
-    measure: Callable[[pd.DataFrame, pd.DataFrame], tuple[dict[str, Any], pd.DataFrame]],
-    stride_s: float,
-) -> tuple[dict[str, int], pd.DataFrame]:
-    """The rule of GRID that detects most faults with at most MAX_FALSE_ALARMS_PER_HOUR on the
-    fault-free windows, then the shortest median delay (if none is within it: fewest false
-    alarms). `scored` holds (windows with t_end_s and case, faults) per validation span;
-    `measure(windows, faults)` is `detect.log_measures`. Returns {k, n} and one row per rule."""
+# A scored validation span: its windows' class probabilities [N, 10], their run ids, and the
+# function that measures declared faults [N] against the span's truth (detect.alarm_measures)
+Span = tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], tuple[dict[str, Any], pd.DataFrame]]]
+
+
+def choose(spans: list[Span]) -> tuple[Rule, pd.DataFrame]:
+    """The rule of THRESHOLDS x GRID that detects most faults with at most
+    MAX_FALSE_ALARMS_PER_HOUR on the fault-free windows, then the shortest median delay, then
+    the lowest threshold (if none is within the limit: fewest false alarms). Returns the rule
+    and one row per candidate."""
     rows = []
-    for k, n in GRID:
-        detected = faults = false_alarms = 0
-        hours, delays = 0.0, []
-        for windows, span_faults in scored:
-            w = windows.assign(
-                declared=declare(
-                    windows.case.to_numpy(), runs(windows.t_end_s.to_numpy(), stride_s), k, n
-                )
+    for threshold in THRESHOLDS:
+        for k, n in GRID:
+            rule = Rule(k, n, threshold)
+            detected = faults = false_alarms = 0
+            hours, delays = 0.0, []
+            for probs, run, measure in spans:
+                summary, per_fault = measure(rule.declare(rule.answers(probs), run))
+                detected += summary["detected"]
+                faults += summary["faults"]
+                false_alarms += summary["false_alarms"]
+                hours += summary["fault_free_hours"]
+                delays += per_fault.delay_s.dropna().tolist()
+            rows.append(
+                {
+                    "threshold": threshold,
+                    "k": k,
+                    "n": n,
+                    "faults": faults,
+                    "detected": detected,
+                    "detection_rate": detected / faults if faults else float("nan"),
+                    "median_delay_s": float(np.median(delays)) if delays else float("nan"),
+                    "false_alarms": false_alarms,
+                    "fault_free_hours": hours,
+                    "false_alarms_per_hour": false_alarms / hours if hours else float("nan"),
+                }
             )
-            summary, per_fault = measure(w, span_faults)
-            detected += summary["detected"]
-            faults += summary["faults"]
-            false_alarms += summary["false_alarms"]
-            hours += summary["fault_free_hours"]
-            delays += per_fault.delay_s.dropna().tolist()
-        rows.append(
-            {
-                "k": k,
-                "n": n,
-                "faults": faults,
-                "detected": detected,
-                "detection_rate": detected / faults if faults else float("nan"),
-                "median_delay_s": float(np.median(delays)) if delays else float("nan"),
-                "false_alarms": false_alarms,
-                "fault_free_hours": hours,
-                "false_alarms_per_hour": false_alarms / hours if hours else float("nan"),
-            }
-        )
     table = pd.DataFrame(rows)
     within = table[table.false_alarms_per_hour <= MAX_FALSE_ALARMS_PER_HOUR]
     if len(within):
-        best = within.sort_values(
-            ["detection_rate", "median_delay_s"], ascending=[False, True]
-        ).iloc[0]
+        order = ["detection_rate", "median_delay_s", "threshold"]
+        best = within.sort_values(order, ascending=[False, True, True], kind="stable").iloc[0]
     else:
-        best = table.sort_values(
-            ["false_alarms_per_hour", "detection_rate"], ascending=[True, False]
-        ).iloc[0]
-    table["chosen"] = (table.k == best.k) & (table.n == best.n)
-    return {"k": int(best.k), "n": int(best.n)}, table
+        order = ["false_alarms_per_hour", "detection_rate"]
+        best = table.sort_values(order, ascending=[True, False], kind="stable").iloc[0]
+    table["chosen"] = best.name == table.index
+    return Rule(int(best.k), int(best.n), float(best.threshold)), table

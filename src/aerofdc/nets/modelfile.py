@@ -52,7 +52,7 @@ class ModelMeta:
     criterion: str | None = None  # a pruned net's: its criterion, ratio and parent model file
     ratio: float = 0.0
     parent: str | None = None
-    persistence: dict[str, int] | None = None  # the detector's rule {k, n}, chosen by prune
+    persistence: dict[str, float] | None = None  # detector rule {k, n, threshold} (prune)
 
     def replace(self, **changes: Any) -> ModelMeta:
         return dataclasses.replace(self, **changes)

@@ -367,7 +367,9 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                 meta = meta.replace(criterion=criterion, ratio=ratio, parent=str(parent))
                 rule, rules = choose_rule(net.eval(), meta, spans, cfg.sdi.min_fault_s)
                 rules.to_csv(out / f"fold{fold}_persistence.csv", index=False, float_format="%.4f")
-                save_model_file(out / f"fold{fold}.pt", net, meta.replace(persistence=rule))
+                save_model_file(
+                    out / f"fold{fold}.pt", net, meta.replace(persistence=rule.to_dict())
+                )
                 pd.DataFrame(history).to_csv(out / f"fold{fold}_history.csv", index=False)
                 for row in history:
                     mlflow.log_metrics(
@@ -377,7 +379,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                 summary: dict[str, Any] = {
                     "fold": fold,
                     "parameters": count_parameters(net),
-                    "persistence": rule,
+                    "persistence": rule.to_dict(),
                     "val_acc": last["val_acc"],
                     "test_acc": last["test_acc"],
                     "test_f1": last["test_f1"],
@@ -389,8 +391,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                 print(
                     f"prune: {criterion} fold {fold}: {summary['parameters']:,} parameters, "
                     f"val acc {summary['val_acc']:.3f}, test acc {summary['test_acc']:.3f}; "
-                    "detector rule "
-                    f"{rule['k']} of {rule['n']} windows"
+                    f"detector rule {rule.k} of {rule.n} windows at P(fault) >= {rule.threshold:g}"
                 )
         write_text(
             out / "summary.json",
