@@ -383,6 +383,15 @@ def test_round_trip_simulated_log_detect_and_evaluate(
     assert (raw_windows.declared == raw_windows.case).all()
     assert main(["detect", str(log_file), "--model", model, "--k", "3"]) == 2
     assert "--k and --n" in capsys.readouterr().err
+    # --threshold: a window names a fault only at P(fault) = 1 - p0 of at least T
+    sure = tmp_path / "sure.csv"
+    args = ["detect", str(log_file), "--model", model, "--out", str(sure)]
+    assert main([*args, "--threshold", "0.99"]) == 0
+    sure_windows = pd.read_csv(sure)
+    assert (sure_windows.case[1 - sure_windows.p0 < 0.99] == 0).all()
+    assert (sure_windows.case > 0).sum() <= (raw_windows.case > 0).sum()
+    assert main([*args, "--threshold", "1.5"]) == 2
+    assert "--threshold 1.5" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("content", ["text", "foreign pickle", "other widths"])
