@@ -1,5 +1,6 @@
 """The prune stage on the smoke profile: model files, the kept Optuna study, MLflow runs."""
 
+import dataclasses
 import json
 
 import optuna
@@ -39,6 +40,30 @@ def test_pruned_files_load_weights_only_with_their_metadata(pruned):
         assert meta.parent.endswith(f"finetune/{pick}/fold{fold}/model.pt")
         assert count_parameters(model) <= summary["param_budget"]
         assert model(torch.zeros(1, 1, 32, 32)).shape == (1, 10)
+
+
+def test_the_detector_rule_is_chosen_with_a_threshold_on_fault_free_hours_too(pruned):
+    from aerofdc.artifacts import Artifacts
+    from aerofdc.logs.detect import log_windows, validation_spans
+    from aerofdc.logs.persistence import GRID, THRESHOLDS, Rule
+
+    folder = pruned / "models" / "pruned" / "taylor"
+    table = pd.read_csv(folder / "fold0_persistence.csv")
+    assert len(table) == len(THRESHOLDS) * len(GRID) and table.chosen.sum() == 1
+    chosen = table[table.chosen].iloc[0]
+    _, meta = load_model_file(folder / "fold0.pt")
+    assert Rule.of(meta) == Rule(int(chosen.k), int(chosen.n), float(chosen.threshold))
+    # every validation segment comes twice: with its faults, and as flown before injection
+    art = dataclasses.replace(Artifacts.default(), data=pruned / "data")
+    spans = validation_spans(art)
+    faulty = [f for log, f in spans if str(log.path).endswith(" faulty")]
+    clean = [f for log, f in spans if str(log.path).endswith(" fault-free")]
+    assert len(faulty) == len(clean) > 0 and all(f.empty for f in clean)
+    assert sum(len(f) for f in faulty) == chosen.faults > 0
+    # the false alarms were counted over every fault-free window (one a second), gaps on top
+    fault_free = [log for log, _ in spans if str(log.path).endswith(" fault-free")]
+    hours = sum(len(log_windows(log)[0]) for log in fault_free) / 3600
+    assert hours <= chosen.fault_free_hours <= 2 * hours
 
 
 def test_optuna_study_is_kept_and_a_rerun_adds_no_trials(pruned):
