@@ -57,12 +57,11 @@ def test_the_detector_rule_is_chosen_with_a_threshold_on_fault_free_hours_too(pr
     art = dataclasses.replace(Artifacts.default(), data=pruned / "data")
     spans = validation_spans(art)
     faulty = [f for log, f in spans if str(log.path).endswith(" faulty")]
-    clean = [f for log, f in spans if str(log.path).endswith(" fault-free")]
-    assert len(faulty) == len(clean) > 0 and all(f.empty for f in clean)
+    clean = [(log, f) for log, f in spans if str(log.path).endswith(" fault-free")]
+    assert len(faulty) == len(clean) > 0 and all(f.empty for _, f in clean)
     assert sum(len(f) for f in faulty) == chosen.faults > 0
     # the false alarms were counted over every fault-free window (one a second), gaps on top
-    fault_free = [log for log, _ in spans if str(log.path).endswith(" fault-free")]
-    hours = sum(len(log_windows(log)[0]) for log in fault_free) / 3600
+    hours = sum(len(log_windows(log)[0]) for log, _ in clean) / 3600
     assert hours <= chosen.fault_free_hours <= 2 * hours
 
 

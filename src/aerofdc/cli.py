@@ -36,19 +36,17 @@ def _classify(args: argparse.Namespace) -> tuple[FlightLog, str, pd.DataFrame, f
     log = _read(args)
     model = args.model or default_model()
     net, meta = load_detector(model)
-    rule = Rule.of(meta)
     if (args.k is None) != (args.n is None):
         raise InputError(
             "--k and --n: give both (a fault is declared when k of the last n windows name it)"
         )
-    if args.k is not None:
-        if not 1 <= args.k <= args.n:
-            raise InputError(f"--k {args.k} --n {args.n}: need 1 <= k <= n")
-        rule = dataclasses.replace(rule, k=args.k, n=args.n)
-    if args.threshold is not None:
-        if not 0 <= args.threshold < 1:
-            raise InputError(f"--threshold {args.threshold}: need 0 <= threshold < 1")
-        rule = dataclasses.replace(rule, threshold=args.threshold)
+    changes = {"k": args.k, "n": args.n, "threshold": args.threshold}
+    changes = {key: value for key, value in changes.items() if value is not None}
+    try:  # Rule checks its own values
+        rule = dataclasses.replace(Rule.of(meta), **changes)
+    except ValueError as err:
+        flags = " ".join(f"--{key} {value}" for key, value in changes.items())
+        raise InputError(f"{flags}: {err}") from None
     windows, rate = classify_log(log, net, meta, rule)
     return log, model, windows, rate
 
