@@ -44,6 +44,10 @@ generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, f
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
 	$(RUN) python -m aerofdc.stages.ablate
 
+.PHONY: results
+results: install ## regenerate the README's and docs' result blocks from reports/
+	$(RUN) python -m aerofdc.report.results
+
 lint: install ## ruff (rules and formatting) over src, tests, pipelines and benchmarks; mypy over src
 	$(RUN) ruff check src tests pipelines benchmarks
 	$(RUN) ruff format --check src tests pipelines benchmarks
