@@ -246,8 +246,8 @@ def table5(r: Reports) -> list[str]:
             f"{_points(a1 - a0)} points",
         ]
     )
-    measured = r.header("pruning.md", "Profile ")
-    latency = measured.split("latency: ", 1)[1] if "latency: " in measured else measured
+    # "Profile cpu, method all_repeat, random folds [0], 32x32 input; latency: CPU, batch 1, ..."
+    measured = r.header("pruning.md", "Profile ").partition(", ")[2].rstrip(".")
     return [
         (
             "Table 5 (pruning): each criterion's pruned and re-trained net against its unpruned "
@@ -270,8 +270,8 @@ def table5(r: Reports) -> list[str]:
         "",
         (
             f"Majority-class rate of the test part: {majority:.2f} %. The parent's accuracy is its "
-            "last epoch's (Table 4 takes the mean of the last 5). Time: "
-            f"{latency.rstrip('.')}; the paper's is at 224×224 on its own hardware. Registered: "
+            "last epoch's (Table 4 takes the mean of the last 5). Measured: "
+            f"{measured}; the paper's time is at 224×224 on its own hardware. Registered: "
             f"`{best['uri']}` (`{best['pruned']}`)."
         ),
         "",
@@ -392,8 +392,8 @@ def detector(r: Reports) -> list[str]:
     return [
         (
             f"The detector on {best.flight.nunique()} fresh flights (new turbulence, noise and "
-            "faults) and on the same flights flown without faults: a window every second, a fault "
-            "declared by the decision rule stored in the model file "
+            "faults) and on every flight flown again without faults: a window every second, a "
+            "fault declared by the decision rule stored in the model file "
             "(`reports/generalization_detector.csv`, `reports/generalization_clean.csv`)."
         ),
         "",
@@ -421,6 +421,8 @@ def generalization(r: Reports) -> list[str]:
     df = r.csv("generalization.csv")
     fresh = r.csv("generalization_fresh.csv").assign(split="fresh flights", test_aircraft="all")
     df = pd.concat([df, fresh], ignore_index=True)
+    t4 = r.csv("augment_comparison.csv")
+    picked = str(t4[t4.key == r.json("augment_pick.json")["method"]].method.iloc[0])
     rows = []
     for (split, aircraft), part in df.groupby(["split", "test_aircraft"], sort=False):
         by = part.set_index("model")
@@ -464,7 +466,9 @@ def generalization(r: Reports) -> list[str]:
             "random: the paper's shuffled windows (fold 0); grouped: whole 300 s flight segments "
             "per fold (fold 0); leave out X: trained on the other three aircraft; fresh flights: "
             "every flight flown again with new seeds, scored by the random-split models. The paper "
-            "reports random folds only."
+            f"reports random folds only (its Table 4 average for {picked}: "
+            f"{PAPER_TABLE4[picked][0]:.2f} "
+            "%, over 5 folds)."
         ),
         "",
         profile_caveat(r),

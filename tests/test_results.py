@@ -1,0 +1,143 @@
+"""No hand-copied number: the result blocks of README.md and docs/*.md are what `make results`
+renders from the committed reports/, and the renderer names what is stale or missing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from aerofdc.report import results
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_committed_pages_are_the_generators_output_on_the_committed_reports(capsys, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    code = results.main(["--check"])
+    assert code == 0, capsys.readouterr().err + "README.md or docs/ drifted from reports/"
+
+
+def test_the_readme_shows_the_results_at_a_glance():
+    readme = (ROOT / "README.md").read_text()
+    for name in ("table4", "table5", "gradcam", "detector", "fault_cases"):
+        assert f"<!-- results:{name} -->" in readme
+
+
+def _outs(stage: dict) -> set[str]:
+    paths = set()
+    for key in ("outs", "metrics", "plots"):
+        for out in stage.get(key, []):
+            paths.add(out if isinstance(out, str) else next(iter(out)))
+    return paths
+
+
+def test_the_stage_named_for_each_report_file_writes_it():
+    dvc = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+    plots = {p if isinstance(p, str) else next(iter(p)) for p in dvc.get("plots", [])}
+    for name, stage in results.SOURCES.items():
+        if stage == "ablate":  # make ablate's driver, no DVC stage: dvc.yaml plots its file
+            assert f"reports/{name}" in plots
+        else:
+            assert f"reports/{name}" in _outs(dvc["stages"][stage]), (name, stage)
+
+
+# ---- the renderer on small files ----
+
+COMPARISON = """method,key,fold 0,mean,std,val_mean,val_std,test_macro_f1,majority_rate
+All_Repeat,all_repeat,80.1234,80.1234,,81.0000,,0.8000,24.4966
+"""
+HEADER = "# Table 4\n\nProfile cpu: 1 of 5 folds, 12 epochs, 32x32 images.\n"
+PAGE = "# A page\n\nbefore\n<!-- results:table4 -->\n<!-- /results:table4 -->\nafter\n"
+
+
+@pytest.fixture
+def small(tmp_path):
+    reports = tmp_path / "reports"
+    reports.mkdir()
+    (reports / "augment_comparison.csv").write_text(COMPARISON)
+    (reports / "augment_comparison.md").write_text(HEADER)
+    (reports / "augment_pick.json").write_text(json.dumps({"method": "all_repeat"}))
+    page = tmp_path / "page.md"
+    page.write_text(PAGE)
+    return reports, page
+
+
+def run(reports: Path, page: Path, *extra: str) -> int:
+    return results.main([str(page), "--reports", str(reports), *extra])
+
+
+def test_a_block_gets_our_number_the_papers_the_majority_rate_and_the_profile(small, capsys):
+    reports, page = small
+    assert run(reports, page) == 0
+    text = page.read_text()
+    row = "| All_Repeat (picked) | 80.12 | 80.12 | – (one fold) | 81.00 | 0.800 | 24.50 | 97.15"
+    assert row in text
+    assert "*Profile cpu:* 1 of 5 folds, 12 epochs, 32x32 images; one seed." in text
+    assert text.startswith("# A page\n\nbefore\n<!-- results:table4 -->\n")
+    assert text.endswith("<!-- /results:table4 -->\nafter\n")
+    assert "rewrote results:table4" in capsys.readouterr().out
+    assert run(reports, page, "--check") == 0  # rendering again changes nothing
+    assert run(reports, page) == 0 and page.read_text() == text
+
+
+def test_check_fails_naming_the_block_when_a_number_changes(small, capsys):
+    reports, page = small
+    run(reports, page)
+    written = page.read_text()
+    (reports / "augment_comparison.csv").write_text(COMPARISON.replace("80.1234", "80.5678"))
+    capsys.readouterr()
+    assert run(reports, page, "--check") == 1
+    err = capsys.readouterr().err
+    assert f"{page}: stale block(s) results:table4; run `make results`" in err
+    assert page.read_text() == written  # --check writes nothing
+    assert run(reports, page) == 0 and "80.57" in page.read_text()
+
+
+def test_a_missing_report_is_one_line_naming_the_file_and_its_stage(small, capsys):
+    reports, page = small
+    (reports / "augment_comparison.csv").unlink()
+    assert run(reports, page) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"{reports / 'augment_comparison.csv'}: missing; the compare stage writes it" in err
+    assert page.read_text() == PAGE
+
+
+@pytest.mark.parametrize(
+    "name, stage",
+    [
+        ("generalization_clean.csv", "the generalize stage writes it (make generalize)"),
+        ("prune/taylor_tuning.csv", "the prune@taylor stage writes it (make run)"),
+    ],
+)
+def test_the_missing_file_message_names_the_stage(tmp_path, name, stage):
+    with pytest.raises(results.InputError, match=stage.replace("(", r"\(").replace(")", r"\)")):
+        results.Reports(tmp_path).path(name)
+
+
+@pytest.mark.parametrize(
+    "page, message",
+    [
+        ("<!-- results:tabel4 -->\n<!-- /results:tabel4 -->\n", "unknown block results:tabel4"),
+        ("<!-- results:table4 -->\n", "results:table4: no closing"),
+        ("<!-- /results:table4 -->\n", "closes no open block"),
+    ],
+)
+def test_bad_markers_are_one_line(small, capsys, page, message):
+    reports, path = small
+    path.write_text(page)
+    assert run(reports, path) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_the_fault_case_table_names_every_class(small):
+    reports, page = small
+    page.write_text("<!-- results:fault_cases -->\n<!-- /results:fault_cases -->\n")
+    assert run(reports, page) == 0
+    text = page.read_text()
+    for case, name in enumerate(results.CLASS_NAMES):
+        assert f"| {case} | {name} |" in text
