@@ -14,6 +14,9 @@ on; images per second (median of 10 steps after 3), and the paper-profile epoch 
 from them: one fold's training part of the paper's 111,965 SDIs, then its validation and test
 parts scored. Torch's defaults otherwise (cudnn.benchmark off, TF32 convolutions), as the
 Trainer leaves them. Without CUDA it says so and exits 0.
+
+`--quick`: the same lines at the smallest size (the gather at 32^2, the smoke net alone, 2 timed
+steps or passes after 1), to check that the benchmark runs; its numbers are noisier.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ import argparse
 import contextlib
 import statistics
 import time
+from collections.abc import Callable
+from typing import NamedTuple
 
 import torch
 
@@ -32,7 +37,21 @@ from aerofdc.nets.model import build_vgg16_fdc, count_parameters
 PAPER_SDIS = 111_965  # the paper's data set; the paper profile makes about as many
 
 
-def median_seconds(fn, repeats: int, warmup: int) -> float:
+class Budget(NamedTuple):
+    """How much each part measures: (timed, warm-up) repeats of the gather, the CPU training
+    step and the GPU check, and the gather's image sizes."""
+
+    gather: tuple[int, int]
+    training: tuple[int, int]
+    gpu: tuple[int, int]
+    gather_sizes: tuple[int, ...]
+
+
+FULL = Budget(gather=(20, 3), training=(5, 2), gpu=(10, 3), gather_sizes=(32, 64, 224))
+QUICK = Budget(gather=(2, 1), training=(2, 1), gpu=(2, 1), gather_sizes=(32,))
+
+
+def median_seconds(fn: Callable[[], object], repeats: int, warmup: int) -> float:
     for _ in range(warmup):
         fn()
     times = []
@@ -43,19 +62,27 @@ def median_seconds(fn, repeats: int, warmup: int) -> float:
     return statistics.median(times)
 
 
-def bench_gather(device: torch.device) -> None:
+def bench_gather(device: torch.device, budget: Budget) -> None:
     sdi = torch.rand(100, 15, 31, device=device)
-    print(f"gather (to_images, batch 100, {device}): SDIs per second, median of 20")
-    for size in (32, 64, 224):
+    repeats, warmup = budget.gather
+    print(f"gather (to_images, batch 100, {device}): SDIs per second, median of {repeats}")
+    for size in budget.gather_sizes:
         index = torch.from_numpy(index_map("all_repeat", size)).to(device)
-        s = median_seconds(lambda index=index: to_images(sdi, index, 0.449, 0.226), 20, 3)
+
+        def gather(index: torch.Tensor = index) -> torch.Tensor:
+            return to_images(sdi, index, 0.449, 0.226)
+
+        s = median_seconds(gather, repeats, warmup)
         print(f"  {size:3d}x{size:<3d} {100 / s:12,.0f} SDIs/s")
 
 
-def bench_training(device: torch.device, cases: list[tuple[str, str, float, int, int]]) -> None:
+def bench_training(
+    device: torch.device, cases: list[tuple[str, str, float, int, int]], budget: Budget
+) -> None:
+    repeats, warmup = budget.training
     print(
         f"training (one SGD step, fp32, {device}, {torch.get_num_threads()} threads): images per "
-        "second, median of 5"
+        f"second, median of {repeats}"
     )
     for name, arch, width, size, batch in cases:
         model = build_vgg16_fdc(width=width, arch=arch).to(device)
@@ -63,21 +90,26 @@ def bench_training(device: torch.device, cases: list[tuple[str, str, float, int,
         x = torch.randn(batch, 1, size, size, device=device)
         y = torch.randint(0, 10, (batch,), device=device)
 
-        def step(model=model, opt=opt, x=x, y=y) -> None:
+        def step(
+            model: torch.nn.Module = model,
+            opt: torch.optim.Optimizer = opt,
+            x: torch.Tensor = x,
+            y: torch.Tensor = y,
+        ) -> None:
             opt.zero_grad()
             torch.nn.functional.cross_entropy(model(x), y).backward()
             opt.step()
             if device.type == "cuda":
                 torch.cuda.synchronize()
 
-        s = median_seconds(step, 5, 2)
+        s = median_seconds(step, repeats, warmup)
         print(
             f"  {name:6s} {arch:8s} width {width:<6} {size:3d}x{size:<3d} batch {batch:3d} "
             f"({count_parameters(model):>11,} parameters) {batch / s:8.1f} images/s"
         )
 
 
-def bench_gpu(device: torch.device, cfg: Config) -> None:
+def bench_gpu(device: torch.device, cfg: Config, budget: Budget) -> None:
     """The GPU check (module docstring, part 3) of the profile composed in `cfg`."""
     t, size, cv = cfg.train, cfg.augment.image_size, cfg.cv
     train_part = PAPER_SDIS * (1 - 1 / cv.n_folds) * (1 - cv.val_fraction)
@@ -110,7 +142,12 @@ def bench_gpu(device: torch.device, cfg: Config) -> None:
                 if device.type == "cuda":
                     torch.cuda.synchronize(device)
 
-            def step(model=model, opt=opt, autocast=autocast, images=images) -> None:
+            def step(
+                model: torch.nn.Module = model,
+                opt: torch.optim.Optimizer = opt,
+                autocast: Callable[[], contextlib.AbstractContextManager] = autocast,
+                images: Callable[[torch.Tensor], torch.Tensor] = images,
+            ) -> None:
                 opt.zero_grad()
                 with autocast():
                     loss = torch.nn.functional.cross_entropy(model(images(sdi)), labels)
@@ -118,15 +155,19 @@ def bench_gpu(device: torch.device, cfg: Config) -> None:
                 opt.step()
                 sync()
 
-            def score(model=model, autocast=autocast, images=images) -> None:
+            def score(
+                model: torch.nn.Module = model,
+                autocast: Callable[[], contextlib.AbstractContextManager] = autocast,
+                images: Callable[[torch.Tensor], torch.Tensor] = images,
+            ) -> None:
                 with torch.inference_mode(), autocast():
                     model(images(eval_sdi))
                 sync()
 
             model.train()
-            train_rate = t.batch_size / median_seconds(step, 10, 3)
+            train_rate = t.batch_size / median_seconds(step, *budget.gpu)
             model.eval()
-            score_rate = t.eval_batch_size / median_seconds(score, 10, 3)
+            score_rate = t.eval_batch_size / median_seconds(score, *budget.gpu)
             epoch_s = train_part / train_rate + scored / score_rate
             print(
                 f"  {precision:10s} channels_last {'on ' if channels_last else 'off'}  "
@@ -151,7 +192,9 @@ def main() -> None:
         "--full", action="store_true", help="also the paper's full-width net at 224^2 (slow on CPU)"
     )
     parser.add_argument("--gpu", action="store_true", help="the GPU check alone")
+    parser.add_argument("--quick", action="store_true", help="the smallest size (a check)")
     args = parser.parse_args()
+    budget = QUICK if args.quick else FULL
     if args.threads:
         torch.set_num_threads(args.threads)
     cuda = torch.cuda.is_available()
@@ -161,9 +204,9 @@ def main() -> None:
             return
     device = torch.device("cuda" if cuda else "cpu")
     if args.gpu:
-        bench_gpu(device, validate(compose("paper")))
+        bench_gpu(device, validate(compose("paper")), budget)
         return
-    bench_gather(device)
+    bench_gather(device, budget)
     # the cpu profile's net at its batch and at the old batch 32, without and with batch norm,
     # then at twice the width and image size: what each costs per image
     cases = [
@@ -175,11 +218,13 @@ def main() -> None:
         ("cpu", "vgg16_bn", 0.25, 32, 128),
         ("cpu", "vgg16_bn", 0.125, 64, 128),
     ]
-    if args.full or device.type == "cuda":
+    if args.quick:
+        cases = cases[:1]
+    elif args.full or device.type == "cuda":
         cases.append(("paper", "vgg16", 1.0, 224, 8 if device.type == "cpu" else 100))
-    bench_training(device, cases)
+    bench_training(device, cases, budget)
     if cuda:
-        bench_gpu(device, validate(compose("paper")))
+        bench_gpu(device, validate(compose("paper")), budget)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,9 @@ test part). Needs `make run` first (params.yaml, models/finetune, data/).
     uv run python benchmarks/prune_recipe.py --ratio 0.8 0.85 0.9      # accuracy against size
 
 Each argument list after the script name is one setting (Hydra-style overrides of params.yaml);
-`--also "..."` adds further settings to run in the same process.
+`--also "..."` adds further settings to run in the same process. `--params` reads another
+params file (its `paths` say where the data and nets are); `--quick` fine-tunes one epoch
+(`prune.epochs=1` after each setting's own overrides), to check that the script runs.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ from aerofdc.nets.model import count_parameters
 from aerofdc.stages.prune import prune_and_finetune
 
 
-def one_setting(overrides: list[str], criterion: str, ratio: float) -> None:
-    cfg = load_params("params.yaml", overrides)
+def one_setting(params: str, overrides: list[str], criterion: str, ratio: float) -> None:
+    cfg = load_params(params, overrides)
     method = Artifacts.of(cfg).require_picked_method()
     datamodule = datamodule_for(cfg, method, 0, score_test=False)
     start = time.perf_counter()
@@ -55,10 +57,13 @@ def main() -> None:
     )
     parser.add_argument("--criterion", default="l1")
     parser.add_argument("--ratio", type=float, nargs="+", default=[0.9], help="one or more ratios")
+    parser.add_argument("--params", default="params.yaml", help="the params file (params.yaml)")
+    parser.add_argument("--quick", action="store_true", help="one epoch each (a check)")
     args = parser.parse_args()
+    quick = ["prune.epochs=1"] if args.quick else []
     for overrides in [args.overrides, *(shlex.split(s) for s in args.also)]:
         for ratio in args.ratio:
-            one_setting(overrides, args.criterion, ratio)
+            one_setting(args.params, overrides + quick, args.criterion, ratio)
 
 
 if __name__ == "__main__":
