@@ -96,6 +96,49 @@ def test_macro_f1_is_the_mean_over_present_classes_as_in_training():
     assert f1 == pytest.approx(float(training))
 
 
+def pruned_rows(nets: dict[str, list[tuple[float, float, float]]]) -> pd.DataFrame:
+    """pruning_folds.csv rows as evaluate writes them: per criterion, one (val_acc, test
+    accuracy, latency_ms) per fold, each beside its unpruned parent's row."""
+    rows = []
+    for criterion, folds in nets.items():
+        for fold, (val_acc, accuracy, latency) in enumerate(folds):
+            common = {"criterion": criterion, "fold": fold}
+            rows.append({**common, "stage": "before", "accuracy": 0.99, "latency_ms": 1.0})
+            rows.append(
+                {
+                    **common,
+                    "stage": "after",
+                    "val_acc": val_acc,
+                    "accuracy": accuracy,
+                    "latency_ms": latency,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_evaluate_picks_by_mean_validation_accuracy_never_test_accuracy():
+    from aerofdc.stages.evaluate import _best
+
+    nets = {
+        "random": [(0.60, 0.95, 1.0), (0.62, 0.95, 1.0)],  # the best test accuracy, the fastest
+        "l1": [(0.80, 0.70, 3.0), (0.70, 0.70, 3.0)],  # mean val 0.75: the pick
+        "l2": [(0.90, 0.70, 2.0), (0.50, 0.70, 2.0)],  # the best fold 0, mean val 0.70
+    }
+    assert _best(pruned_rows(nets)) == "l1"
+
+
+def test_evaluate_breaks_a_validation_tie_by_mean_latency():
+    from aerofdc.stages.evaluate import _best
+
+    nets = {
+        "l1": [(0.75, 0.9, 2.0), (0.75, 0.9, 4.0)],  # mean latency 3.0
+        "taylor": [(0.75, 0.8, 1.0), (0.75, 0.8, 4.0)],  # the same val, mean latency 2.5
+        "l2": [(0.75, 0.9, 9.0), (0.75, 0.9, 9.0)],
+    }
+    assert _best(pruned_rows(nets)) == "taylor"
+    assert _best(pruned_rows({k: nets[k] for k in ("l2", "l1")})) == "l1"  # whatever the order
+
+
 def test_table5_has_a_block_per_criterion(evaluated):
     t = pd.read_csv(evaluated / "reports" / "pruning.csv")
     assert list(dict.fromkeys(t.criterion)) == ["random", "l1", "l2", "taylor"]
