@@ -23,10 +23,13 @@ stages:
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/runner.py
       - src/aerofdc/stages/simulate.py
-    params:
+    params:  # each stage lists exactly the settings it reads (tests/test_dvc_params.py)
       - aircraft
       - flights
-      - simulate
+      - simulate.seed
+      - simulate.control_hz
+      - simulate.settle_s
+      - simulate.envelope
     outs:
       - data/flights
       - reports/flights:
@@ -84,6 +87,7 @@ stages:
       - data/injected
     params:
       - sdi
+      - flights
     outs:
       - data/sdi
       - reports/sdi_examples.png:
@@ -183,10 +187,28 @@ stages:
       - data/folds
       - data/augment/${item.method}.npy
     params:
+      - profile
       - augment.image_size
       - model
-      - train
+      - train.optimizer
+      - train.lr
+      - train.momentum
+      - train.weight_decay
+      - train.scheduler
+      - train.warmup_fraction
+      - train.label_smoothing
+      - train.batch_size
+      - train.epochs
+      - train.seed
+      - train.strategy
+      - train.devices
+      - train.num_nodes
+      - train.precision
+      - train.channels_last
       - cv.splitter
+      - cv.n_folds
+      - cv.seed
+      - cv.val_fraction
     outs:
       # persist: an interrupted fold resumes from its last.ckpt (if its config still matches)
       - models/finetune/${item.method}/fold${item.fold}:
@@ -216,8 +238,13 @@ stages:
       - src/aerofdc/tracking.py
       - models/finetune
     params:
+      - profile
       - augment.methods
+      - augment.image_size
+      - model.width
       - cv.folds
+      - cv.fold
+      - cv.n_folds
       - cv.splitter
     outs:
       - reports/augment_comparison.csv:
@@ -276,13 +303,39 @@ stages:
         - data/folds
         - data/augment
       params:
+        - profile
         - sdi.min_fault_s
         - prune.ratio
         - prune.taylor_batches
         - prune.epochs
-        - tune
-        - train
+        - prune.lr
+        - prune.min_channels
+        - tune.trials
+        - tune.startup_trials
+        - tune.epochs
+        - tune.train_fraction
+        - tune.ratio_min
+        - tune.ratio_max
+        - tune.param_budget_fraction
+        - tune.objective
+        - tune.seed
+        - train.optimizer
+        - train.lr
+        - train.momentum
+        - train.weight_decay
+        - train.scheduler
+        - train.warmup_fraction
+        - train.label_smoothing
+        - train.batch_size
+        - train.epochs
+        - train.seed
+        - train.strategy
+        - train.devices
+        - train.num_nodes
+        - train.precision
+        - train.channels_last
         - cv.folds
+        - cv.fold
         - cv.splitter
         - augment.image_size
         - model.mean
@@ -336,9 +389,11 @@ stages:
       - data/sdi
       - data/folds
     params:
+      - profile
       - evaluate
       - prune.criteria
       - cv.folds
+      - cv.fold
       - cv.splitter
       - augment.image_size
     outs:
@@ -400,6 +455,7 @@ stages:
       - data/sdi
       - data/folds
     params:
+      - profile
       - gradcam
     outs:
       - reports/gradcam:
@@ -455,14 +511,35 @@ stages:
       - data/sdi
       - data/folds
       - data/augment
-    params:
+    params:  # it flies new flights with generalize's seeds, not simulate's or inject's
+      - profile
       - generalize
-      - simulate
-      - inject
+      - simulate.control_hz
+      - simulate.settle_s
+      - simulate.envelope
+      - inject.block_s
+      - inject.min_duration_s
       - sdi
-      - train
+      - train.optimizer
+      - train.lr
+      - train.momentum
+      - train.weight_decay
+      - train.scheduler
+      - train.warmup_fraction
+      - train.label_smoothing
+      - train.batch_size
+      - train.epochs
+      - train.seed
+      - train.strategy
+      - train.devices
+      - train.num_nodes
+      - train.precision
+      - train.channels_last
       - model
-      - cv
+      - cv.splitter
+      - cv.seed
+      - cv.val_fraction
+      - augment.methods
       - augment.image_size
       - aircraft
       - flights

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import shutil
 import signal
@@ -20,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`, as is
 # one marked so that runs the pipeline itself (`make test-fast` leaves those out; `make test`
 # runs everything).
-PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated", "swept"}
+PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated", "swept", "dvc_repo"}
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -29,14 +30,22 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(pytest.mark.slow)
 
 
+def missing_tool(reason: str) -> None:
+    """Skip the calling test (or module), saying why, for want of a tool `.ci/run` installs
+    (Chromium, PostgreSQL, playwright); with CI=true fail instead: CI must run every test."""
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true, but {reason}", pytrace=False)
+    pytest.skip(reason, allow_module_level=True)
+
+
 @pytest.fixture(scope="session")
 def postgres():
     """A PostgreSQL server of this session (tests/postgres.py); skipped, saying why, on a
-    machine without Debian's `postgresql` package (`.ci/run` installs it)."""
+    machine without Debian's `postgresql` package (`.ci/run` installs it; CI=true: failed)."""
     from postgres import Postgres, missing
 
     if reason := missing():
-        pytest.skip(reason)
+        missing_tool(reason)
     server = Postgres().start()
     yield server
     server.stop()
@@ -108,6 +117,43 @@ def evaluated(smoke_trained, tmp_path_factory) -> Path:
     return work
 
 
+def dvc(work: Path, *args: str, extra_env: dict[str, str] | None = None) -> str:
+    """`dvc ARGS` in `work`; it must succeed. Stages call `python`: the one running the tests,
+    as under `uv run`."""
+    env = {**stage_env(), "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    env.update(extra_env or {})
+    done = subprocess.run(
+        [sys.executable, "-m", "dvc", *args],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=1200,
+        env=env,
+        check=False,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+@pytest.fixture(scope="session")
+def dvc_repo(tmp_path_factory) -> Path:
+    """A git + DVC copy of the project on the smoke profile after one `dvc repro` of every
+    stage, each stage recording the settings it read into reads/ (config.RECORD_READS)."""
+    from aerofdc.config import RECORD_READS, params_yaml
+
+    work = tmp_path_factory.mktemp("dvc") / "repo"
+    work.mkdir()
+    for item in ("dvc.yaml", "conf", "src", "pipelines", ".dvc/config", ".dvcignore"):
+        target = work / item
+        target.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if (ROOT / item).is_dir() else shutil.copy)(ROOT / item, target)
+    (work / "params.yaml").write_text(params_yaml("smoke"))
+    subprocess.run(["git", "init", "-q"], cwd=work, check=True)
+    first = dvc(work, "repro", extra_env={RECORD_READS: str(work / "reads")})
+    (work / "first_repro.log").write_text(first)
+    return work
+
+
 # the sweep `swept` runs: finetune's folds 0 and 1 (one epoch) in parallel, and a bad fold
 SWEEP = ["hydra/launcher=parallel", "augment=all_tile", "train.epochs=1", "cv.fold=0,1,7"]
 
@@ -121,6 +167,15 @@ def swept(evaluated, tmp_path_factory) -> tuple[Path, subprocess.CompletedProces
         "finetune", *SWEEP, f"hydra.sweep.dir={work / 'multirun'}", cwd=work, multirun=True
     )
     return work, done
+
+
+def tree_hashes(folder: Path) -> dict[str, str]:
+    """sha256 of every file under `folder` (links followed), by relative path."""
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def copy_run(source: Path, target: Path) -> Path:

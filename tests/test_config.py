@@ -160,3 +160,31 @@ def test_stage_reports_a_bad_value_in_one_line_and_exits_2(tmp_path):
         done.stderr
     )
     assert not (tmp_path / "data").exists()
+
+
+def test_reads_are_recorded_by_setting_and_a_pickled_section_counts_whole():
+    import pickle
+
+    from aerofdc.config import recorded_reads, schema_leaves, tracked
+
+    cfg = validate(compose("smoke"))
+    with recorded_reads(cfg) as reads:
+        assert cfg.train.lr > 0
+        cfg.folds_to_run()
+        pickle.dumps(cfg.simulate.envelope)
+        tracked(cfg.model)
+    envelope = {k for k in schema_leaves() if k.startswith("simulate.envelope.")}
+    model = {k for k in schema_leaves() if k.startswith("model.")}
+    assert reads == {"train.lr", "cv.fold", "cv.folds"} | envelope | model
+    assert type(cfg.train).__getattribute__ is object.__getattribute__  # restored
+
+
+def test_runtime_settings_are_marked_once_and_left_out_of_tracked():
+    from aerofdc.config import schema_leaves, tracked
+
+    runtime = {k for k, rt in schema_leaves().items() if rt}
+    assert {"train.threads", "train.accelerator", "train.eval_batch_size"} <= runtime
+    assert {"simulate.workers", "tune.storage", "tune.worker", "paths.data"} <= runtime
+    assert "train.lr" not in runtime and "train.precision" not in runtime
+    train = tracked(validate(compose("smoke")).train)
+    assert "threads" not in train and "lr" in train

@@ -2,29 +2,13 @@
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT, run_pipeline_script, stage_env
+from conftest import dvc, run_pipeline_script, tree_hashes
 from omegaconf import OmegaConf
 
-from aerofdc.config import params_yaml
 from aerofdc.data.faults import N_CLASSES
-
-
-def _hashes(folder: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
 
 
 def test_sdi_store_has_the_documented_format(smoke_run):
@@ -62,38 +46,14 @@ def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_
             cwd=tmp_path,
         )
         assert done.returncode == 0, done.stderr
-    one, two = _hashes(tmp_path / "data"), _hashes(smoke_run / "data")
+    one, two = tree_hashes(tmp_path / "data"), tree_hashes(smoke_run / "data")
     assert len(one) > 10 and one == two
 
 
-def _dvc(work: Path, *args: str) -> str:
-    # stages call `python`: the one running the tests, as under `uv run`
-    env = {**stage_env(), "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
-    done = subprocess.run(
-        [sys.executable, "-m", "dvc", *args],
-        cwd=work,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        env=env,
-        check=False,
-    )
-    assert done.returncode == 0, done.stdout + done.stderr
-    return done.stdout
-
-
-@pytest.mark.slow  # runs the whole smoke pipeline under DVC, twice
-def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
-    work = tmp_path / "repo"
-    work.mkdir()
-    for item in ("dvc.yaml", "conf", "src", "pipelines", ".dvc/config", ".dvcignore"):
-        target = work / item
-        target.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if (ROOT / item).is_dir() else shutil.copy)(ROOT / item, target)
-    (work / "params.yaml").write_text(params_yaml("smoke"))
-    subprocess.run(["git", "init", "-q"], cwd=work, check=True)
-
-    first = _dvc(work, "repro")
+@pytest.mark.slow  # runs the whole smoke pipeline under DVC (the fixture), then parts again
+def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo):
+    work = dvc_repo
+    first = (work / "first_repro.log").read_text()
     stages = (
         "simulate",
         "inject",
@@ -108,17 +68,18 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
         "generalize",
     )
     assert all(f"Running stage '{s}'" in first for s in stages), first
-    again = _dvc(work, "repro")
+    again = dvc(work, "repro")
     assert "Running stage" not in again and "up to date" in again
-    shown = _dvc(work, "metrics", "show", "--json")
+    shown = dvc(work, "metrics", "show", "--json")
     assert "best_criterion" in shown and "relevance_mass" in shown and "detection_rate" in shown
 
-    # A pruning setting reruns prune and evaluate, never the stages before them.
+    # A pruning setting reruns prune and evaluate, never the stages before them: prune.lr,
+    # which dvc.yaml once missed
     params = work / "params.yaml"
     composed = OmegaConf.load(params)
-    composed.prune.epochs += 1
+    composed.prune.lr = 4e-3
     params.write_text(OmegaConf.to_yaml(composed))
-    changed = _dvc(work, "repro")
+    changed = dvc(work, "repro")
     assert "Running stage 'prune@l1'" in changed and "Running stage 'evaluate'" in changed
     assert "Running stage 'gradcam'" in changed
     for stage in ("simulate", "stack", "folds", "finetune@all_tile-0", "compare"):
@@ -127,8 +88,30 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(tmp_path):
     # A Grad-CAM setting reruns gradcam alone.
     composed.gradcam.windows_per_class = 1
     params.write_text(OmegaConf.to_yaml(composed))
-    explained = _dvc(work, "repro")
+    explained = dvc(work, "repro")
     assert "Running stage 'gradcam'" in explained
     assert (
         "Running stage 'evaluate'" not in explained and "Running stage 'prune@l1'" not in explained
     )
+
+
+@pytest.mark.slow
+def test_a_sweep_leaves_dvc_status_as_it_was(dvc_repo):
+    """A multirun writes under its own Hydra directory, never into DVC's outputs, and builds an
+    index map the pipeline did not (smoke builds all_tile and all_repeat, not all_flip)."""
+    before = dvc(dvc_repo, "status", "--json")
+    sweep = dvc_repo / "multirun" / "flip"
+    done = run_pipeline_script(
+        "finetune",
+        "augment=all_flip",
+        "train.epochs=1",
+        "cv.fold=0",
+        f"hydra.sweep.dir={sweep}",
+        cwd=dvc_repo,
+        multirun=True,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert (sweep / "0/data/augment/all_flip.npy").is_file()
+    assert (sweep / "0/models/finetune/all_flip/fold0/model.pt").is_file()
+    assert not (dvc_repo / "models/finetune/all_flip").exists()
+    assert dvc(dvc_repo, "status", "--json") == before

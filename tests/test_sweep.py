@@ -4,7 +4,7 @@ members on one SQLite store."""
 
 from __future__ import annotations
 
-from conftest import mlflow_runs, run_pipeline_script
+from conftest import mlflow_runs, run_pipeline_script, tree_hashes
 
 from aerofdc.stages.sweep import run_name
 
@@ -55,7 +55,7 @@ def test_the_slurm_launcher_config_composes_over_submitit(tmp_path):
     assert "submitit_launcher.SlurmLauncher" in done.stdout and "partition: gpu" in done.stdout
 
 
-def test_a_parallel_sweep_nests_its_members_and_their_runs_under_one_parent(swept):
+def test_a_parallel_sweep_nests_its_members_and_their_runs_under_one_parent(swept, evaluated):
     work, done = swept
     assert done.returncode == 2, done.stdout + done.stderr
     assert "sweep: 1 of 3 members failed" in done.stderr
@@ -80,4 +80,8 @@ def test_a_parallel_sweep_nests_its_members_and_their_runs_under_one_parent(swep
         (fold,) = children[member.info.run_id]
         assert fold.info.run_name == f"finetune all_tile fold {k}"
         assert fold.info.status == "FINISHED" and "table4_test_acc" in fold.data.metrics
-    assert (work / "models/finetune/all_tile/fold0/model.pt").is_file()
+    # each job wrote under its own Hydra directory; the pipeline's models/ and reports/ are as
+    # the `evaluated` run left them
+    assert (work / "multirun/0/models/finetune/all_tile/fold0/model.pt").is_file()
+    for folder in ("models", "reports", "data"):
+        assert tree_hashes(work / folder) == tree_hashes(evaluated / folder), folder

@@ -13,7 +13,12 @@ This module imports no other part of aerofdc but its errors: every layer may imp
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
+import os
+import typing
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -30,6 +35,11 @@ TUNE_OBJECTIVES = ("accuracy", "pareto")
 CAM_METHODS = ("gradcam", "gradcam++")  # pytorch_grad_cam.GradCAM, GradCAMPlusPlus
 CAM_TARGETS = ("label", "predicted")
 GENERALIZE_MODELS = ("vgg16", "shallow_cnn", "boosting")
+
+# Field metadata of a runtime-only setting: it changes how fast or where a stage runs, never
+# what it computes, so it is kept out of DVC's params (tests/test_dvc_params.py), checkpoint
+# fingerprints and Optuna study names alike (`tracked`).
+RUNTIME = {"runtime": True}
 
 
 @dataclass
@@ -94,7 +104,7 @@ class Envelope:
 @dataclass
 class Simulate:
     seed: int = 0
-    workers: int = 2
+    workers: int = field(default=2, metadata=RUNTIME)  # same data with 1 or 2 (a test)
     control_hz: int = 30
     settle_s: float = 20.0
     envelope: Envelope = field(default_factory=Envelope)
@@ -146,14 +156,14 @@ class Train:
     batch_size: int = 100
     epochs: int = 50
     seed: int = 0
-    accelerator: str = "auto"  # Lightning's choice: a GPU when there is one
+    accelerator: str = field(default="auto", metadata=RUNTIME)  # Lightning's: a GPU if any
     strategy: str = "auto"  # auto | ddp (aerofdc.nets.train.STRATEGIES)
     devices: Any = 1  # per node: a number or "auto" (OmegaConf 2.3 types no int | str)
     num_nodes: int = 1
     precision: str = "32-true"  # Lightning precision, e.g. bf16-mixed on a GPU
     channels_last: bool = False
-    threads: int = 0  # torch CPU threads; 0 = one per core
-    eval_batch_size: int = 500
+    threads: int = field(default=0, metadata=RUNTIME)  # torch CPU threads; 0 = one per core
+    eval_batch_size: int = field(default=500, metadata=RUNTIME)
 
 
 @dataclass
@@ -187,11 +197,12 @@ class Tune:
     # parameter budget as a share of the unpruned net: the paper's 1,387,333 of 134,300,362
     param_budget_fraction: float = 0.01033
     objective: str = "accuracy"  # accuracy (under the budget) | pareto (accuracy vs latency)
-    storage: str = "sqlite:///optuna.db"  # a PostgreSQL URL shares one study among workers
+    # a PostgreSQL URL shares one study among workers
+    storage: str = field(default="sqlite:///optuna.db", metadata=RUNTIME)
     seed: int = 0
     # 0: the prune stage's own worker (tunes, waits for the other workers' trials, prunes);
     # 1, 2, ...: an extra worker on the same study that only runs trials (its own random draws)
-    worker: int = 0
+    worker: int = field(default=0, metadata=RUNTIME)
 
 
 @dataclass
@@ -230,7 +241,8 @@ class Generalize:
 @dataclass
 class Ablate:
     splitters: list[str] = field(default_factory=lambda: ["random", "grouped"])  # fold 0 of each
-    rows: str = "data/ablate/rows"  # one JSON file per setting done (a rerun skips those)
+    # one JSON file per setting done (a rerun skips those)
+    rows: str = field(default="data/ablate/rows", metadata=RUNTIME)
 
 
 @dataclass
@@ -252,7 +264,7 @@ class Config:
     profile: str
     aircraft: dict[str, Aircraft]
     flights: dict[str, Flight]
-    paths: Paths = field(default_factory=Paths)
+    paths: Paths = field(default_factory=Paths, metadata=RUNTIME)  # DVC tracks the files
     simulate: Simulate = field(default_factory=Simulate)
     inject: Inject = field(default_factory=Inject)
     sdi: Sdi = field(default_factory=Sdi)
@@ -266,10 +278,16 @@ class Config:
     gradcam: Gradcam = field(default_factory=Gradcam)
     generalize: Generalize = field(default_factory=Generalize)
     ablate: Ablate = field(default_factory=Ablate)
-    tracking: Tracking = field(default_factory=Tracking)
+    tracking: Tracking = field(default_factory=Tracking, metadata=RUNTIME)
 
     def folds_to_run(self) -> list[int]:
         return self.cv.folds if self.cv.fold is None else [self.cv.fold]
+
+    def under(self, folder: str | Path) -> Config:
+        """This config with data/, models/ and reports/ under `folder` (a multirun job's own)."""
+        root = Path(folder)
+        paths = Paths(**{f.name: str(root / f.name) for f in dataclasses.fields(Paths)})
+        return dataclasses.replace(self, paths=paths)
 
 
 def compose(profile: str = DEFAULT_PROFILE, overrides: list[str] | None = None) -> DictConfig:
@@ -500,6 +518,103 @@ def as_dict(obj: Any) -> Any:
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return dataclasses.asdict(obj)
     return obj
+
+
+def tracked(section: Any, *, leaving_out: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A config section as plain dicts, without its runtime-only fields (RUNTIME) and those
+    `leaving_out` names (never read, so `recorded_reads` does not count them): what a checkpoint
+    fingerprint or an Optuna study name may hash."""
+    return {
+        f.name: as_dict(getattr(section, f.name))
+        for f in dataclasses.fields(section)
+        if not f.metadata.get("runtime") and f.name not in leaving_out
+    }
+
+
+def _section_types(cls: type) -> dict[str, type]:
+    """The fields of a schema dataclass that are themselves schema sections, by name."""
+    hints = typing.get_type_hints(cls)
+    return {
+        f.name: hints[f.name]
+        for f in dataclasses.fields(cls)
+        if isinstance(hints[f.name], type) and dataclasses.is_dataclass(hints[f.name])
+    }
+
+
+def schema_leaves(cls: type = Config, prefix: str = "", runtime: bool = False) -> dict[str, bool]:
+    """Every setting of the schema as a dotted key, and whether it is runtime-only. A mapping
+    or list (aircraft, flights, augment.methods) is one setting."""
+    sections = _section_types(cls)
+    leaves: dict[str, bool] = {}
+    for f in dataclasses.fields(cls):
+        key, rt = prefix + f.name, runtime or bool(f.metadata.get("runtime"))
+        if f.name in sections:
+            leaves.update(schema_leaves(sections[f.name], key + ".", rt))
+        else:
+            leaves[key] = rt
+    return leaves
+
+
+# what pickle and copy look up on an object they are about to read whole
+_WHOLE = ("__reduce_ex__", "__getstate__", "__deepcopy__")
+
+
+@contextlib.contextmanager
+def recorded_reads(cfg: Config) -> Iterator[set[str]]:
+    """While the block runs, every setting read from `cfg` (an attribute of its sections,
+    by any code) is added, as a dotted key, to the set it yields: the evidence DVC's params
+    are checked against."""
+    prefixes: dict[int, str] = {}  # id of each section object -> its dotted prefix
+    classes: set[type] = set()
+
+    def walk(obj: Any, prefix: str) -> None:
+        prefixes[id(obj)] = prefix
+        classes.add(type(obj))
+        for name in _section_types(type(obj)):
+            walk(object.__getattribute__(obj, name), f"{prefix}{name}.")
+
+    walk(cfg, "")
+    settings = {cls: {f.name for f in dataclasses.fields(cls)} for cls in classes}
+    leaves = schema_leaves(type(cfg))
+    reads: set[str] = set()
+
+    def getattribute(self: Any, name: str) -> Any:
+        value = object.__getattribute__(self, name)
+        prefix = prefixes.get(id(self))
+        if prefix is None:
+            return value
+        # a section is not a setting: what is read from it is
+        if name in settings[type(self)] and id(value) not in prefixes:
+            reads.add(prefix + name)
+        elif name in _WHOLE:  # pickled to a worker process or deep-copied: read whole
+            reads.update(k for k in leaves if k.startswith(prefix))
+        return value
+
+    for cls in classes:
+        setattr(cls, "__getattribute__", getattribute)  # noqa: B010 (mypy: a method)
+    try:
+        yield reads
+    finally:
+        for cls in classes:
+            delattr(cls, "__getattribute__")  # noqa: B043
+
+
+# A directory where each stage process records the settings it read (tests/test_dvc_params.py)
+RECORD_READS = "AEROFDC_RECORD_READS"
+
+
+@contextlib.contextmanager
+def reads_recorded_for(stage: str, cfg: Config) -> Iterator[None]:
+    """Record the settings `stage` reads from `cfg` to $AEROFDC_RECORD_READS/<stage>-<pid>.json
+    when that variable is set; otherwise do nothing."""
+    folder = os.environ.get(RECORD_READS)
+    if not folder:
+        yield
+        return
+    with recorded_reads(cfg) as reads:
+        yield
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    (Path(folder) / f"{stage}-{os.getpid()}.json").write_text(json.dumps(sorted(reads)))
 
 
 def load_params(path: str | Path, overrides: list[str] | None = None) -> Config:

@@ -16,7 +16,7 @@ from omegaconf import OmegaConf
 
 from aerofdc.config import DEFAULT_PROFILE, PROFILES, Config, params_yaml, validate
 from aerofdc.data.augment import check_augment
-from aerofdc.data.folds import check_splitters
+from aerofdc.data.folds import check_ablate_splitters, check_splitters
 from aerofdc.data.sdi import check_sdi
 from aerofdc.errors import ConfigError
 from aerofdc.io import write_text
@@ -30,6 +30,7 @@ CHECKS = (
     check_sdi,
     check_augment,
     check_splitters,
+    check_ablate_splitters,
     check_model,
     check_train,
     check_pruning,

@@ -133,12 +133,15 @@ def summary(table: pd.DataFrame, labels: np.ndarray) -> pd.DataFrame:
 
 
 def check_splitters(cfg: Config) -> None:
-    """`cv.splitter` and `ablate.splitters` name splitters of this module; ConfigError names
-    the key."""
+    """`cv.splitter` names a splitter of this module; ConfigError names the key."""
     check(
         cfg.cv.splitter in SPLITTERS,
         "cv.splitter",
         f"unknown {cfg.cv.splitter!r}; known: {', '.join(SPLITTERS)}",
     )
+
+
+def check_ablate_splitters(cfg: Config) -> None:
+    """`ablate.splitters` name splitters of this module (`make ablate`; `make params`)."""
     for sp in cfg.ablate.splitters:
         check(sp in SPLITTERS, "ablate.splitters", f"unknown {sp!r}; known: {', '.join(SPLITTERS)}")

@@ -36,8 +36,9 @@ import pandas as pd
 import torch
 
 from aerofdc import tracking
-from aerofdc.config import Config, as_dict, load_params
+from aerofdc.config import Config, load_params, tracked
 from aerofdc.data.datamodule import datamodule_for
+from aerofdc.data.folds import check_ablate_splitters
 from aerofdc.io import write_text
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.nets.train import FdcModule, check_training, fdc_module, fit
@@ -85,20 +86,15 @@ METHODS = [BASE_METHOD, *map(str, TRAINING_FACTORS["augment"])]  # the maps ever
 IMAGE_SIZES = [64]
 
 
-# train keys that change how fast a setting trains, or do not apply (ablate trains on one device)
-_NOT_SHAPING = ("accelerator", "threads", "eval_batch_size", "strategy", "devices", "num_nodes")
-
-
 def setting(cfg: Config) -> dict[str, Any]:
     """What shapes a setting's training (its row digest and MLflow params)."""
-    train = {k: v for k, v in as_dict(cfg.train).items() if k not in _NOT_SHAPING}
     # the folder the SDIs come from (an image-size folder shares the base's)
     return {
         "data": (Path(cfg.paths.data) / "sdi").resolve().parent.name,
         "method": cfg.augment.methods[0],
         "image_size": cfg.augment.image_size,
-        "model": as_dict(cfg.model),
-        "train": train,
+        "model": tracked(cfg.model),
+        "train": tracked(cfg.train),
         "splitters": list(cfg.ablate.splitters),
     }
 
@@ -152,6 +148,7 @@ def train_fold0(cfg: Config, splitter: str) -> dict[str, float]:
 def run(cfg: Config) -> dict[str, Any]:
     """One setting (every splitter), unless its row exists; returns the row."""
     check_training(cfg)
+    check_ablate_splitters(cfg)
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     values = setting(cfg)

@@ -37,7 +37,7 @@ import torch
 
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
-from aerofdc.config import Config, as_dict
+from aerofdc.config import Config, tracked
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.faults import CLASS_NAMES, N_CLASSES, majority_rate
 from aerofdc.errors import InputError
@@ -57,9 +57,6 @@ from aerofdc.report.training_figures import plot_training_curves
 
 log = logging.getLogger(__name__)
 
-# Settings that change how fast a fold trains, not what it learns: they may change on resume.
-_RUNTIME_KEYS = ("accelerator", "threads", "eval_batch_size")
-
 
 def input_files(cfg: Config, method: str) -> list[Path]:
     art = Artifacts.of(cfg)
@@ -67,15 +64,15 @@ def input_files(cfg: Config, method: str) -> list[Path]:
 
 
 def training_config(cfg: Config, method: str, fold: int) -> dict[str, Any]:
-    """Everything that shapes what a fold learns (logged to MLflow, fingerprinted)."""
-    train = {k: v for k, v in as_dict(cfg.train).items() if k not in _RUNTIME_KEYS}
-    cv = {k: v for k, v in as_dict(cfg.cv).items() if k not in ("folds", "fold")}
+    """Everything that shapes what a fold learns (logged to MLflow, fingerprinted); runtime-only
+    settings (config.RUNTIME) may change on resume."""
+    cv = tracked(cfg.cv, leaving_out=("folds", "fold"))
     return {
         "method": method,
         "fold": fold,
         "image_size": cfg.augment.image_size,
-        "model": as_dict(cfg.model),
-        "train": train,
+        "model": tracked(cfg.model),
+        "train": tracked(cfg.train),
         "cv": cv,
     }
 

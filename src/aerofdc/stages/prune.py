@@ -33,7 +33,7 @@ from optuna.trial import TrialState
 
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
-from aerofdc.config import Config, as_dict
+from aerofdc.config import Config, tracked
 from aerofdc.data.datamodule import SdiDataModule, datamodule_for
 from aerofdc.data.folds import check_splitters
 from aerofdc.errors import InputError
@@ -92,14 +92,14 @@ def _study_name(cfg: Config, criterion: str, parent: Path) -> str:
     """Same parent net and settings -> same study, so a rerun only adds missing trials, and
     workers with the same config share one study."""
     p = cfg.prune
+    tune = tracked(cfg.tune)
+    tune.pop("trials")  # more trials extend the same study
     settings = {
-        "tune": as_dict(cfg.tune),
+        "tune": tune,
         "prune": {"taylor_batches": p.taylor_batches, "lr": p.lr, "min_channels": p.min_channels},
-        "train": as_dict(cfg.train),
+        "train": tracked(cfg.train),
         "parent": sha256_file(parent),
     }
-    for key in ("storage", "trials", "worker"):  # more trials extend the same study
-        settings["tune"].pop(key)
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
     return f"prune-{criterion}-{digest}"
 

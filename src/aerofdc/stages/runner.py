@@ -6,9 +6,11 @@ dotted overrides, e.g. `augment.methods=[all_tile]`). Without `--params` the sam
 Hydra app over
 conf/ (`python pipelines/NAME.py profile=smoke sdi.stride_s=1`, `-m` for sweeps).
 Either way the config is validated first, and a bad value or input file ends the run with
-one line on stderr and exit status 2; in a multirun it fails that job's MLflow member run
-only, and the sweep goes on (the Hydra callback aerofdc.stages.sweep.SweepRun, which this
-module does not import: DVC stages never load MLflow for it).
+one line on stderr and exit status 2. A multirun job writes under its own Hydra output
+directory, never into the pipeline's paths (Config.under), and a failure fails that job's
+MLflow member run only: the sweep goes on. Both are the Hydra callback's work
+(aerofdc.stages.sweep.SweepRun links a job's inputs into its directory), which this module
+does not import: DVC stages never load MLflow or the sweep's code.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import traceback
 from collections.abc import Callable
 from typing import NamedTuple
 
-from aerofdc.config import CONF_DIR, Config, load_params, validate
+from aerofdc.config import CONF_DIR, Config, load_params, reads_recorded_for, validate
 from aerofdc.errors import ConfigError, InputError
 
 
@@ -31,7 +33,9 @@ class Failed(NamedTuple):
 
 def _guarded(name: str, fn: Callable[[Config], None], load: Callable[[], Config]) -> None:
     try:
-        fn(load())
+        cfg = load()
+        with reads_recorded_for(name, cfg):
+            fn(cfg)
     except (ConfigError, InputError) as e:
         print(f"{name}: error: {e}", file=sys.stderr)
         sys.exit(2)  # SystemExit passes through Hydra's own error report
@@ -67,7 +71,8 @@ def run_stage(name: str, fn: Callable[[Config], None]) -> None:
 
     def app(raw: DictConfig) -> None | Failed:
         if HydraConfig.get().mode == RunMode.MULTIRUN:
-            return _sweep_job(name, fn, lambda: validate(raw))
+            job_dir = HydraConfig.get().runtime.output_dir  # its inputs linked there (SweepRun)
+            return _sweep_job(name, fn, lambda: validate(raw).under(job_dir))
         _guarded(name, fn, lambda: validate(raw))
         return None
 

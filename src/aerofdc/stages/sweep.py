@@ -3,9 +3,10 @@
 `SweepRun` is a Hydra callback (conf/config.yaml, `hydra.callbacks`): at the start of a
 multirun it opens the parent run `sweep <stage> <overrides>` and exports its id, so every job
 finds it, whichever launcher runs the jobs (in process, joblib's worker processes, a SLURM node:
-each inherits the environment). Each job runs in its member run, named and tagged by the job's
-overrides, so the UI's compare view lines the members up by the swept values; the stage logs
-into it (tracking.stage_run).
+each inherits the environment). Each job gets its own workspace in its Hydra output directory,
+its inputs linked from the pipeline's (aerofdc.stages.workspace), and runs in its member run,
+named and tagged by the job's overrides, so the UI's compare view lines the members up by the
+swept values; the stage logs into it (tracking.stage_run).
 
 A member job of several SLURM tasks (DDP: tasks_per_node = train.devices) runs in every task;
 the first task alone opens and ends its member run.
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 from typing import Any
 
 import mlflow
@@ -31,6 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 from aerofdc import tracking
 from aerofdc.config import Tracking
 from aerofdc.stages.runner import Failed
+from aerofdc.stages.workspace import link_inputs
 
 SWEEP_RUN_ENV = "AEROFDC_SWEEP_RUN_ID"
 # where a run is stored or what it nests under, not what it varies: left out of run names
@@ -83,12 +86,15 @@ class SweepRun(Callback):
         os.environ[SWEEP_RUN_ENV] = run.info.run_id
 
     def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
-        if HydraConfig.get().mode != RunMode.MULTIRUN or _later_task():
+        if HydraConfig.get().mode != RunMode.MULTIRUN:
+            return
+        stage = str(config.hydra.job.name)
+        link_inputs(config, stage, Path(HydraConfig.get().runtime.output_dir))
+        if _later_task():
             return
         uri, experiment, _ = _tracking(config)
         tracking.setup(uri, experiment)
         overrides = list(config.hydra.overrides.task)
-        stage = str(config.hydra.job.name)
         values = _split(overrides)
         mlflow.start_run(
             run_name=run_name(stage, overrides),
