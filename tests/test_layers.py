@@ -1,4 +1,4 @@
-"""The package's layers (README, "Where the code lives"): a module imports only from its own
+"""The package's layers (docs/development.md, "Where the code lives"): a module imports only from its own
 layer or the ones below it, lazy imports included, and no two modules import each other."""
 
 from __future__ import annotations

@@ -138,7 +138,7 @@ def evaluate_log(args: argparse.Namespace) -> None:
 
 
 def _log_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", help="flight log, .csv or .parquet (format: README, 'Flight logs')")
+    p.add_argument("log", help="flight log, .csv or .parquet (format: docs/flight-logs.md)")
     p.add_argument(
         "--model",
         help="model file or MLflow model URI (default: reports/best_model.json's pruned net)",
