@@ -20,8 +20,10 @@ help: ## list the targets
 
 install: .venv/.installed ## install uv and every dependency from uv.lock into .venv
 
+# where make params writes (DVC reads params.yaml; the tests write elsewhere)
+PARAMS_FILE ?= params.yaml
 params: install ## regenerate params.yaml from conf/ (the default profile, cpu)
-	$(RUN) python -m aerofdc.params --profile cpu -o params.yaml
+	$(RUN) python -m aerofdc.params --profile cpu -o $(PARAMS_FILE)
 
 # The workspace's params.yaml is only ever the cpu profile's composition, so no run, however it
 # ends (Ctrl-C included), can leave it holding another: the cpu profile runs as `dvc repro` in
@@ -59,17 +61,22 @@ test: install ## run the test suite (unit tests and a smoke-profile end-to-end r
 test-fast: install ## the tests that run no pipeline stage (not marked slow): the edit loop
 	$(RUN) pytest -q -m "not slow"
 
+# BENCH_ARGS=--quick: each benchmark at its smallest size, a check that it runs
+BENCH_ARGS ?=
 bench: install ## print simulation, stacking, gather, training and pruned-latency numbers on this machine
-	$(RUN) python benchmarks/bench_data.py
-	$(RUN) python benchmarks/bench_train.py
-	$(RUN) python benchmarks/bench_prune.py
+	$(RUN) python benchmarks/bench_data.py $(BENCH_ARGS)
+	$(RUN) python benchmarks/bench_train.py $(BENCH_ARGS)
+	$(RUN) python benchmarks/bench_prune.py $(BENCH_ARGS)
 
 bench-gpu: install ## the GPU check: paper net at fp32/bf16 x channels_last, images/s, paper epoch time
-	$(RUN) python benchmarks/bench_train.py --gpu
+	$(RUN) python benchmarks/bench_train.py --gpu $(BENCH_ARGS)
 
-ui: install ## serve the MLflow UI on 127.0.0.1:5000 (the runs: the link it prints)
-	@echo "aerofdc's runs: http://127.0.0.1:5000/#/experiments/1/runs?workflowType=machine_learning"
-	$(RUN) mlflow ui --backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000
+# the store: tracking.uri of params.yaml, MLFLOW_TRACKING_URI winning, as for a stage's runs
+UI_PORT ?= 5000
+ui: install ## serve the MLflow UI of the tracking URI on 127.0.0.1:5000 (the runs: the link it prints)
+	@uri=$$($(RUN) python -m aerofdc.tracking --uri) && \
+	echo "aerofdc's runs in $$uri: http://127.0.0.1:$(UI_PORT)/#/experiments/1/runs?workflowType=machine_learning" && \
+	exec $(RUN) mlflow ui --backend-store-uri "$$uri" --host 127.0.0.1 --port $(UI_PORT)
 
 clean: ## remove pipeline outputs (data/, reports/ figures are rebuilt by make run)
 	rm -rf data outputs multirun

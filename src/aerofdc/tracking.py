@@ -11,15 +11,19 @@ member run instead of opening its own parent run.
 A relative SQLite store (`sqlite:///mlflow.db`, and Optuna's `sqlite:///optuna.db`) is a file
 of the project, wherever a stage runs: `dvc exp run --temp` and `--queue` run the stages in a
 copy under .dvc/tmp/exps/, which DVC deletes afterwards, and pass the project's own root in
-DVC_ROOT (measured with DVC 3.67). `store_uri` is the one place such a URI is resolved.
+DVC_ROOT (measured with DVC 3.67). `store_uri` is the one place such a URI is resolved, and
+`tracking_uri` the one place the environment's is chosen over the config's; `make ui` serves the
+store `python -m aerofdc.tracking --uri` prints.
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import logging
 import os
 import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -67,9 +71,15 @@ def store_uri(uri: str) -> str:
     return SQLITE + str(project_root().resolve() / path)
 
 
+def tracking_uri(configured: str) -> str:
+    """The store runs go to: MLFLOW_TRACKING_URI when set, else `configured` (`tracking.uri`),
+    through store_uri."""
+    return store_uri(os.environ.get("MLFLOW_TRACKING_URI") or configured)
+
+
 def setup(uri: str, experiment: str) -> str:
     """Point MLflow at the store and the experiment (made if missing); its id."""
-    uri = store_uri(os.environ.get("MLFLOW_TRACKING_URI") or uri)
+    uri = tracking_uri(uri)
     mlflow.set_tracking_uri(uri)
     # Alembic logs every schema migration of a fresh SQLite store at INFO: noise in stage logs.
     logging.getLogger("alembic").setLevel(logging.WARNING)
@@ -142,3 +152,28 @@ def child_run(name: str, tags: dict[str, str]) -> Iterator[mlflow.ActiveRun]:
         run_name=name, nested=True, tags={"stage": stage, "git_commit": git_commit(), **tags}
     ) as run:
         yield run
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m aerofdc.tracking --uri [--params PARAMS.yaml]`: print the tracking URI a stage
+    run from here would log to (what `make ui` serves)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m aerofdc.tracking", description="Print the MLflow tracking URI."
+    )
+    parser.add_argument("--uri", action="store_true", required=True, help="print the URI")
+    parser.add_argument("--params", default="params.yaml", help="the params file (params.yaml)")
+    args = parser.parse_args(argv)
+    from aerofdc.config import load_params
+    from aerofdc.errors import ConfigError
+
+    try:
+        configured = load_params(args.params).tracking.uri
+    except ConfigError as e:
+        print(f"tracking: error: {e}", file=sys.stderr)
+        return 2
+    print(tracking_uri(configured))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
