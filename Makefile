@@ -50,7 +50,7 @@ ablate: install ## one factor at a time on fold 0 (data and training settings) -
 results: install ## regenerate the README's and docs' result blocks from reports/
 	$(RUN) python -m aerofdc.report.results
 
-lint: install ## ruff (rules and formatting) over src, tests, pipelines and benchmarks; mypy over src
+lint: install ## ruff (rules and formatting), then mypy, over src, tests, pipelines and benchmarks
 	$(RUN) ruff check src tests pipelines benchmarks
 	$(RUN) ruff format --check src tests pipelines benchmarks
 	$(RUN) mypy

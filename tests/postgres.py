@@ -56,8 +56,9 @@ class Postgres:
     """One cluster in a fresh directory: `start()`, `create_database(name)` -> URL, `stop()`."""
 
     def __init__(self) -> None:
-        self.bin = server_binaries()
-        assert self.bin is not None, missing()
+        found = server_binaries()
+        assert found is not None, missing()
+        self.bin = found
         # not under pytest's tmp dirs: those are mode 0700, and the server may run as `postgres`
         self.root = Path(tempfile.mkdtemp(prefix="aerofdc-pg-"))
         self.data, self.sockets = self.root / "data", self.root / "sockets"

@@ -23,7 +23,7 @@ from aerofdc.explain.gradcam import (
     relevance_mass,
     resolving_layer,
 )
-from aerofdc.nets.model import build_from_widths, build_vgg16_fdc
+from aerofdc.nets.model import build_from_widths, build_vgg16_fdc, classifier_of
 
 LAYERS = [1, 2, 6, 10, 13]
 
@@ -34,10 +34,12 @@ def bright_region_net() -> nn.Module:
     net = build_from_widths([1] * 13, [1, 1], 10)
     with torch.no_grad():
         for conv in conv_layers(net, list(range(1, 14))):
+            # no batch norm: each layer is its conv
+            assert isinstance(conv, nn.Conv2d) and conv.bias is not None
             conv.weight.zero_()
             conv.weight[0, 0, 1, 1] = 1.0
             conv.bias.zero_()
-        linears = [m for m in net.classifier if isinstance(m, nn.Linear)]
+        linears = [m for m in classifier_of(net) if isinstance(m, nn.Linear)]
         for lin in linears:
             lin.weight.fill_(1.0)
             lin.bias.zero_()
@@ -138,7 +140,7 @@ def test_layer_cams_equal_grad_cam_by_hand_and_leave_the_net_alone():
     for m in plain.modules():
         if isinstance(m, nn.ReLU):
             m.inplace = False
-    acts = {}
+    acts: dict[str, torch.Tensor] = {}
     conv_layers(plain, [6])[0].register_forward_hook(
         lambda mod, inp, out: acts.setdefault("a", out)
     )

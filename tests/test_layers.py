@@ -1,5 +1,6 @@
-"""The package's layers (docs/development.md, "Where the code lives"): a module imports only from its own
-layer or the ones below it, lazy imports included, and no two modules import each other."""
+"""The package's layers (docs/development.md, "Where the code lives"): a module imports only from
+its own layer or the ones below it, lazy imports included, and no two modules import each
+other."""
 
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ def _imports(path: Path) -> set[str]:
     """The aerofdc modules `path` imports (`from aerofdc.x import y` names aerofdc.x.y when
     that is a module, else aerofdc.x)."""
     modules = {_name(p) for p in PACKAGE.rglob("*.py")}
-    found = set()
+    found: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text())):
         names = []
         if isinstance(node, ast.Import):

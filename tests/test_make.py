@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 import urllib.parse
 import urllib.request
 from collections.abc import Iterator
@@ -170,6 +171,16 @@ def test_target_runs_its_commands(target, expected):
     commands = dry(target)
     assert commands == expected
     check_commands_exist(commands)
+
+
+def test_mypy_covers_the_package_benchmarks_pipelines_and_tests():
+    mypy = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    assert set(mypy["files"]) >= {"src/aerofdc", "benchmarks", "pipelines", "tests"}
+    assert mypy["check_untyped_defs"]  # a test's body is checked, its parameters typed or not
+    (strict,) = [o for o in mypy["overrides"] if "aerofdc.*" in o["module"]]
+    assert strict["disallow_untyped_defs"] and strict["disallow_incomplete_defs"]
+    scripts = {p.stem for p in (ROOT / "benchmarks").glob("*.py")}
+    assert scripts <= set(strict["module"]), "a benchmark mypy does not hold to full types"
 
 
 def test_bench_args_reach_every_benchmark():

@@ -107,7 +107,7 @@ def test_two_workers_share_one_study_on_postgres(smoke_trained, postgres, tmp_pa
     pruned = json.loads((work / "models/pruned/taylor/summary.json").read_text())
     feasible = [t for t in complete if t.user_attrs["parameters"] <= pruned["param_budget"]]
     best = max(feasible, key=lambda t: (t.value, -t.user_attrs["parameters"]))
-    assert best.value == max(t.value for t in feasible)
+    assert best.value == max(t.value for t in feasible if t.value is not None)
     assert pruned["ratio"] == best.params["ratio"] and pruned["ratio_source"] == "optuna"
     table = pd.read_csv(work / "reports/prune/taylor_tuning.csv")
     assert sorted(table.trial) == sorted(t.number for t in complete)
@@ -119,6 +119,7 @@ def test_two_workers_share_one_study_on_postgres(smoke_trained, postgres, tmp_pa
     for w in (0, 1):
         client = MlflowClient(tracking_uri=f"sqlite:///{work / f'mlflow{w}.db'}")
         experiment = client.get_experiment_by_name("aerofdc")
+        assert experiment is not None
         runs = client.search_runs([experiment.experiment_id], "tags.stage = 'prune'")
         names[w] = {r.info.run_name for r in runs if " trial " in r.info.run_name}
         assert len(names[w]) == by_worker[w]

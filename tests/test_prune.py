@@ -5,7 +5,14 @@ import pytest
 import torch
 from torch import nn
 
-from aerofdc.nets.model import build_vgg16_fdc, count_parameters, widths_of
+from aerofdc.nets.model import (
+    build_vgg16_fdc,
+    classifier_of,
+    count_parameters,
+    features_of,
+    head_of,
+    widths_of,
+)
 from aerofdc.pruning.prune import CRITERIA, ActivationTaylorImportance, importance_for, prune
 
 
@@ -14,7 +21,7 @@ def eq17_by_retained_gradients(model, batches):
     samples: a forward pass written out layer by layer, keeping each layer's output's gradient.
     In vgg16_bn z is a conv's BatchNorm2d output, scored for the conv it follows."""
     layers = [m for m in model.modules() if isinstance(m, (nn.Conv2d, nn.Linear))][:-1]
-    sums, count = {m: 0 for m in layers}, 0
+    sums, count = {m: torch.zeros(()) for m in layers}, 0
     model.eval()
     for images, labels in batches:
         outputs, x, owner = {}, images, None
@@ -31,6 +38,7 @@ def eq17_by_retained_gradients(model, batches):
                 outputs[owner] = x
         nn.functional.cross_entropy(x, labels).backward()
         for module, z in outputs.items():
+            assert z.grad is not None
             product = z.grad * z
             sums[module] = sums[module] + (
                 product.flatten(2).mean(2) if z.dim() == 4 else product
@@ -70,7 +78,7 @@ def test_batch_norm_channels_go_with_their_conv(criterion):
     if criterion == "taylor":
         importance.accumulate(model, [(x, y)])
     prune(model, importance, 0.5, x[:1])
-    layers = list(model.features)
+    layers = list(features_of(model))
     for i, m in enumerate(layers):
         if isinstance(m, nn.Conv2d):
             assert layers[i + 1].num_features == m.out_channels
@@ -96,7 +104,7 @@ def test_every_criterion_prunes_every_layer_but_the_head(criterion):
     prune(model, importance, 0.5, x[:1])
     convs, hidden = widths_of(model)
     assert convs == [8, 8, 16, 16, 32, 32, 32, 64, 64, 64, 64, 64, 64] and hidden == [512, 512]
-    assert model.classifier[-1].out_features == 10
+    assert head_of(model).out_features == 10
     assert count_parameters(model) < 0.3 * before
     assert model(x).shape == (4, 10)
 
@@ -104,14 +112,17 @@ def test_every_criterion_prunes_every_layer_but_the_head(criterion):
 def test_l1_keeps_the_filters_of_largest_l1_norm():
     torch.manual_seed(2)
     model = build_vgg16_fdc(width=0.125)
-    first = model.features[0]
+    first = features_of(model)[0]
+    assert isinstance(first, nn.Conv2d)
     norms = first.weight.detach().abs().sum(dim=(1, 2, 3))
     with torch.no_grad():
         first.weight[:4] *= 10  # make filters 0..3 the strongest
     kept = first.weight.detach()[:4].clone()
     prune(model, importance_for("l1"), 0.5, torch.randn(1, 1, 32, 32))
-    assert norms.numel() == 8 and model.features[0].out_channels == 4
-    torch.testing.assert_close(model.features[0].weight.detach(), kept)
+    pruned = features_of(model)[0]
+    assert isinstance(pruned, nn.Conv2d)
+    assert norms.numel() == 8 and pruned.out_channels == 4
+    torch.testing.assert_close(pruned.weight.detach(), kept)
 
 
 def test_zero_gradients_are_an_error():
@@ -144,7 +155,7 @@ def test_a_saved_pruned_net_loads_weights_only_and_gives_identical_outputs(tmp_p
     assert (
         loaded_meta == meta
     )  # the typed metadata round-trips through the plain dict the file stores
-    assert loaded.classifier[2].p == 0.2
+    assert classifier_of(loaded)[2].p == 0.2
 
 
 @pytest.mark.parametrize("arch", ["vgg16", "vgg16_bn"])

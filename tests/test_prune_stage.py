@@ -37,6 +37,7 @@ def test_pruned_files_load_weights_only_with_their_metadata(pruned):
     for fold in (0, 1):
         model, meta = load_model_file(pruned / "models" / "pruned" / "taylor" / f"fold{fold}.pt")
         assert meta.criterion == "taylor" and meta.augment_method == pick and meta.fold == fold
+        assert meta.parent is not None
         assert meta.parent.endswith(f"finetune/{pick}/fold{fold}/model.pt")
         assert count_parameters(model) <= summary["param_budget"]
         assert model(torch.zeros(1, 1, 32, 32)).shape == (1, 10)

@@ -31,7 +31,7 @@ class Failed(NamedTuple):
     error: str
 
 
-def _guarded(name: str, fn: Callable[[Config], None], load: Callable[[], Config]) -> None:
+def _guarded(name: str, fn: Callable[[Config], object], load: Callable[[], Config]) -> None:
     try:
         cfg = load()
         with reads_recorded_for(name, cfg):
@@ -42,7 +42,7 @@ def _guarded(name: str, fn: Callable[[Config], None], load: Callable[[], Config]
 
 
 def _sweep_job(
-    name: str, fn: Callable[[Config], None], load: Callable[[], Config]
+    name: str, fn: Callable[[Config], object], load: Callable[[], Config]
 ) -> None | Failed:
     """One multirun job: a failure is reported and returned, not raised, since Hydra's sweeper
     would end the sweep on an exception (or on SystemExit) before its end-of-sweep callbacks."""
@@ -57,7 +57,7 @@ def _sweep_job(
     return None
 
 
-def run_stage(name: str, fn: Callable[[Config], None]) -> None:
+def run_stage(name: str, fn: Callable[[Config], object]) -> None:
     argv = sys.argv[1:]
     if argv[:1] == ["--params"]:
         if len(argv) < 2:

@@ -1,8 +1,8 @@
 """DVC stage `stack`: cut every injected flight into 30 s windows and stack 15x31 SDIs.
 
-Writes the SDI store that every later stage reads (format fixed, see docs/method.md, "SDIs and labels"):
-data/sdi/sdi.npy float32 [N,15,31], data/sdi/labels.npy int64 [N], data/sdi/meta.parquet
-(one row per window), plus reports/sdi_examples.png (cf. paper Fig. 4) and
+Writes the SDI store that every later stage reads (format fixed, see docs/method.md, "SDIs and
+labels"): data/sdi/sdi.npy float32 [N,15,31], data/sdi/labels.npy int64 [N],
+data/sdi/meta.parquet (one row per window), plus reports/sdi_examples.png (cf. paper Fig. 4) and
 reports/sdi_classes.csv (windows per class and flight).
 """
 
