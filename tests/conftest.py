@@ -127,7 +127,7 @@ def dvc(work: Path, *args: str, extra_env: dict[str, str] | None = None) -> str:
         cwd=work,
         capture_output=True,
         text=True,
-        timeout=1200,
+        timeout=3600,  # a whole smoke pipeline on a busy 2-core machine
         env=env,
         check=False,
     )
