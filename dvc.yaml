@@ -199,6 +199,7 @@ stages:
       - train.label_smoothing
       - train.batch_size
       - train.epochs
+      - train.limit_batches
       - train.seed
       - train.strategy
       - train.devices
@@ -328,6 +329,7 @@ stages:
         - train.label_smoothing
         - train.batch_size
         - train.epochs
+        - train.limit_batches
         - train.seed
         - train.strategy
         - train.devices
@@ -529,6 +531,7 @@ stages:
       - train.label_smoothing
       - train.batch_size
       - train.epochs
+      - train.limit_batches
       - train.seed
       - train.strategy
       - train.devices

@@ -154,6 +154,7 @@ train:
   label_smoothing: 0.0
   batch_size: 128
   epochs: 12
+  limit_batches: null
   seed: 0
   accelerator: auto
   strategy: auto

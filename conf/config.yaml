@@ -58,6 +58,8 @@ train:                # the paper's recipe (Section 4.2)
   label_smoothing: 0.0
   batch_size: 100
   epochs: 50          # no early stopping; the last epoch's net is the one kept
+  limit_batches: null # training batches per epoch; null: all (the paper's). A cap changes what
+                      # is learned: for tests of the full-width paths on a CPU (test_paper_profile)
   seed: 0
   accelerator: auto   # Lightning picks a GPU when there is one
   strategy: auto      # auto | ddp (Lightning's DDP, one process per device; auto is ddp on more than one)

@@ -65,6 +65,7 @@ def test_paper_profile_keeps_table_1_durations():
         ("model.width=1.5", "model.width"),
         ("train.optimizer=rmsprop", "train.optimizer"),
         ("train.epochs=0", "train.epochs"),
+        ("train.limit_batches=0", "train.limit_batches"),
         ("cv.splitter=stratified", "cv.splitter"),
         ("cv.fold=5", "cv.fold"),
         ("cv.folds=[0,7]", "cv.folds"),

@@ -155,6 +155,9 @@ class Train:
     label_smoothing: float = 0.0
     batch_size: int = 100
     epochs: int = 50
+    # training batches per epoch (Lightning's limit_train_batches); None: every batch (the
+    # paper's). A cap changes what is learned: a test of the full-width paths on a CPU sets it
+    limit_batches: int | None = None
     seed: int = 0
     accelerator: str = field(default="auto", metadata=RUNTIME)  # Lightning's: a GPU if any
     strategy: str = "auto"  # auto | ddp (aerofdc.nets.train.STRATEGIES)
@@ -404,6 +407,11 @@ def _validate_training(cfg: Config) -> None:
     for key in ("batch_size", "epochs", "eval_batch_size"):
         check(getattr(t, key) >= 1, f"train.{key}", f"must be >= 1, got {getattr(t, key)}")
     check(t.threads >= 0, "train.threads", f"must be >= 0, got {t.threads}")
+    check(
+        t.limit_batches is None or t.limit_batches >= 1,
+        "train.limit_batches",
+        f"must be >= 1 or null, got {t.limit_batches}",
+    )
     check(cv.n_folds >= 2, "cv.n_folds", f"must be >= 2, got {cv.n_folds}")
     for k in cfg.folds_to_run():
         check(

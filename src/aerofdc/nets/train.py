@@ -287,10 +287,13 @@ def make_trainer(
 ) -> L.Trainer:
     """A Trainer as every stage uses it, for `epochs` (default `t.epochs`) on `t`'s accelerator and
     precision: no logger (MLflow is written by the stages), no Lightning checkpoints (EpochEnd
-    writes them), no sanity validation (it would add a history row). One device unless
+    writes them), no sanity validation (it would add a history row), at most `t.limit_batches`
+    training batches per epoch when set. One device unless
     `distributed` (finetune): then `t`'s strategy, devices and nodes."""
     return L.Trainer(
         max_epochs=t.epochs if epochs is None else epochs,
+        # None: every batch (Lightning's 1.0); a number caps each training epoch's batches
+        limit_train_batches=1.0 if t.limit_batches is None else t.limit_batches,
         accelerator=t.accelerator,
         strategy=t.strategy if distributed else "auto",
         devices=t.devices if distributed else 1,
