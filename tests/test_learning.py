@@ -1,23 +1,31 @@
 """VGG16-FDC learns: the smoke profile's net, trained by finetune's own code path (SdiDataModule,
-FdcModule, make_trainer), on a small synthetic SDI task that is separable by construction."""
+FdcModule, make_trainer), on a small synthetic SDI task that is separable by construction, and
+keeps what it learnt through prune's own pruning and re-training (prune_and_finetune).
+
+The smoke pipeline cannot show this: its nets answer one class (tests/test_quality.py)."""
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import lightning as L
 import numpy as np
 import pandas as pd
+import pytest
 import torch
 
-from aerofdc.config import compose, validate
+from aerofdc.config import Config, compose, validate
 from aerofdc.data.augment import index_map
-from aerofdc.data.datamodule import datamodule_for
+from aerofdc.data.datamodule import SdiDataModule, datamodule_for
 from aerofdc.data.faults import N_CLASSES, majority_rate
 from aerofdc.data.sdi import N_COLUMNS, N_ROWS
 from aerofdc.nets.model import build_vgg16_fdc, init_weights
+from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import fdc_module, make_trainer
+from aerofdc.pruning.prune import CRITERIA
+from aerofdc.stages.prune import prune_and_finetune
 
 PER_CLASS = {"train": 100, "val": 8, "test": 16}  # windows of each class in each part
 EPOCHS = 6  # the smoke profile's 3 reach 0.45-0.99 here, depending on the seed
@@ -25,6 +33,13 @@ EPOCHS = 6  # the smoke profile's 3 reach 0.45-0.99 here, depending on the seed
 # train.seed 0-5 (1.000 at seed 0, what the test runs), 12-14 s of training; a net that answers
 # one class scores 0.100. 0.9 leaves room for another CPU make.
 MIN_TEST_ACC = 0.9
+# Pruning: half the channels, then 4 epochs of re-training, at the smoke profile's prune lr.
+# Measured share of the parent's test accuracy kept: 0.906-1.000 over the four criteria (seed 0;
+# 0.947-1.02 at train.seed 1); a one-class net keeps 0.100. The smoke pipeline's own setting
+# (ratio 0.8, prune.epochs 1) keeps only 0.09-0.31 here (0.54-0.89 after 6 epochs): at 1/16
+# width a net pruned that far relearns nearly from scratch.
+RATIO, PRUNE_EPOCHS = 0.5, 4
+SHARE = 0.8
 NOISE, STEP = 0.05, 0.5  # each row's noise (standard deviation) and a fault row's step
 
 
@@ -54,31 +69,76 @@ def synthetic_store(root: Path, seed: int = 0) -> np.ndarray:
     return labels
 
 
-def test_the_smoke_net_learns_a_separable_sdi_task(tmp_path):
-    labels = synthetic_store(tmp_path / "data")
-    overrides = [f"paths.data={tmp_path / 'data'}", "augment=all_tile", f"train.epochs={EPOCHS}"]
+@dataclass
+class Learnt:
+    cfg: Config
+    datamodule: SdiDataModule
+    history: list[dict[str, float]]
+    model_file: Path  # the trained net, as finetune saves it
+    floor: float  # the test part's majority-class rate
+
+
+@pytest.fixture(scope="module")
+def learnt(tmp_path_factory) -> Learnt:
+    """The smoke net trained on the synthetic task, as finetune_fold trains a fold (one
+    process, one thread, no MLflow)."""
+    root = tmp_path_factory.mktemp("learning")
+    labels = synthetic_store(root / "data")
+    overrides = [f"paths.data={root / 'data'}", "augment=all_tile", f"train.epochs={EPOCHS}"]
     cfg = validate(compose("smoke", overrides))
     torch.set_num_threads(1)
     t = cfg.train
-    # as finetune_fold builds and trains a fold (one process, no files)
     datamodule = datamodule_for(cfg, "all_tile", 0)
     L.seed_everything(t.seed, verbose=False)
     net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     init_weights(net, cfg.model.weights)
     module = fdc_module(net, t, seed=t.seed)
     started = time.perf_counter()
-    make_trainer(t, progress=False, root=tmp_path).fit(module, datamodule=datamodule)
+    make_trainer(t, progress=False, root=root).fit(module, datamodule=datamodule)
     seconds = time.perf_counter() - started
-    last = module.history[-1]
     floor = majority_rate(labels[datamodule.windows["test"]])
     print(
         f"\nsynthetic task, smoke net ({cfg.model.arch}, width {cfg.model.width}, {t.epochs} "
         f"epochs, {len(datamodule.windows['train'])} training windows): test acc "
-        f"{last['test_acc']:.3f} (majority class {floor:.3f}), val acc {last['val_acc']:.3f}, "
-        f"{seconds:.1f} s"
+        f"{module.history[-1]['test_acc']:.3f} (majority class {floor:.3f}), {seconds:.1f} s"
     )
-    assert len(module.history) == t.epochs
-    assert last["test_acc"] >= MIN_TEST_ACC, (
-        f"the smoke net scored {last['test_acc']:.3f} on held-out windows of a separable task "
-        f"(majority class {floor:.3f}); it must reach {MIN_TEST_ACC}"
+    model_file = root / "model.pt"
+    save_model_file(
+        model_file,
+        module.net,
+        ModelMeta(
+            "all_tile",
+            32,
+            cfg.model.mean,
+            cfg.model.std,
+            arch=cfg.model.arch,
+            width=cfg.model.width,
+            splitter="random",
+            fold=0,
+        ),
+    )
+    return Learnt(cfg, datamodule, module.history, model_file, floor)
+
+
+def test_the_smoke_net_learns_a_separable_sdi_task(learnt):
+    assert len(learnt.history) == learnt.cfg.train.epochs
+    acc = learnt.history[-1]["test_acc"]
+    assert acc >= MIN_TEST_ACC, (
+        f"the smoke net scored {acc:.3f} on held-out windows of a separable task "
+        f"(majority class {learnt.floor:.3f}); it must reach {MIN_TEST_ACC}"
+    )
+
+
+@pytest.mark.parametrize("criterion", CRITERIA)
+def test_a_pruned_retrained_net_keeps_most_of_its_parents_accuracy(learnt, criterion):
+    # as the prune stage prunes a fold at a fixed ratio and re-trains it on the same fold
+    _, history = prune_and_finetune(
+        learnt.cfg, criterion, RATIO, learnt.model_file, learnt.datamodule, PRUNE_EPOCHS, 0
+    )
+    parent, pruned = learnt.history[-1]["test_acc"], history[-1]["test_acc"]
+    how = f"{criterion}-pruned at ratio {RATIO}, re-trained {PRUNE_EPOCHS} epochs"
+    print(f"\n{how}: test acc {parent:.3f} -> {pruned:.3f}")
+    assert pruned >= SHARE * parent, (
+        f"{how}: test acc {pruned:.3f}, the parent's {parent:.3f} (majority class "
+        f"{learnt.floor:.3f}); it must keep {SHARE:.0%} of it"
     )
