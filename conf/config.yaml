@@ -64,7 +64,7 @@ train:                # the paper's recipe (Section 4.2)
   accelerator: auto   # Lightning picks a GPU when there is one
   strategy: auto      # auto | ddp (Lightning's DDP, one process per device; auto is ddp on more than one)
   devices: 1          # per node: a number, or auto (every GPU); finetune alone trains on more than one
-  num_nodes: 1        # machines, each with `devices` processes (SLURM: README "Past one machine")
+  num_nodes: 1        # machines, each with `devices` processes (SLURM: docs/scaling.md)
   precision: 32-true  # Lightning precision, or auto: bf16-mixed on a GPU with bf16 units, else fp32
   channels_last: false
   threads: 0          # torch CPU threads; 0 = one per core
