@@ -1,7 +1,8 @@
 """Every make target the README and docs name, and every other target of the Makefile, wired to
 the commands it promises: `make -n` dry runs for those that take half an hour or rewrite the
 workspace (run, generalize, ablate, test, results, clean), and real runs at the smallest size
-for the rest (help, params into a temporary file, bench at --quick, ui answering /health).
+for the rest (help, params into a temporary file, ui answering /health); bench's scripts run
+at --quick in tests/test_benchmarks.py, so here its wiring is dry-run.
 
 Every run passes `-o .venv/.installed`, so no test re-syncs the environment it runs in."""
 
@@ -200,21 +201,6 @@ def test_params_writes_the_cpu_composition(tmp_path):
     target = tmp_path / "params.yaml"
     make("params", f"PARAMS_FILE={target}", timeout=300)
     assert target.read_text() == params_yaml("cpu")
-
-
-@pytest.mark.slow
-def test_bench_at_its_smallest_size_prints_every_benchmarks_numbers():
-    out = make("bench", "BENCH_ARGS=--quick", timeout=600)
-    for header in (
-        "simulate (JSBSim 120 Hz",
-        "stack (2 min at 20 Hz",
-        "gather (to_images, batch 100",
-        "training (one SGD step",
-        "pruning latency: batch 1",
-    ):
-        assert header in out, out
-    assert len(re.findall(r"sim-s/s$", out, re.M)) == 4
-    assert len(re.findall(r"x faster\)$", out, re.M)) >= 4  # each criterion on each device
 
 
 def test_ui_serves_the_uri_the_tracking_module_prints():
