@@ -4,7 +4,6 @@ that make it correct (each rank's share of the data, rank 0 alone writing and lo
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from pathlib import Path
 
@@ -15,16 +14,19 @@ from conftest import mlflow_runs, run_pipeline_script
 from lightning.fabric.utilities import rank_zero as fabric_rank_zero
 from lightning.pytorch.utilities import rank_zero
 from lightning_utilities.core import rank_zero as utils_rank_zero
+from test_learning import EPOCHS, MIN_TEST_ACC, synthetic_store
 
-from aerofdc.config import ConfigError, Train
+from aerofdc.config import Train
 from aerofdc.data.datamodule import EpochShuffle
 from aerofdc.data.faults import N_CLASSES
-from aerofdc.nets import train
 from aerofdc.nets.modelfile import load_model_file
 from aerofdc.nets.train import ddp_rank
 
 FOLD = Path("models/finetune/all_tile/fold0")
 DDP = ["train.accelerator=cpu", "train.strategy=ddp", "train.devices=2"]
+# |DDP - one process| test accuracy on the synthetic task: 8 of its 160 test windows (measured
+# 0.000: both 1.000); each must also reach test_learning's MIN_TEST_ACC (a one-class net: 0.100)
+DDP_TOLERANCE = 0.05
 
 
 def test_ranks_share_each_epochs_shuffle_evenly():
@@ -36,7 +38,7 @@ def test_ranks_share_each_epochs_shuffle_evenly():
     assert shares[0] == one[::2] and shares[1] == [*one[1::2], one[0]]
 
 
-def test_a_lone_process_is_rank_0_and_a_multirun_cannot_launch_ranks(monkeypatch):
+def test_a_lone_process_is_rank_0_and_a_launched_rank_its_own(monkeypatch):
     # building a DDP Trainer sets Lightning's process-wide rank: put it back afterwards
     for module in (rank_zero, fabric_rank_zero, utils_rank_zero):
         monkeypatch.setattr(
@@ -47,11 +49,33 @@ def test_a_lone_process_is_rank_0_and_a_multirun_cannot_launch_ranks(monkeypatch
     assert ddp_rank(ddp) == 0  # the launcher, before it starts rank 1
     monkeypatch.setenv("LOCAL_RANK", "1")
     assert ddp_rank(ddp) == 1  # what Lightning's launcher starts
-    monkeypatch.delenv("LOCAL_RANK")
-    monkeypatch.setattr(train, "_in_hydra_multirun", lambda: True)  # a job of `-m`: run below
-    assert ddp_rank(Train(accelerator="cpu")) == 0  # one process launches nothing
-    with pytest.raises(ConfigError, match="^train.strategy: .*multirun"):
-        ddp_rank(ddp)
+
+
+# joblib's workers (parallel) are what a check of '-m' in sys.argv missed; the slower of the two
+@pytest.mark.parametrize("launcher", ["basic", pytest.param("parallel", marks=pytest.mark.slow)])
+def test_a_ddp_job_of_a_multirun_fails_with_one_line_and_the_sweep_exits_2(tmp_path, launcher):
+    # the real refusal: pipelines/finetune.py -m, with Hydra's in-process launcher and with
+    # joblib's workers (whose command line carries no -m); it refuses before reading any data
+    done = run_pipeline_script(
+        "finetune",
+        f"hydra/launcher={launcher}",
+        "augment=all_tile",
+        "cv.fold=0",
+        *DDP,
+        f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
+        f"hydra.sweep.dir={tmp_path / 'multirun'}",
+        cwd=tmp_path,
+        multirun=True,
+    )
+    assert done.returncode == 2, done.stdout + done.stderr
+    refusal = "train.strategy: ddp on 2 processes in a Hydra multirun: "
+    (line,) = [x for x in done.stderr.splitlines() if x.startswith("finetune: error: ")]
+    assert line.startswith(f"finetune: error: {refusal}") and "Traceback" not in done.stderr
+    assert "sweep: 1 of 1 members failed" in done.stderr
+    (member,) = [r for r in mlflow_runs(tmp_path) if r.data.tags.get("sweep_member") == "true"]
+    assert member.info.status == "FAILED" and member.data.tags["error"].startswith(refusal)
+    assert "\n" not in member.data.tags["error"]
+    assert not (tmp_path / "models").exists() and not list(tmp_path.rglob("*.ckpt"))
 
 
 def test_a_later_slurm_task_of_a_sweep_member_opens_no_member_run(tmp_path, monkeypatch):
@@ -70,17 +94,32 @@ def test_a_later_slurm_task_of_a_sweep_member_opens_no_member_run(tmp_path, monk
     ]
 
 
-def test_ddp_on_two_processes_trains_a_fold_beside_one_process(smoke_trained, tmp_path):
-    """2-process DDP (gloo) on the smoke profile, to the end; its accuracy beside the same fold
-    trained in one process (smoke_trained). They cannot be equal: the ranks' shares, the global
-    batch (2 x train.batch_size) and the batch-norm statistics differ."""
-    work = tmp_path
-    shutil.copytree(smoke_trained / "data", work / "data")
-    started = time.perf_counter()
-    done = run_pipeline_script("finetune", "augment=all_tile", "cv.fold=0", *DDP, cwd=work)
-    seconds = time.perf_counter() - started
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert done.stdout.count("finetune: all_tile fold 0: Table 4 test acc") == 1  # rank 0's line
+@pytest.mark.slow
+def test_ddp_on_two_processes_learns_what_one_process_learns(tmp_path):
+    """2-process DDP (gloo) and one process, each through the finetune stage to the end, on the
+    synthetic separable task of tests/test_learning.py (the smoke pipeline's nets answer one
+    class however they are trained, so its data cannot tell a working DDP from a broken one).
+    They cannot be equal: the ranks' shares, the global batch (2 x train.batch_size, so half
+    the steps) and the batch-norm statistics differ."""
+    summaries, seconds = {}, {}
+    for name, extra in (("one", ["train.accelerator=cpu"]), ("ddp", DDP)):
+        work = tmp_path / name
+        synthetic_store(work / "data")
+        started = time.perf_counter()
+        done = run_pipeline_script(
+            "finetune",
+            "augment=all_tile",
+            "cv.fold=0",
+            f"train.epochs={EPOCHS}",
+            "train.threads=1",
+            *extra,
+            cwd=work,
+        )
+        seconds[name] = time.perf_counter() - started
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert done.stdout.count("finetune: all_tile fold 0: Table 4 test acc") == 1  # rank 0's
+        summaries[name] = json.loads((work / FOLD / "summary.json").read_text())
+    work = tmp_path / "ddp"
     runs = mlflow_runs(work)
     assert len(runs) == 2 and {r.info.status for r in runs} == {"FINISHED"}  # stage + fold
     (fold_run,) = [r for r in runs if r.data.tags.get("method") == "all_tile"]
@@ -89,22 +128,28 @@ def test_ddp_on_two_processes_trains_a_fold_beside_one_process(smoke_trained, tm
     model, meta = load_model_file(work / FOLD / "model.pt")
     with torch.no_grad():
         assert model(torch.zeros(2, 1, meta.image_size, meta.image_size)).shape == (2, N_CLASSES)
-    ddp = json.loads((work / FOLD / "summary.json").read_text())
-    one = json.loads((smoke_trained / FOLD / "summary.json").read_text())
+    ddp, one = summaries["ddp"], summaries["one"]
     history = pd.read_csv(work / FOLD / "history.csv")
-    assert list(history.epoch) == [1, 2, 3]
+    assert list(history.epoch) == list(range(1, EPOCHS + 1))
     assert fold_run.data.metrics["last_test_acc"] == pytest.approx(ddp["test_acc"])
-    for summary in (ddp, one):
-        assert 0 <= summary["test_acc"] <= 1 and 0 <= summary["table4_test_acc"] <= 1
-        # every test and validation window scored once: a count of windows right, not padded
-        for part in ("test", "val"):
-            right = summary[f"{part}_acc"] * summary[f"{part}_windows"]
-            assert right == pytest.approx(round(right), abs=1e-4), part
-    one_loss = pd.read_csv(smoke_trained / FOLD / "history.csv").train_loss.iloc[-1]
+    # every test and validation window scored once: a count of windows right, not padded
+    for part in ("test", "val"):
+        assert ddp[f"{part}_windows"] == one[f"{part}_windows"]
+        right = ddp[f"{part}_acc"] * ddp[f"{part}_windows"]
+        assert right == pytest.approx(round(right), abs=1e-4), part
     print(
-        f"\nall_tile fold 0, smoke profile: 2-process DDP test acc {ddp['test_acc']:.3f} "
-        f"(Table 4 {ddp['table4_test_acc']:.3f}, last train loss {history.train_loss.iloc[-1]:.3f}"
-        f"; {seconds:.0f} s for the stage), one process test acc {one['test_acc']:.3f} (Table 4 "
-        f"{one['table4_test_acc']:.3f}, last train loss {one_loss:.3f}); "
-        f"{ddp['test_windows']} test windows, majority class {ddp['test_majority_rate']:.3f}"
+        f"\nsynthetic task, all_tile fold 0, {EPOCHS} epochs: 2-process DDP test acc "
+        f"{ddp['test_acc']:.3f} (last train loss {history.train_loss.iloc[-1]:.3f}; "
+        f"{seconds['ddp']:.0f} s for the stage), one process {one['test_acc']:.3f} "
+        f"({seconds['one']:.0f} s); {ddp['test_windows']} test windows, majority class "
+        f"{ddp['test_majority_rate']:.3f}"
+    )
+    for name, summary in summaries.items():
+        assert summary["test_acc"] >= MIN_TEST_ACC, (
+            f"{name}: test acc {summary['test_acc']:.3f} on a separable task (majority class "
+            f"{summary['test_majority_rate']:.3f}); it must reach {MIN_TEST_ACC}"
+        )
+    assert abs(ddp["test_acc"] - one["test_acc"]) <= DDP_TOLERANCE, (
+        f"DDP test acc {ddp['test_acc']:.3f}, one process {one['test_acc']:.3f}: more than "
+        f"{DDP_TOLERANCE} apart"
     )
