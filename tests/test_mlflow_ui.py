@@ -1,25 +1,42 @@
 """The MLflow UI as a user opens it: an MLflow server over the store the smoke pipeline and a
 sweep wrote, driven in headless Chromium (Debian's, /usr/bin/chromium, through playwright).
-Screenshots of the runs table and the compare view go to reports/ui/ (the README shows them)."""
+The tests read what the runs table shows against the store, and write their screenshots of
+the runs table and the compare view under pytest's temporary directory (docs/experiments.md
+shows copies of them from reports/ui/: copy a new pair there by hand to refresh them)."""
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, mlflow_runs, mlflow_server
+from conftest import missing_tool, mlflow_runs, mlflow_server
 
 from aerofdc.tracking import UI_QUERY
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-SHOTS = ROOT / "reports" / "ui"
-playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-pytestmark = pytest.mark.skipif(
-    not Path(CHROMIUM).is_file(), reason="no Chromium (apt-get install chromium; .ci/run does)"
-)
+try:
+    from playwright import sync_api as playwright
+except ImportError:  # uv sync installs it
+    playwright = None
+
+
+@pytest.fixture(scope="session", autouse=True)
+def browser_tools() -> None:
+    """Skip (with CI=true fail: conftest.missing_tool) without playwright or Chromium, before
+    the `swept` fixture runs the pipeline for nothing."""
+    if playwright is None:
+        missing_tool("playwright is not installed (uv sync installs it)")
+    if not Path(CHROMIUM).is_file():
+        missing_tool("no Chromium (apt-get install chromium; .ci/run does)")
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("ui")
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +73,13 @@ def show_columns(page, names: list[str]) -> None:
     page.keyboard.press("Escape")
 
 
-def test_the_runs_table_shows_the_pipeline_with_accuracy_size_and_latency(server, page):
+def cell(page, run_id: str, metric: str) -> str:
+    """The text of run `run_id`'s `metric` cell in the runs table (ag-grid: the cells of a
+    row's unpinned part sit in a row element with the run's id, one per column)."""
+    return page.locator(f'[role=row][row-id="{run_id}"] [col-id="metrics.`{metric}`"]').inner_text()
+
+
+def test_the_runs_table_shows_the_pipeline_with_accuracy_size_and_latency(server, page, shots):
     url, work = server
     page.goto(f"{url}/#/experiments/{experiment_id(work)}/runs{UI_QUERY}")
     page.get_by_text("Run Name").first.wait_for()
@@ -87,11 +110,21 @@ def test_the_runs_table_shows_the_pipeline_with_accuracy_size_and_latency(server
     row = page.get_by_role("row").filter(has=page.get_by_role("link", name=evaluate, exact=True))
     row.get_by_role("button").first.click()
     page.get_by_role("link", name="evaluate l2", exact=True).wait_for()
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SHOTS / "runs_table.png"))
+    # each net's accuracy as the table shows it: the number its evaluate run logged, which is
+    # the one evaluate wrote to reports/metrics.json
+    metrics = json.loads((work / "reports" / "metrics.json").read_text())
+    nets = [r for r in mlflow_runs(work) if "net" in r.data.tags]
+    assert {r.data.tags["net"] for r in nets} == {"unpruned", "random", "l1", "l2", "taylor"}
+    for r in nets:
+        logged = r.data.metrics["accuracy"]
+        assert logged == pytest.approx(metrics[r.data.tags["net"]]["accuracy"], rel=1e-9)
+        shown = cell(page, r.info.run_id, "accuracy")
+        assert float(shown) == pytest.approx(logged, rel=1e-9), (r.info.run_name, shown, logged)
+    page.screenshot(path=str(shots / "runs_table.png"))
+    assert (shots / "runs_table.png").stat().st_size > 10_000
 
 
-def test_the_compare_view_lines_the_sweep_members_up_by_their_swept_value(server, page):
+def test_the_compare_view_lines_the_sweep_members_up_by_their_swept_value(server, page, shots):
     url, work = server
     members = [
         r for r in mlflow_runs(work, "tags.sweep_member = 'true'") if r.info.status == "FINISHED"
@@ -107,4 +140,5 @@ def test_the_compare_view_lines_the_sweep_members_up_by_their_swept_value(server
     for r in members:
         assert r.info.run_name in text
     assert "mean_table4_test_acc" in text
-    page.screenshot(path=str(SHOTS / "compare_sweep.png"), full_page=True)
+    page.screenshot(path=str(shots / "compare_sweep.png"), full_page=True)
+    assert (shots / "compare_sweep.png").stat().st_size > 10_000
