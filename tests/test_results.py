@@ -141,3 +141,39 @@ def test_the_fault_case_table_names_every_class(small):
     text = page.read_text()
     for case, name in enumerate(results.CLASS_NAMES):
         assert f"| {case} | {name} |" in text
+
+
+# ---- the spread over seeds (reports/spread.csv, make spread) ----
+
+SPREAD = """table,item,quantity,kind,profile,seeds,n,mean,std,min,max
+table4,All_Repeat,test_accuracy_pct,train,{profile},0 1 2,3,81.0,1.5,79.5,82.5
+table4,All_Repeat,test_accuracy_pct,simulate,{profile},0/1 3/4,2,78.0,3.0,75.9,80.1
+table4,All_Repeat,val_accuracy_pct,train,{profile},0 1 2,3,82.0,1.0,81.0,83.0
+"""
+
+
+def test_table4_states_the_spread_over_seeds_when_it_was_measured(small):
+    reports, page = small
+    (reports / "spread.csv").write_text(SPREAD.format(profile="cpu"))
+    assert run(reports, page) == 0
+    text = page.read_text()
+    header = "| mean | STD | mean over training seeds | mean over simulation seeds | val mean |"
+    assert header in text
+    assert "| 80.12 | – (one fold) | 81.00 ± 1.50 | 78.00 ± 3.00 | 81.00 |" in text
+    assert (
+        "Spread over seeds (`reports/spread.csv`, `make spread`): mean ± sample std over 3 "
+        "training seeds (train.seed 0 1 2) and over 2 simulation seeds "
+        "(simulate.seed/inject.seed 0/1 3/4)"
+    ) in text
+    assert "not yet measured" not in text
+
+
+@pytest.mark.parametrize("profile", [None, "smoke"])  # none, or another profile's
+def test_without_a_spread_of_the_reports_profile_the_block_says_it_is_not_measured(small, profile):
+    reports, page = small
+    if profile:
+        (reports / "spread.csv").write_text(SPREAD.format(profile=profile))
+    assert run(reports, page) == 0
+    text = page.read_text()
+    assert "Spread over seeds: not yet measured (`make spread`)" in text
+    assert "over training seeds" not in text

@@ -145,6 +145,79 @@ def profile_caveat(r: Reports) -> str:
     return f"*{name}:* {rest}; one seed. Not the paper's scale ({PAPER_SCALE})."
 
 
+# ---- the spread over seeds (reports/spread.csv, `make spread`; aerofdc.report.spread) ----
+
+SPREAD_KINDS = {"train": "training seeds", "simulate": "simulation seeds"}
+SPREAD_KEYS = {"train": "train.seed", "simulate": "simulate.seed/inject.seed"}
+
+
+def _reports_profile(r: Reports) -> str:
+    """The profile the reports come from: `cpu` of "Profile cpu: ..." (compare's header)."""
+    return r.header("augment_comparison.md", "Profile ").partition(":")[0].split()[-1]
+
+
+def _spread(r: Reports) -> pd.DataFrame | None:
+    """reports/spread.csv where it exists and measured the reports' profile; else None."""
+    if not (r.root / "spread.csv").is_file():
+        return None
+    df = pd.read_csv(r.root / "spread.csv", dtype={"seeds": str})
+    return df if set(df.profile) == {_reports_profile(r)} else None
+
+
+def _spread_kinds(sp: pd.DataFrame, table: str) -> list[str]:
+    present = set(sp[sp.table == table].kind)
+    return [k for k in SPREAD_KINDS if k in present]
+
+
+def _spread_cell(sp: pd.DataFrame, table: str, item: str, quantity: str, kind: str) -> str:
+    """`mean ± std` of one number over one kind's seeds; `–` where not measured."""
+    hit = sp[
+        (sp.table == table) & (sp["item"] == item) & (sp.quantity == quantity) & (sp.kind == kind)
+    ]
+    if hit.empty:
+        return "–"
+    s = hit.iloc[0]
+    digits = 3 if quantity.endswith("f1") else 2
+    if pd.isna(s["std"]):
+        return f"{s['mean']:.{digits}f} (one seed)"
+    return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
+
+
+def _spread_header(sp: pd.DataFrame | None, table: str, what: str) -> list[str]:
+    """The spread columns' names: `<what> over training seeds`, ... (none when unmeasured)."""
+    if sp is None:
+        return []
+    return [f"{what} over {SPREAD_KINDS[k]}" for k in _spread_kinds(sp, table)]
+
+
+def _spread_cells(sp: pd.DataFrame | None, table: str, item: str, quantity: str) -> list[str]:
+    if sp is None:
+        return []
+    return [_spread_cell(sp, table, item, quantity, k) for k in _spread_kinds(sp, table)]
+
+
+def spread_note(r: Reports, table: str) -> str:
+    """One line: which seeds the spread columns are over, or that no spread was measured."""
+    sp = _spread(r)
+    if sp is None or not _spread_kinds(sp, table):
+        return (
+            "Spread over seeds: not yet measured (`make spread`); every number here is of one "
+            "training seed and one simulation seed (one set of flights and faults)."
+        )
+    part = sp[sp.table == table]
+    seeds = []
+    for k in _spread_kinds(sp, table):
+        rows = part[part.kind == k]
+        most = rows.loc[rows.n.idxmax()]
+        kind = SPREAD_KINDS[k].removesuffix("s") if most.n == 1 else SPREAD_KINDS[k]
+        seeds.append(f"{most.n} {kind} ({SPREAD_KEYS[k]} {most.seeds})")
+    return (
+        f"Spread over seeds (`reports/spread.csv`, `make spread`): mean ± sample std over "
+        f"{' and over '.join(seeds)}, each seed a rerun of the pipeline; the first of each is "
+        "the run above. Min and max: `reports/spread.md`."
+    )
+
+
 # ---- the blocks: each a function of the reports, returning markdown lines ----
 
 
@@ -153,6 +226,7 @@ def table4(r: Reports) -> list[str]:
     df = r.csv("augment_comparison.csv")
     pick = r.json("augment_pick.json")["method"]
     folds = [c for c in df.columns if c.startswith("fold ")]
+    sp = _spread(r)
     rows = []
     for _, s in df.iterrows():
         paper = PAPER_TABLE4.get(s.method)
@@ -163,6 +237,7 @@ def table4(r: Reports) -> list[str]:
                 *(_pct(s[c]) for c in folds),
                 _pct(s["mean"]),
                 _pct(s["std"]) if pd.notna(s["std"]) else "– (one fold)",
+                *_spread_cells(sp, "table4", str(s.method), "test_accuracy_pct"),
                 _pct(s.val_mean),
                 f"{s.test_macro_f1:.3f}",
                 _pct(s.majority_rate),
@@ -184,6 +259,7 @@ def table4(r: Reports) -> list[str]:
                 *folds,
                 "mean",
                 "STD",
+                *_spread_header(sp, "table4", "mean"),
                 "val mean",
                 "test macro-F1",
                 "majority rate",
@@ -199,6 +275,8 @@ def table4(r: Reports) -> list[str]:
         )
         + f"The paper's best average is {best}'s ({PAPER_TABLE4[best][0]:.2f} %), "
         "although its text names All_Repeat.",
+        "",
+        spread_note(r, "table4"),
         "",
         profile_caveat(r),
     ]
@@ -218,6 +296,7 @@ def table5(r: Reports) -> list[str]:
     metrics = r.json("metrics.json")
     best = r.json("best_model.json")
     majority = r.csv("augment_comparison.csv").majority_rate.iloc[0]
+    sp = _spread(r)
     rows = []
     for criterion, s in wide.iterrows():
         mark = " (best by validation, registered)" if criterion == best["criterion"] else ""
@@ -232,8 +311,13 @@ def table5(r: Reports) -> list[str]:
                 f"{s.before_latency_ms:.2f} → {s.after_latency_ms:.2f}",
                 f"{s.before_accuracy_pct:.2f} → {s.after_accuracy_pct:.2f}",
                 f"{_points(s.change_accuracy_pct)} points",
+                *_spread_cells(sp, "table5", str(criterion), "accuracy_pct"),
             ]
         )
+    if sp is not None and _spread_kinds(sp, "table5"):
+        parent = f"{wide.before_accuracy_pct.iloc[0]:.2f}"
+        spread = _spread_cells(sp, "table5", "unpruned", "accuracy_pct")
+        rows.append(["unpruned parent", *["–"] * 4, parent, "–", *spread])
     (p0, s0, t0, a0), (p1, s1, t1, a1) = PAPER_TABLE5["before"], PAPER_TABLE5["after"]
     rows.append(
         [
@@ -244,6 +328,7 @@ def table5(r: Reports) -> list[str]:
             f"{t0:.0f} → {t1:.0f}",
             f"{a0:.2f} → {a1:.2f}",
             f"{_points(a1 - a0)} points",
+            *["–" for _ in _spread_header(sp, "table5", "")],
         ]
     )
     # "Profile cpu, method all_repeat, random folds [0], 32x32 input; latency: CPU, batch 1, ..."
@@ -264,6 +349,7 @@ def table5(r: Reports) -> list[str]:
                 "time [ms]",
                 "accuracy [%]",
                 "change",
+                *_spread_header(sp, "table5", "accuracy"),
             ],
             rows,
         ),
@@ -274,6 +360,8 @@ def table5(r: Reports) -> list[str]:
             f"{measured}; the paper's time is at 224×224 on its own hardware. Registered: "
             f"`{best['uri']}` (`{best['pruned']}`)."
         ),
+        "",
+        spread_note(r, "table5"),
         "",
         profile_caveat(r),
     ]
@@ -423,6 +511,7 @@ def generalization(r: Reports) -> list[str]:
     df = pd.concat([df, fresh], ignore_index=True)
     t4 = r.csv("augment_comparison.csv")
     picked = str(t4[t4.key == r.json("augment_pick.json")["method"]].method.iloc[0])
+    sp = _spread(r)
     rows = []
     for (split, aircraft), part in df.groupby(["split", "test_aircraft"], sort=False):
         by = part.set_index("model")
@@ -441,7 +530,8 @@ def generalization(r: Reports) -> list[str]:
             if "vgg16" in by.index
             else "–"
         )
-        rows.append([name, *cells, gap, clean, f"{100 * part.majority_rate.iloc[0]:.2f}"])
+        spread = _spread_cells(sp, "generalization", f"{split}/{aircraft}/vgg16", "accuracy_pct")
+        rows.append([name, *cells, *spread, gap, clean, f"{100 * part.majority_rate.iloc[0]:.2f}"])
     return [
         (
             "Is the accuracy real? Test accuracy [%] / macro-F1 of the same recipe where "
@@ -455,6 +545,7 @@ def generalization(r: Reports) -> list[str]:
                 "VGG16-FDC",
                 "shallow CNN (prior art)",
                 "gradient boosting",
+                *_spread_header(sp, "generalization", "VGG16-FDC"),
                 "VGG16 − boosting [points]",
                 "VGG16 without fully covered drifts",
                 "majority rate",
@@ -470,6 +561,8 @@ def generalization(r: Reports) -> list[str]:
             f"{PAPER_TABLE4[picked][0]:.2f} "
             "%, over 5 folds)."
         ),
+        "",
+        spread_note(r, "generalization"),
         "",
         profile_caveat(r),
     ]
