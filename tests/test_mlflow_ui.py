@@ -21,7 +21,7 @@ CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 try:
     from playwright import sync_api as playwright
 except ImportError:  # uv sync installs it
-    playwright = None
+    playwright = None  # type: ignore[assignment]
 
 
 @pytest.fixture(scope="session", autouse=True)
