@@ -54,3 +54,10 @@ def test_a_job_config_moves_every_path_under_its_folder(tmp_path):
     assert (cfg.paths.data, cfg.paths.models, cfg.paths.reports) == tuple(
         str(tmp_path / k) for k in ("data", "models", "reports")
     )
+
+
+def test_a_job_builds_its_index_map_where_the_pipeline_has_no_data(tmp_path):
+    raw = compose("smoke", ["augment=all_tile"])
+    raw.paths = OmegaConf.create({k: str(tmp_path / k) for k in ("data", "models", "reports")})
+    link_inputs(raw, "finetune", tmp_path / "job")
+    assert (tmp_path / "job/data/augment/all_tile.npy").is_file()

@@ -69,4 +69,5 @@ def link_inputs(raw: DictConfig, stage: str, job_dir: Path) -> None:
     art = Artifacts(job_dir / "data", job_dir / "models", job_dir / "reports")
     for method in OmegaConf.select(raw, "augment.methods", default=[]):
         if method in METHODS and isinstance(size, int) and not art.index_map(method).exists():
+            art.index_maps.mkdir(parents=True, exist_ok=True)  # also where the pipeline has none
             write_array(index_map(method, size), art.index_map(method))
