@@ -196,6 +196,21 @@ def run_stage_on_copy(source: Path, target: Path, stage: str, *overrides: str) -
     return work
 
 
+def majority_rate_of(work: Path, fold: int, splitter: str = "random") -> float:
+    """The accuracy of always answering the most frequent class on the test part of `fold`
+    in the run in `work` (its data/sdi labels and data/folds table): what a net that answers
+    one class scores at best."""
+    import numpy as np
+    import pandas as pd
+
+    from aerofdc.data.faults import majority_rate
+    from aerofdc.data.folds import windows
+
+    labels = np.load(work / "data" / "sdi" / "labels.npy")
+    table = pd.read_parquet(work / "data" / "folds" / "folds.parquet")
+    return majority_rate(labels[windows(table, splitter, fold, "test")])
+
+
 def mlflow_runs(work: Path, filter_string: str = "") -> list:
     """Runs of experiment aerofdc in `work`/mlflow.db, read by a client of that store alone
     (not mlflow's process-wide tracking URI, which other tests move)."""

@@ -35,13 +35,14 @@ def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, mo
         pass
     cfg.tracking.parent_run = parent.info.run_id
     row = ablate.run(cfg)
-    for splitter in ("random", "grouped"):
-        assert 0 <= row[f"{splitter}_val_acc"] <= 1 and row[f"{splitter}_seconds"] > 0
     assert row["random_train_windows"] != row["grouped_train_windows"]  # two different splits
     children = mlflow.search_runs(filter_string=f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
-    assert len(children) == 1 and children["metrics.grouped_val_acc"].iloc[0] == pytest.approx(
-        row["grouped_val_acc"]
-    )
+    assert len(children) == 1
+    for splitter in ("random", "grouped"):  # the row's numbers are the run's last epoch
+        assert row[f"{splitter}_seconds"] > 0
+        for key in ("val_acc", "train_acc"):
+            logged = children[f"metrics.{splitter}_{key}"].iloc[0]
+            assert logged == pytest.approx(row[f"{splitter}_{key}"]), (splitter, key)
 
     def no_training(*_args):
         raise AssertionError("a setting that is done must not train again")

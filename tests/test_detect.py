@@ -231,6 +231,11 @@ def test_measures_count_detections_delays_false_alarms_and_isolation():
     assert summary["false_alarms"] == 1 and summary["detection_rate"] == 0.5
     assert summary["false_alarms_per_hour"] == pytest.approx(1 / summary["fault_free_hours"])
     assert summary["isolation_accuracy"] == pytest.approx(1.0)
+    # windows ending 102-168 s hold 2 s of the alpha drift, 252-308 s of the gyro drift: right
+    # are the 45 alpha-drift answers and the 246 - 3 fault-free windows answered no fault
+    truth = label_windows(t, faults, 30.0, 2.0).case.to_numpy()
+    assert (truth == 2).sum() == 67 and (truth == 8).sum() == 57
+    assert summary["window_accuracy"] == pytest.approx((45 + 243) / 370)
 
 
 def test_persistence_declares_a_fault_after_k_of_n_windows_within_a_run():
@@ -348,11 +353,7 @@ def test_round_trip_simulated_log_detect_and_evaluate(
         == 0
     )
     summary = json.loads(measures.read_text())
-    assert (
-        summary["windows"] == 211
-        and summary["faults"] >= 3
-        and 0 <= summary["window_accuracy"] <= 1
-    )
+    assert summary["windows"] == 211 and summary["faults"] >= 3
     assert math.isfinite(summary["windows_per_s"])
     # the registered best pruned net, by MLflow URI, gives the same answers as its file
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{evaluated / 'mlflow.db'}")

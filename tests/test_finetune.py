@@ -14,7 +14,7 @@ import lightning as L
 import pandas as pd
 import pytest
 import torch
-from conftest import ROOT, mlflow_runs, run_pipeline_script, stage_env
+from conftest import ROOT, majority_rate_of, mlflow_runs, run_pipeline_script, stage_env
 
 from aerofdc.config import compose, validate
 from aerofdc.data.datamodule import datamodule_for
@@ -44,11 +44,10 @@ def test_training_loss_falls_and_history_has_every_epoch(trained):
     history = pd.read_csv(trained / FOLD / "history.csv")
     assert list(history.epoch) == [1, 2, 3, 4]
     assert history.train_loss.iloc[-1] < history.train_loss.iloc[0]
-    for split in ("train", "val", "test"):
-        assert (
-            history[f"{split}_acc"].between(0, 1).all()
-            and history[f"{split}_f1"].between(0, 1).all()
-        )
+    summary = json.loads((trained / FOLD / "summary.json").read_text())
+    for split in ("val", "test"):  # each epoch's accuracy a count of the part's windows
+        right = history[f"{split}_acc"] * summary[f"{split}_windows"]
+        assert (right - right.round()).abs().max() < 1e-4, split
 
 
 def test_summary_holds_the_papers_fold_number(trained):
@@ -56,7 +55,7 @@ def test_summary_holds_the_papers_fold_number(trained):
     history = pd.read_csv(trained / FOLD / "history.csv")
     assert summary["table4_test_acc"] == pytest.approx(history.test_acc.tail(4).mean())
     assert summary["weights"] == "random" and summary["splitter"] == "random"
-    assert 0 < summary["test_majority_rate"] < 1
+    assert summary["test_majority_rate"] == pytest.approx(majority_rate_of(trained, 0))
     assert (trained / FOLD / "curves.png").stat().st_size > 10_000
 
 
@@ -79,7 +78,11 @@ def test_mlflow_holds_a_parent_and_a_nested_run_with_tags(trained):
     child = runs[0]
     tags = child.data.tags
     assert tags["fold"] == "0" and tags["weights"] == "random" and tags["stage"] == "finetune"
-    assert child.data.metrics["last_test_acc"] >= 0 and len(tags["git_commit"]) > 0
+    assert len(tags["git_commit"]) > 0
+    summary = json.loads((trained / FOLD / "summary.json").read_text())
+    for key in ("test_acc", "val_acc", "table4_test_acc"):
+        logged = child.data.metrics[key if key == "table4_test_acc" else f"last_{key}"]
+        assert logged == pytest.approx(summary[key]), key
     client = MlflowClient(tracking_uri=f"sqlite:///{trained / 'mlflow.db'}")
     assert client.get_run(tags["mlflow.parentRunId"]).data.tags["stage"] == "finetune"
     history = client.get_metric_history(child.info.run_id, "val_acc")
