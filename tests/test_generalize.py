@@ -71,7 +71,7 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
     assert set(rows.split) == {"random", "grouped", "leave-one-aircraft-out"}
     assert set(rows.model) == {"vgg16", "shallow_cnn", "boosting"}
     assert set(rows[rows.split == "leave-one-aircraft-out"].test_aircraft) == {"B1", "B2", "D", "Y"}
-    assert rows.accuracy.between(0, 1).all() and (rows.test_windows > 0).all()
+    assert (rows.test_windows > 0).all()
     fresh = pd.read_csv(reports / "generalization_fresh.csv")
     assert (
         set(fresh.model) == {"vgg16", "shallow_cnn", "boosting"} and (fresh.test_windows > 0).all()
@@ -92,6 +92,10 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
     )
     metrics = json.loads((reports / "generalization_metrics.json").read_text())
     assert "grouped/boosting" in metrics and "detection_rate" in metrics["detector"]
+    for (split, model), part in rows.groupby(["split", "model"]):  # the table's, to its 4 digits
+        assert metrics[f"{split}/{model}"]["accuracy"] == pytest.approx(
+            part.accuracy.mean(), abs=1e-4
+        ), (split, model)
     clean = pd.read_csv(reports / "generalization_clean.csv")  # every flight again, no fault
     assert set(clean.flight) == set(detector.flight) and (clean.hours > 0).all()
     assert list(clean.columns[:5]) == [

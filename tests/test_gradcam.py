@@ -172,12 +172,17 @@ def test_gradcam_stage_writes_scores_figures_and_metrics(explained):
     overall = scores[scores["class"] == "all faults"]
     assert len(overall) == 2 * len(LAYERS) and (overall.windows > 0).all()
     assert ((overall.uniform > 0) & (overall.uniform < 1)).all()
-    finite = overall.relevance_mass.dropna()
-    assert ((finite >= 0) & (finite <= 1)).all()
     metrics = json.loads((reports / "gradcam_metrics.json").read_text())
     assert metrics["layer"] == 13 and {"relevance_mass", "pointing", "uniform"} <= set(
         metrics["pruned"]
     )
+    for net in ("unpruned", "pruned"):  # the metrics are the table's rows of that layer
+        row = overall[(overall.net == net) & (overall.layer == metrics["layer"])].iloc[0]
+        m = metrics[net]
+        assert (m["windows"], m["empty_maps"]) == (row.windows, row.empty_maps), net
+        for key in ("relevance_mass", "pointing", "uniform"):  # None in JSON where NaN
+            value = float("nan") if m[key] is None else m[key]
+            assert value == pytest.approx(row[key], abs=1e-4, nan_ok=True), (net, key)
     assert metrics["resolving"]["layer"] == 2 and "relevance_mass" in metrics["resolving"]["pruned"]
     sensors = pd.read_csv(reports / "gradcam_sensors.csv")
     assert {"V", "alpha", "beta", "z"} <= set(sensors.columns)

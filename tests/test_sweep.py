@@ -4,6 +4,7 @@ members on one SQLite store."""
 
 from __future__ import annotations
 
+import pytest
 from conftest import mlflow_runs, run_pipeline_script, tree_hashes
 
 from aerofdc.stages.sweep import run_name
@@ -76,10 +77,12 @@ def test_a_parallel_sweep_nests_its_members_and_their_runs_under_one_parent(swep
         assert member.data.tags["cv.fold"] == member.data.params["cv.fold"] == str(k)
         # the stage logged into its member run, and its fold run nests under the member
         assert member.data.tags["stage"] == "finetune" and member.data.params["folds"] == str(k)
-        assert 0 <= member.data.metrics["mean_table4_test_acc"] <= 1
         (fold,) = children[member.info.run_id]
         assert fold.info.run_name == f"finetune all_tile fold {k}"
-        assert fold.info.status == "FINISHED" and "table4_test_acc" in fold.data.metrics
+        assert fold.info.status == "FINISHED"
+        # the member's mean over its one fold: the number the compare view lines members up by
+        mean = member.data.metrics["mean_table4_test_acc"]
+        assert mean == pytest.approx(fold.data.metrics["table4_test_acc"])
     # each job wrote under its own Hydra directory; the pipeline's models/ and reports/ are as
     # the `evaluated` run left them
     assert (work / "multirun/0/models/finetune/all_tile/fold0/model.pt").is_file()
