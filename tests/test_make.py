@@ -114,7 +114,15 @@ def test_every_target_the_pages_name_is_a_listed_target():
 
 def test_install_fetches_uv_when_it_is_not_on_the_path_then_syncs_the_lock():
     out = subprocess.run(
-        ["make", "-n", "-W", "pyproject.toml", "UV=.tools/bin/uv", "install"],
+        [
+            "make",
+            "--no-print-directory",
+            "-n",
+            "-W",
+            "pyproject.toml",
+            "UV=.tools/bin/uv",
+            "install",
+        ],
         cwd=ROOT,
         capture_output=True,
         text=True,
