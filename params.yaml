@@ -209,6 +209,7 @@ generalize:
   - vgg16
   - shallow_cnn
   - boosting
+  vgg16_epochs: null
   shallow_epochs: 8
   shallow_lr: 0.001
   fresh_seed: 1

@@ -116,6 +116,7 @@ gradcam:              # Grad-CAM of the best pruned net and its unpruned parent 
 
 generalize:           # `make generalize`: random vs grouped vs leave-one-aircraft-out, baselines, fresh flights
   models: [vgg16, shallow_cnn, boosting]
+  vgg16_epochs: null  # the grouped and leave-one-aircraft-out VGG16 nets (null: train.epochs)
   shallow_epochs: 30  # the prior art's shallow CNN on the raw 15x31 SDI (2x2 kernels, valid convs)
   shallow_lr: 1.0e-3
   fresh_seed: 1       # new turbulence, noise and faults for every flight (simulate.seed is the pipeline's)

@@ -111,7 +111,7 @@ def smoke_trained(smoke_run, tmp_path_factory) -> Path:
 def evaluated(smoke_trained, tmp_path_factory) -> Path:
     """A copy of `smoke_trained` after prune (a fixed ratio, all four criteria) and evaluate."""
     work = copy_run(smoke_trained, tmp_path_factory.mktemp("evaluate"))
-    for stage, extra in (("prune", ["prune.ratio=0.8"]), ("evaluate", [])):
+    for stage, extra in (("prune", ["prune.ratio=0.5"]), ("evaluate", [])):
         done = run_pipeline_script(stage, *extra, cwd=work)
         assert done.returncode == 0, done.stdout + done.stderr
     return work

@@ -55,7 +55,7 @@ def test_bench_data_prints_each_aircrafts_simulation_rate_and_the_stacking_rate(
 def test_bench_train_prints_the_gather_and_training_rates() -> None:
     out = bench("bench_train.py", "--quick")
     assert re.search(rf"^   32x32 +{NUMBER} SDIs/s$", out, re.M), out
-    assert re.search(rf"^  smoke +vgg16_bn width 0.0625 .* {NUMBER} images/s$", out, re.M), out
+    assert re.search(rf"^  smoke +vgg16_bn width 0.125 .* {NUMBER} images/s$", out, re.M), out
 
 
 def test_bench_gpu_runs_the_gpu_check_or_says_there_is_no_gpu() -> None:

@@ -61,7 +61,7 @@ def test_paper_profile_keeps_table_1_durations():
         ("sdi.stride_s=fast", "sdi.stride_s"),
         ("inject.min_duration_s=90", "inject.min_duration_s"),
         ("flights.D_cruise.turbulence.severity=9", "flights.D_cruise.turbulence.severity"),
-        ("model.weights=imagenet", "model.weights"),  # smoke's width 1/16 cannot take them
+        ("model.weights=imagenet", "model.weights"),  # smoke's width 1/8 cannot take them
         ("model.width=1.5", "model.width"),
         ("train.optimizer=rmsprop", "train.optimizer"),
         ("train.epochs=0", "train.epochs"),

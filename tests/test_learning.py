@@ -2,7 +2,8 @@
 FdcModule, make_trainer), on a small synthetic SDI task that is separable by construction, and
 keeps what it learnt through prune's own pruning and re-training (prune_and_finetune).
 
-The smoke pipeline cannot show this: its nets answer one class (tests/test_quality.py)."""
+A fast check of what tests/test_quality.py checks on the smoke pipeline's own nets, at a size
+and a margin that tell a learning net from a broken one in seconds."""
 
 from __future__ import annotations
 
@@ -28,16 +29,15 @@ from aerofdc.pruning.prune import CRITERIA
 from aerofdc.stages.prune import prune_and_finetune
 
 PER_CLASS = {"train": 100, "val": 8, "test": 16}  # windows of each class in each part
-EPOCHS = 6  # the smoke profile's 3 reach 0.45-0.99 here, depending on the seed
+EPOCHS = 6  # the smoke profile's 30 would cost 5x as long for nothing more to learn here
 # Measured (1 thread, shared 2-core machine): test accuracy 0.950-1.000 after 6 epochs over
-# train.seed 0-5 (1.000 at seed 0, what the test runs), 12-14 s of training; a net that answers
-# one class scores 0.100. 0.9 leaves room for another CPU make.
+# train.seed 0-5 at 1/16 width, 1.000 at the smoke profile's 1/8 (seed 0, what the test runs;
+# 13 s of training); a net that answers one class scores 0.100. 0.9 leaves room for another
+# CPU make.
 MIN_TEST_ACC = 0.9
 # Pruning: half the channels, then 4 epochs of re-training, at the smoke profile's prune lr.
-# Measured share of the parent's test accuracy kept: 0.906-1.000 over the four criteria (seed 0;
-# 0.947-1.02 at train.seed 1); a one-class net keeps 0.100. The smoke pipeline's own setting
-# (ratio 0.8, prune.epochs 1) keeps only 0.09-0.31 here (0.54-0.89 after 6 epochs): at 1/16
-# width a net pruned that far relearns nearly from scratch.
+# Measured share of the parent's test accuracy kept at 1/8 width: 0.981-1.000 over the four
+# criteria (seed 0; 0.906-1.000 at 1/16 width); a one-class net keeps 0.100.
 RATIO, PRUNE_EPOCHS = 0.5, 4
 SHARE = 0.8
 NOISE, STEP = 0.05, 0.5  # each row's noise (standard deviation) and a fault row's step

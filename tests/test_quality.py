@@ -1,51 +1,58 @@
-"""The smoke pipeline's nets against the majority class of their test parts.
+"""The smoke pipeline's nets against the majority class of their test parts, and each pruned,
+re-trained net against its parent.
 
-Measured (smoke profile, this machine, 2026-12-18): every smoke net answers one class, "no
-fault" (the training part's most frequent class, 27 %), for every test window. Fine-tuned:
-test accuracy 0.205 on fold 0 and 0.211 on fold 1, both methods, against majority-class rates
-of 0.282 and 0.211 (margins -0.077 and 0.000); pruned at 0.8 and re-trained, each net scores
-what its parent scores. 137 training windows (18 min of flight at a 5 s stride) and 3 epochs
-teach the 1/16-width net nothing: at 20 epochs it still scores 0.31 against 0.28, and at a
-1 s stride (673 training windows), all_repeat, no dropout, lr 2e-3 and 10 epochs it reaches
-0.406 against 0.246, with every pruned net back at 0.08-0.25 after prune.epochs 1. The same
-net and training code do learn a separable task, and keep it through pruning
-(tests/test_learning.py).
-
-The test below is the check a learning smoke profile must pass. While no smoke net beats its
-majority class it ends as an expected failure (XFAIL, with the numbers); once one does, it is a
-plain assertion, and fails until every net does.
+Measured (smoke profile, this machine, 2026-12-18; `evaluated`: prune at a fixed ratio 0.5):
+fine-tuned test accuracy 0.628 / 0.766 (All_Repeat) and 0.404 / 0.691 (All_Tile) on folds 0 /
+1, against majority-class rates of 0.213 / 0.287; pruned and re-trained (10 epochs), 0.298-0.383
+on fold 0 and 0.372-0.521 on fold 1, 0.47-0.68 of their parent's accuracy. The previous smoke
+profile (1/16 width, 3 epochs, a 5 s stride) answered "no fault" for every window: 0.205 /
+0.211 against 0.282 / 0.211, pruned nets the same, and these checks fail on it (the note of
+issue 21 has the output).
 """
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pandas as pd
-import pytest
 from conftest import majority_rate_of
 
-MARGIN = 0.05  # above the majority-class rate: 2 of the 39 test windows of fold 0
+MARGIN = 0.05  # above the majority-class rate: 5 of fold 0's 94 test windows; measured >= 0.085
+SHARE = 0.4  # of the parent's test accuracy a pruned net keeps; measured >= 0.47
+
+
+def nets_of(work: Path) -> list[tuple[str, int, float]]:
+    """(net, fold, test accuracy) of every fine-tuned and every pruned net of the run."""
+    nets = []
+    for path in sorted((work / "models" / "finetune").glob("*/fold*/summary.json")):
+        s = json.loads(path.read_text())
+        nets.append((f"fine-tuned {s['method']}", s["fold"], s["test_acc"]))
+    folds = pd.read_csv(work / "reports" / "pruning_folds.csv")
+    for r in folds[folds.stage == "after"].itertuples():
+        nets.append((f"{r.criterion}-pruned", r.fold, r.accuracy))
+    return nets
 
 
 def test_every_smoke_net_beats_its_test_parts_majority_class(evaluated):
-    nets = []  # (net, fold, test accuracy), every fine-tuned net and every pruned one
-    for path in sorted((evaluated / "models" / "finetune").glob("*/fold*/summary.json")):
-        s = json.loads(path.read_text())
-        nets.append((f"fine-tuned {s['method']}", s["fold"], s["test_acc"]))
-    folds = pd.read_csv(evaluated / "reports" / "pruning_folds.csv")
-    for r in folds[folds.stage == "after"].itertuples():
-        nets.append((f"{r.criterion}-pruned", r.fold, r.accuracy))
+    nets = nets_of(evaluated)
+    assert len(nets) == 4 + 8
     floor = {fold: majority_rate_of(evaluated, fold) for fold in {fold for _, fold, _ in nets}}
     below = [
         f"{name} fold {fold}: {acc:.3f} (majority class {floor[fold]:.3f})"
         for name, fold, acc in nets
         if acc < floor[fold] + MARGIN
     ]
-    assert len(nets) == 4 + 8
-    message = (
-        f"{len(below)} of {len(nets)} nets do not beat their test part's majority class by "
-        f"{MARGIN}: " + "; ".join(below)
-    )
-    if len(below) == len(nets):  # none learns: the smoke profile as measured (docstring)
-        pytest.xfail(message)
-    assert not below, message
+    assert not below, f"below the majority class + {MARGIN}: " + "; ".join(below)
+
+
+def test_every_pruned_net_keeps_a_share_of_its_parents_accuracy(evaluated):
+    folds = pd.read_csv(evaluated / "reports" / "pruning_folds.csv")
+    pairs = folds.pivot_table(index=["criterion", "fold"], columns="stage", values="accuracy")
+    assert len(pairs) == 8
+    lost = [
+        f"{criterion} fold {fold}: {r.after:.3f} of {r.before:.3f}"
+        for (criterion, fold), r in pairs.iterrows()
+        if r.after < SHARE * r.before
+    ]
+    assert not lost, f"pruned nets below {SHARE} of their parent: " + "; ".join(lost)

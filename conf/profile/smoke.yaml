@@ -1,7 +1,9 @@
 # @package _global_
-# Seconds: what the tests and CI run end to end. Each flight long enough for one circuit.
-# Two augmentation methods x two folds, a VGG16 at 1/16 width on 32x32 images, 3 epochs; the
+# Minutes: what the tests and CI run end to end. Each flight long enough for one circuit.
+# Two augmentation methods x two folds, a VGG16 at 1/8 width on 32x32 images, 30 epochs; the
 # cpu profile's recipe (vgg16_bn, OneCycle), so the tests take batch norm through every stage.
+# The smallest settings measured at which every net beats its test part's majority class
+# (tests/test_quality.py; 1/16 width, 3 epochs or a 5 s stride answer one class).
 defaults:
   - override /augment: pair
 profile: smoke
@@ -12,12 +14,12 @@ flights:
   B2_lto: {duration_min: 6}
   D_cruise: {duration_min: 2}
 sdi:
-  stride_s: 5.0
+  stride_s: 2.0
 augment:
   image_size: 32
 model:
   arch: vgg16_bn
-  width: 0.0625
+  width: 0.125
   weights: random     # no machine here can download ImageNet weights; width < 1 cannot take them
 train:
   optimizer: adam
@@ -25,12 +27,13 @@ train:
   scheduler: onecycle
   warmup_fraction: 0.3
   batch_size: 32
-  epochs: 3
+  epochs: 30
 cv:
   folds: [0, 1]
 prune:
   taylor_batches: 2
-  epochs: 1
+  epochs: 10
+  lr: 1.0e-3
 tune:
   trials: 2
   startup_trials: 1   # then one TPE trial, so the smoke run exercises TPE
@@ -48,4 +51,5 @@ evaluate:
 gradcam:
   windows_per_class: 3
 generalize:
+  vgg16_epochs: 3     # its nets are checked for their reports, not their accuracy
   shallow_epochs: 2

@@ -232,6 +232,9 @@ class Gradcam:
 @dataclass
 class Generalize:
     models: list[str] = field(default_factory=lambda: ["vgg16", "shallow_cnn", "boosting"])
+    # the VGG16 nets it trains for the grouped and leave-one-aircraft-out splits (None: the
+    # finetune stage's train.epochs; the random split's net is finetune's own)
+    vgg16_epochs: int | None = None
     shallow_epochs: int = 30  # the shallow-CNN baseline (prior art), Adam
     shallow_lr: float = 1e-3
     fresh_seed: int = (
@@ -496,6 +499,11 @@ def _validate_training(cfg: Config) -> None:
         ge.shallow_epochs >= 1,
         "generalize.shallow_epochs",
         f"must be >= 1, got {ge.shallow_epochs}",
+    )
+    check(
+        ge.vgg16_epochs is None or ge.vgg16_epochs >= 1,
+        "generalize.vgg16_epochs",
+        f"must be null or >= 1, got {ge.vgg16_epochs}",
     )
     check(
         ge.fresh_seed != cfg.simulate.seed,

@@ -92,6 +92,12 @@ def _predict_raw(net: nn.Module, sdi: np.ndarray, mean: float, std: float) -> np
     return torch.cat([net(x[i : i + 1000, None]) for i in range(0, len(x), 1000)]).argmax(1).numpy()
 
 
+def vgg16_epochs(cfg: Config) -> int:
+    """The epochs of the VGG16 nets this stage trains itself."""
+    g = cfg.generalize
+    return cfg.train.epochs if g.vgg16_epochs is None else g.vgg16_epochs
+
+
 class Models:
     """Trains each model on one split and answers `predict(name, sdi) -> classes`."""
 
@@ -138,7 +144,7 @@ class Models:
             init_weights(net, cfg.model.weights)
             dm = self._datamodule(splitter, fold, self.index_file)
             meta = ModelMeta(self.method, cfg.augment.image_size, cfg.model.mean, cfg.model.std)
-            self.trained[name] = (_fit(cfg, net, dm, t.epochs), meta)
+            self.trained[name] = (_fit(cfg, net, dm, vgg16_epochs(cfg)), meta)
         elif name == "shallow_cnn":
             dm = self._datamodule(splitter, fold, None)
             # the prior art's own recipe: Adam at a constant lr, no schedule or smoothing
@@ -438,7 +444,8 @@ def run(cfg: Config) -> None:
         header = (
             f"Profile {cfg.profile}; augmentation {method}; VGG16-FDC as the finetune stage "
             "trains it "
-            f"({cfg.train.epochs} epochs, width {cfg.model.width}, {cfg.model.weights} init), "
+            f"({cfg.train.epochs} epochs, width {cfg.model.width}, {cfg.model.weights} init; "
+            f"{vgg16_epochs(cfg)} epochs for the splits other than random), "
             "the shallow CNN "
             f"{cfg.generalize.shallow_epochs} epochs (Adam {cfg.generalize.shallow_lr:g}), "
             "gradient boosting on "
