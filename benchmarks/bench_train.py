@@ -207,10 +207,18 @@ def main() -> None:
         bench_gpu(device, validate(compose("paper")), budget)
         return
     bench_gather(device, budget)
-    # the cpu profile's net at its batch and at the old batch 32, without and with batch norm,
-    # then at twice the width and image size: what each costs per image
+    # the smoke profile's net as it composes; the cpu profile's net at its batch and at the old
+    # batch 32, without and with batch norm, then at twice the width and image size: what each
+    # costs per image
+    smoke = validate(compose("smoke"))
     cases = [
-        ("smoke", "vgg16_bn", 0.0625, 32, 32),
+        (
+            "smoke",
+            smoke.model.arch,
+            smoke.model.width,
+            smoke.augment.image_size,
+            smoke.train.batch_size,
+        ),
         ("old", "vgg16", 0.125, 32, 32),
         ("cpu", "vgg16", 0.125, 32, 128),
         ("cpu", "vgg16_bn", 0.125, 32, 32),
