@@ -144,7 +144,8 @@ def test_table5_has_a_block_per_criterion(evaluated):
     assert list(dict.fromkeys(t.criterion)) == ["random", "l1", "l2", "taylor"]
     assert set(t.quantity) == {"parameters", "size_mib", "size_mb", "latency_ms", "accuracy_pct"}
     params = t[t.quantity == "parameters"]
-    assert (params.after < params.before).all() and (params.change < -0.9).all()
+    # `evaluated` prunes half the channels: about a quarter of the parameters stay (measured 0.251)
+    assert (params.after < params.before).all() and (params.change < -0.7).all()
     folds = pd.read_csv(evaluated / "reports" / "pruning_folds.csv")
     assert {"latency_ms", "latency_ms_64", "onnx_latency_ms", "macs", "bytes", "threads"} <= set(
         folds.columns
