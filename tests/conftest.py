@@ -1,4 +1,5 @@
-"""Shared fixtures: one smoke-profile run of the first three stages, reused by many tests."""
+"""Shared fixtures: one `dvc repro` of the smoke profile, and runs of stage scripts built on its
+data, reused by many tests."""
 
 from __future__ import annotations
 
@@ -78,21 +79,23 @@ def run_pipeline_script(
     )
 
 
+# what simulate -> inject -> stack -> augment -> folds write under data/ (dvc.yaml's outs)
+UPSTREAM_DATA = ("flights", "injected", "sdi", "augment", "folds")
+
+
 @pytest.fixture(scope="session")
-def smoke_run(tmp_path_factory) -> Path:
-    """data/ and reports/ of simulate -> inject -> stack -> augment -> folds (smoke profile)."""
+def smoke_run(dvc_repo, tmp_path_factory) -> Path:
+    """data/ of simulate -> inject -> stack -> augment -> folds (smoke profile) and the flight
+    and index map figures: `dvc_repo`'s, with every index map built (augment=all; the smoke
+    profile trains two)."""
     work = tmp_path_factory.mktemp("smoke")
-    for stage in ("simulate", "inject", "stack", "augment", "folds"):
-        extra = ["augment=all"] if stage == "augment" else []  # every map, though smoke trains two
-        done = run_pipeline_script(
-            stage,
-            "simulate.workers=2",
-            "paths.data=data",
-            "paths.reports=reports",
-            *extra,
-            cwd=work,
-        )
-        assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
+    for name in UPSTREAM_DATA:
+        shutil.copytree(dvc_repo / "data" / name, work / "data" / name)
+    shutil.copytree(dvc_repo / "reports" / "flights", work / "reports" / "flights")
+    done = run_pipeline_script(
+        "augment", "augment=all", "paths.data=data", "paths.reports=reports", cwd=work
+    )
+    assert done.returncode == 0, f"augment failed:\n{done.stdout}\n{done.stderr}"
     return work
 
 
@@ -138,7 +141,9 @@ def dvc(work: Path, *args: str, extra_env: dict[str, str] | None = None) -> str:
 @pytest.fixture(scope="session")
 def dvc_repo(tmp_path_factory) -> Path:
     """A git + DVC copy of the project on the smoke profile after one `dvc repro` of every
-    stage, each stage recording the settings it read into reads/ (config.RECORD_READS)."""
+    stage, each stage recording the settings it read into reads/ (config.RECORD_READS). The
+    smoke pipeline of the whole session: tests read it, and one that reruns, sweeps or commits
+    works on a copy (`copy_repo`)."""
     from aerofdc.config import RECORD_READS, params_yaml
 
     work = tmp_path_factory.mktemp("dvc") / "repo"
@@ -169,6 +174,13 @@ def swept(evaluated, tmp_path_factory) -> tuple[Path, subprocess.CompletedProces
     return work, done
 
 
+def copy_repo(source: Path, target: Path) -> Path:
+    """A copy of the project in `source` (a git + DVC repository, its cache and stores) at
+    `target`."""
+    shutil.copytree(source, target, symlinks=True)
+    return target
+
+
 def tree_hashes(folder: Path) -> dict[str, str]:
     """sha256 of every file under `folder` (links followed), by relative path."""
     return {
@@ -186,14 +198,6 @@ def copy_run(source: Path, target: Path) -> Path:
     if (source / "mlflow.db").exists():
         shutil.copy(source / "mlflow.db", target / "mlflow.db")
     return target
-
-
-def run_stage_on_copy(source: Path, target: Path, stage: str, *overrides: str) -> Path:
-    """Copy the run in `source` to `target` and run one more stage there; it must succeed."""
-    work = copy_run(source, target)
-    done = run_pipeline_script(stage, *overrides, cwd=work)
-    assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
-    return work
 
 
 def majority_rate_of(work: Path, fold: int, splitter: str = "random") -> float:

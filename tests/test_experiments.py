@@ -13,17 +13,17 @@ from pathlib import Path
 
 import optuna
 import pytest
-from conftest import ROOT, mlflow_runs, stage_env
+from conftest import ROOT, copy_repo, mlflow_runs, stage_env
 
-# The cheapest target with DVC metrics and every kind of plot (training curves, tuning trials,
-# confusion matrices): evaluate, on one method x one fold x one criterion of the smoke profile
-NARROW = ("profile=smoke", "augment=all_repeat", "cv.folds=[0]", "prune=l1")
-# what the experiments need of the project: params.yaml as committed (the cpu profile's) and
-# the committed ablation table, for its plot
-PROJECT = (
-    *("dvc.yaml", "params.yaml", "conf", "src", "pipelines", "reports/ablation.csv"),
-    *(".dvc/config", ".dvc/.gitignore", ".dvcignore", ".gitignore"),
-)
+# what the experiments need of the project besides the smoke pipeline `dvc_repo` ran:
+# params.yaml as committed (the cpu profile's; each experiment composes its own) and the
+# committed ablation table, for its plot
+PROJECT = ("params.yaml", "reports/ablation.csv", ".dvc/.gitignore", ".gitignore")
+# the base experiment is dvc_repo's smoke run (nothing reruns); the other prunes by l1 alone
+# for 2 epochs, which reruns prune@l1 and evaluate: the cheapest change with DVC metrics and
+# every kind of plot (training curves, tuning trials, confusion matrices)
+BASE = ("profile=smoke",)
+LONGER = (*BASE, "prune=l1", "prune.epochs=2")
 
 
 def _run(work: Path, *args: str) -> str:
@@ -46,14 +46,14 @@ def _set(*overrides: str) -> list[str]:
 
 
 @pytest.fixture
-def project(tmp_path) -> Path:
-    """A git repository of the project, one commit."""
-    work = tmp_path / "repo"
+def project(dvc_repo, tmp_path) -> Path:
+    """A copy of `dvc_repo` (the smoke profile, every stage run once) as one git commit."""
+    work = copy_repo(dvc_repo, tmp_path / "repo")
+    # its MLflow store names dvc_repo's mlruns/ (absolute): the experiments start one of their own
+    (work / "mlflow.db").unlink()
+    shutil.rmtree(work / "mlruns", ignore_errors=True)
     for item in PROJECT:
-        target = work / item
-        target.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if (ROOT / item).is_dir() else shutil.copy)(ROOT / item, target)
-    _run(work, "git", "init", "-q")
+        shutil.copy(ROOT / item, work / item)
     _run(work, "git", "config", "user.email", "test@aerofdc")
     _run(work, "git", "config", "user.name", "test")
     _run(work, "git", "add", "-A")
@@ -61,15 +61,15 @@ def project(tmp_path) -> Path:
     return work
 
 
-@pytest.mark.slow  # the smoke pipeline through evaluate, then prune and evaluate again
+@pytest.mark.slow  # prune@l1 and evaluate again on the smoke pipeline
 def test_two_experiments_are_compared_by_metrics_and_plots(project):
     committed = (project / "params.yaml").read_text()
 
-    _dvc(project, "exp", "run", "--temp", "-n", "base", *_set(*NARROW), "evaluate")
+    base = _dvc(project, "exp", "run", "--temp", "-n", "base", *_set(*BASE), "evaluate")
+    assert "Running stage" not in base, base  # the smoke run, as dvc_repo left it
     assert (project / "params.yaml").read_text() == committed  # the workspace is untouched
     assert _run(project, "git", "status", "--porcelain") == ""
-    longer = _set(*NARROW, "prune.epochs=2")
-    _dvc(project, "exp", "run", "--queue", "-n", "longer", *longer, "evaluate")
+    _dvc(project, "exp", "run", "--queue", "-n", "longer", *_set(*LONGER), "evaluate")
     _dvc(project, "exp", "run", "--run-all")  # a queue worker runs it; this waits for it
 
     shown = _dvc(project, "exp", "show", "--csv")
@@ -98,7 +98,7 @@ def test_two_experiments_are_compared_by_metrics_and_plots(project):
     # (sqlite:///mlflow.db, sqlite:///optuna.db) are the project's
     assert not list((project / ".dvc" / "tmp" / "exps").glob("**/mlflow.db"))
     evaluated = mlflow_runs(project, "tags.stage = 'evaluate'")
-    assert len(evaluated) >= 2
+    assert len(evaluated) == 1  # the longer experiment's (the base reran nothing)
     mlruns = (project / "mlruns").resolve().as_uri()
     assert all(run.info.artifact_uri.startswith(mlruns) for run in evaluated)
     studies = optuna.get_all_study_summaries(f"sqlite:///{project / 'optuna.db'}")

@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_stage_on_copy
 
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import compose, validate
@@ -61,8 +60,9 @@ def test_leave_one_aircraft_out_never_tests_on_a_training_aircraft():
 
 
 @pytest.fixture(scope="module")
-def generalized(evaluated, tmp_path_factory):
-    return run_stage_on_copy(evaluated, tmp_path_factory.mktemp("generalize"), "generalize")
+def generalized(dvc_repo):
+    """The smoke pipeline after generalize (dvc_repo ran every stage)."""
+    return dvc_repo
 
 
 def test_generalization_report_has_every_split_model_and_the_detector(generalized):

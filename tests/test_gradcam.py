@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-from conftest import copy_run, mlflow_runs, run_pipeline_script, run_stage_on_copy
+from conftest import copy_run, mlflow_runs, run_pipeline_script
 from pytorch_grad_cam.utils.image import scale_cam_image
 from torch import nn
 
@@ -161,8 +161,9 @@ def test_cam_methods_of_the_config_are_the_ones_built():
 
 
 @pytest.fixture(scope="module")
-def explained(evaluated, tmp_path_factory):
-    return run_stage_on_copy(evaluated, tmp_path_factory.mktemp("gradcam"), "gradcam")
+def explained(dvc_repo):
+    """The smoke pipeline after gradcam (dvc_repo ran every stage)."""
+    return dvc_repo
 
 
 def test_gradcam_stage_writes_scores_figures_and_metrics(explained):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import dvc, run_pipeline_script, tree_hashes
+from conftest import copy_repo, dvc, run_pipeline_script, tree_hashes
 from omegaconf import OmegaConf
 
 from aerofdc.data.faults import N_CLASSES
@@ -51,8 +51,8 @@ def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_
 
 
 @pytest.mark.slow  # runs the whole smoke pipeline under DVC (the fixture), then parts again
-def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo):
-    work = dvc_repo
+def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo, tmp_path):
+    work = copy_repo(dvc_repo, tmp_path / "repo")
     first = (work / "first_repro.log").read_text()
     stages = (
         "simulate",
@@ -96,22 +96,23 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo):
 
 
 @pytest.mark.slow
-def test_a_sweep_leaves_dvc_status_as_it_was(dvc_repo):
+def test_a_sweep_leaves_dvc_status_as_it_was(dvc_repo, tmp_path):
     """A multirun writes under its own Hydra directory, never into DVC's outputs, and builds an
     index map the pipeline did not (smoke builds all_tile and all_repeat, not all_flip)."""
-    before = dvc(dvc_repo, "status", "--json")
-    sweep = dvc_repo / "multirun" / "flip"
+    work = copy_repo(dvc_repo, tmp_path / "repo")
+    before = dvc(work, "status", "--json")
+    sweep = work / "multirun" / "flip"
     done = run_pipeline_script(
         "finetune",
         "augment=all_flip",
         "train.epochs=1",
         "cv.fold=0",
         f"hydra.sweep.dir={sweep}",
-        cwd=dvc_repo,
+        cwd=work,
         multirun=True,
     )
     assert done.returncode == 0, done.stdout + done.stderr
     assert (sweep / "0/data/augment/all_flip.npy").is_file()
     assert (sweep / "0/models/finetune/all_flip/fold0/model.pt").is_file()
-    assert not (dvc_repo / "models/finetune/all_flip").exists()
-    assert dvc(dvc_repo, "status", "--json") == before
+    assert not (work / "models/finetune/all_flip").exists()
+    assert dvc(work, "status", "--json") == before

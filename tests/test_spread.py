@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-from conftest import ROOT, stage_env
+from conftest import ROOT, copy_repo, stage_env
 
 from aerofdc.config import params_yaml
 from aerofdc.errors import ConfigError, InputError
@@ -186,6 +186,7 @@ def _git(work: Path, *args: str) -> str:
 
 
 def test_an_experiment_saved_with_the_same_message_is_reused_another_replaced(tmp_path):
+    """Reused on its baseline and on later commits that leave the stages' inputs alone."""
     work = tmp_path / "repo"
     work.mkdir()
     _git(work, "init", "-q")
@@ -202,6 +203,19 @@ def test_an_experiment_saved_with_the_same_message_is_reused_another_replaced(tm
     _git(work, "update-ref", ref, saved)
 
     assert spread.run_experiment(work, exp, ["compare"], "clean") == (head, saved)
+    # a later commit of what the stages do not run (reports, tests, docs): still reused
+    (work / "README.md").write_text("results\n")
+    _git(work, "add", "README.md")
+    _git(work, "commit", "-qm", "docs")
+    assert spread.run_experiment(work, exp, ["compare"], "clean") == (head, saved)
+    # a later commit of code the stages run: no longer (dvc runs, and fails: no DVC project)
+    (work / "src").mkdir()
+    (work / "src" / "stage.py").write_text("x = 1\n")
+    _git(work, "add", "src")
+    _git(work, "commit", "-qm", "code")
+    with pytest.raises(InputError, match="spread-smoke-train1: dvc exp run exited"):
+        spread.run_experiment(work, exp, ["compare"], "clean")
+    _git(work, "reset", "-q", "--hard", head)
     # other stages: replaced, so dvc runs (and fails here: no DVC project)
     with pytest.raises(InputError, match="spread-smoke-train1: dvc exp run exited"):
         spread.run_experiment(work, exp, ["evaluate"], "clean")
@@ -261,8 +275,7 @@ def _make(work: Path, *args: str) -> subprocess.CompletedProcess:
 @pytest.fixture
 def smoke_project(dvc_repo, tmp_path) -> Path:
     """A copy of `dvc_repo` (the smoke profile, every stage run once) as one git commit."""
-    work = tmp_path / "repo"
-    shutil.copytree(dvc_repo, work, symlinks=True)
+    work = copy_repo(dvc_repo, tmp_path / "repo")
     for item in PROJECT:
         shutil.copy(ROOT / item, work / item)
     _git(work, "add", "-A")

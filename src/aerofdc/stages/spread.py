@@ -19,9 +19,11 @@ that ref the report of each table whose stage the targets reach is written to
 `reports/spread/<experiment>/` (a table whose stage did not run would be the baseline's),
 and `reports/spread/experiments.csv` lists kind, seed, experiment and commit.
 
-An experiment already saved on the same baseline commit under its name, with the same
-overrides, stages and uncommitted changes (its commit message records them), is reused, so
-`make spread` after an interruption runs only the seeds still missing; any other is replaced.
+An experiment already saved under its name with the same overrides, stages and uncommitted
+changes (its commit message records them), on this baseline commit or on an earlier one from
+which no committed change touched what the stages run (FINGERPRINTED), is reused: `make
+spread` after an interruption, or after commits of reports, tests or docs, runs only the seeds
+still missing. One of that name on this baseline that differs is replaced.
 
     python -m aerofdc.stages.spread --profile cpu --seeds 3 --kinds train simulate \\
         --stages compare evaluate generalize
@@ -51,7 +53,9 @@ from aerofdc.report.spread import KINDS, MANIFEST, MANIFEST_COLUMNS, SPREAD_DIR,
 TABLE_STAGES = {"compare": "table4", "evaluate": "table5", "generalize": "generalization"}
 DEFAULT_STAGES = ("compare", "evaluate", "generalize")
 # what an experiment runs besides the baseline commit: its uncommitted changes to these
-FINGERPRINTED = ("dvc.yaml", "dvc.lock", "params.yaml", ".dvc/config", "conf", "src", "pipelines")
+FINGERPRINTED = (
+    *("dvc.yaml", "dvc.lock", "params.yaml", ".dvc/config", "uv.lock", "conf", "src", "pipelines"),
+)
 
 
 @dataclass(frozen=True)
@@ -177,15 +181,38 @@ def _env() -> dict[str, str]:
     return env
 
 
+def reusable(root: Path, name: str, text: str) -> tuple[str, str] | None:
+    """The baseline and commit of an experiment `name` saved with message `text` on HEAD, or
+    else on a commit from which HEAD changed nothing the stages run (FINGERPRINTED); None."""
+    head = _git(root, "rev-parse", "HEAD").strip()
+    found = []
+    saved = _git(root, "for-each-ref", "--format=%(refname) %(objectname)", "refs/exps/")
+    for line in saved.splitlines():
+        ref, commit = line.split()
+        parts = ref.split("/")  # refs/exps/<2 hex>/<38 hex>/<name>
+        if len(parts) != 5 or parts[4] != name:
+            continue
+        if _git(root, "log", "-1", "--format=%B", commit).strip() != text:
+            continue
+        baseline = parts[2] + parts[3]
+        if baseline == head:
+            return baseline, commit
+        if not _git(root, "rev-parse", "-q", "--verify", f"{baseline}^{{commit}}", check=False):
+            continue  # its baseline is gone
+        if not _git(root, "diff", "--name-only", baseline, "HEAD", "--", *FINGERPRINTED).strip():
+            found.append((baseline, commit))
+    return found[0] if found else None
+
+
 def run_experiment(root: Path, exp: Experiment, stages: list[str], changes: str) -> tuple[str, str]:
-    """The baseline (HEAD) and commit of `exp`: reused when saved on this baseline with the
-    same message, else (re)run by `dvc exp run --temp`."""
+    """The baseline and commit of `exp`: one saved with the same message reused (`reusable`),
+    else (re)run on HEAD by `dvc exp run --temp`."""
     baseline = _git(root, "rev-parse", "HEAD").strip()
     ref, text = exp_ref(baseline, exp.name), message(exp, stages, changes)
+    if hit := reusable(root, exp.name, text):
+        print(f"spread: {exp.name}: reused ({hit[1][:7]} on {hit[0][:7]}, {text})", flush=True)
+        return hit
     saved = _git(root, "rev-parse", "--verify", "-q", ref, check=False).strip()
-    if saved and _git(root, "log", "-1", "--format=%B", saved).strip() == text:
-        print(f"spread: {exp.name}: reused ({saved[:7]}, {text})", flush=True)
-        return baseline, saved
     if saved:  # another run under this name: replaced
         _git(root, "update-ref", "-d", ref)
     sets = [arg for o in exp.overrides for arg in ("-S", o)]
