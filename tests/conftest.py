@@ -148,7 +148,10 @@ def dvc_repo(tmp_path_factory) -> Path:
 
     work = tmp_path_factory.mktemp("dvc") / "repo"
     work.mkdir()
-    for item in ("dvc.yaml", "conf", "src", "pipelines", ".dvc/config", ".dvcignore"):
+    # .gitignore too: as in the project, DVC then writes no .gitignore into data/ or models/
+    # (one there would change the hash of a directory a later stage depends on in a clone)
+    project = ("dvc.yaml", "conf", "src", "pipelines", ".dvc/config", ".dvcignore", ".gitignore")
+    for item in project:
         target = work / item
         target.parent.mkdir(parents=True, exist_ok=True)
         (shutil.copytree if (ROOT / item).is_dir() else shutil.copy)(ROOT / item, target)

@@ -97,8 +97,9 @@ def test_two_experiments_are_compared_by_metrics_and_plots(project):
     # Both ran in copies under .dvc/tmp/exps/ (deleted since); their relative stores
     # (sqlite:///mlflow.db, sqlite:///optuna.db) are the project's
     assert not list((project / ".dvc" / "tmp" / "exps").glob("**/mlflow.db"))
-    evaluated = mlflow_runs(project, "tags.stage = 'evaluate'")
-    assert len(evaluated) == 1  # the longer experiment's (the base reran nothing)
+    evaluated = mlflow_runs(project, "tags.stage = 'evaluate'")  # the stage's and its nets'
+    stage_runs = [r for r in evaluated if "mlflow.parentRunId" not in r.data.tags]
+    assert len(stage_runs) == 1  # the longer experiment's (the base reran nothing)
     mlruns = (project / "mlruns").resolve().as_uri()
     assert all(run.info.artifact_uri.startswith(mlruns) for run in evaluated)
     studies = optuna.get_all_study_summaries(f"sqlite:///{project / 'optuna.db'}")

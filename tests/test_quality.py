@@ -3,11 +3,14 @@ re-trained net against its parent.
 
 Measured (smoke profile, this machine, 2026-12-18; `evaluated`: prune at a fixed ratio 0.5):
 fine-tuned test accuracy 0.628 / 0.766 (All_Repeat) and 0.404 / 0.691 (All_Tile) on folds 0 /
-1, against majority-class rates of 0.213 / 0.287; pruned and re-trained (10 epochs), 0.298-0.383
-on fold 0 and 0.372-0.521 on fold 1, 0.47-0.68 of their parent's accuracy. The previous smoke
-profile (1/16 width, 3 epochs, a 5 s stride) answered "no fault" for every window: 0.205 /
-0.211 against 0.282 / 0.211, pruned nets the same, and these checks fail on it (the note of
-issue 21 has the output).
+1, against majority-class rates of 0.213 / 0.287; pruned and re-trained (10 epochs at prune.lr
+1e-3), 0.298-0.383 on fold 0 and 0.372-0.521 on fold 1, 0.47-0.68 of their parent's accuracy.
+On another machine (2026-12-21) the same data trained parents of 0.564 / 0.862, and 1e-3 left
+l1 and l2 on fold 0 at the majority rate (0.213, 0.223: both checks failed); at 3e-3 (the
+profile's since) 0.319-0.511 on fold 0 and 0.415-0.628 on fold 1, >= 0.48 of the parent. The
+previous smoke profile (1/16 width, 3 epochs, a 5 s stride) answered "no fault" for every
+window: 0.205 / 0.211 against 0.282 / 0.211, pruned nets the same, and these checks fail on it
+(the note of issue 21 has the output).
 """
 
 from __future__ import annotations

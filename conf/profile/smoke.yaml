@@ -33,7 +33,9 @@ cv:
 prune:
   taylor_batches: 2
   epochs: 10
-  lr: 1.0e-3
+  # measured at ratio 0.5 on two machines' nets (tests/test_quality.py): 1e-3 left l1 and l2
+  # answering one class on one of them; 3e-3 kept 0.48-0.91 of every parent there
+  lr: 3.0e-3
 tune:
   trials: 2
   startup_trials: 1   # then one TPE trial, so the smoke run exercises TPE
