@@ -54,7 +54,8 @@ TABLE_STAGES = {"compare": "table4", "evaluate": "table5", "generalize": "genera
 DEFAULT_STAGES = ("compare", "evaluate", "generalize")
 # what an experiment runs besides the baseline commit: its uncommitted changes to these
 FINGERPRINTED = (
-    *("dvc.yaml", "dvc.lock", "params.yaml", ".dvc/config", "uv.lock", "conf", "src", "pipelines"),
+    *("dvc.yaml", "dvc.lock", "params.yaml", ".dvc/config", "uv.lock"),
+    *("conf", "src", "pipelines"),
 )
 
 
@@ -186,15 +187,14 @@ def reusable(root: Path, name: str, text: str) -> tuple[str, str] | None:
     else on a commit from which HEAD changed nothing the stages run (FINGERPRINTED); None."""
     head = _git(root, "rev-parse", "HEAD").strip()
     found = []
-    saved = _git(root, "for-each-ref", "--format=%(refname) %(objectname)", "refs/exps/")
+    pattern = f"refs/exps/*/*/{name}"  # exp_ref of any baseline
+    saved = _git(root, "for-each-ref", "--format=%(refname) %(objectname)", pattern)
     for line in saved.splitlines():
         ref, commit = line.split()
-        parts = ref.split("/")  # refs/exps/<2 hex>/<38 hex>/<name>
-        if len(parts) != 5 or parts[4] != name:
-            continue
         if _git(root, "log", "-1", "--format=%B", commit).strip() != text:
             continue
-        baseline = parts[2] + parts[3]
+        _, _, a, b, _ = ref.split("/")  # refs/exps/<2 hex>/<38 hex>/<name>
+        baseline = a + b
         if baseline == head:
             return baseline, commit
         if not _git(root, "rev-parse", "-q", "--verify", f"{baseline}^{{commit}}", check=False):
