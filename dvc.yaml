@@ -440,13 +440,16 @@ stages:
       - src/aerofdc/errors.py
       - src/aerofdc/explain/__init__.py
       - src/aerofdc/explain/gradcam.py
+      - src/aerofdc/explain/relevance.py
       - src/aerofdc/io.py
       - src/aerofdc/nets/__init__.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
+      - src/aerofdc/report/gradcam.py
       - src/aerofdc/report/gradcam_figures.py
+      - src/aerofdc/report/markdown.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/gradcam.py
       - src/aerofdc/stages/runner.py
@@ -490,15 +493,21 @@ stages:
       - src/aerofdc/logs/__init__.py
       - src/aerofdc/logs/detect.py
       - src/aerofdc/logs/flightlog.py
+      - src/aerofdc/logs/flown.py
       - src/aerofdc/logs/persistence.py
       - src/aerofdc/nets/__init__.py
       - src/aerofdc/nets/baselines.py
       - src/aerofdc/nets/evaluate.py
+      - src/aerofdc/nets/kinds.py
       - src/aerofdc/nets/latency.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/nets/train.py
+      - src/aerofdc/report/__init__.py
+      - src/aerofdc/report/generalization.py
+      - src/aerofdc/report/markdown.py
       - src/aerofdc/sim/__init__.py
+      - src/aerofdc/sim/fresh.py
       - src/aerofdc/sim/jsbsim_models.py
       - src/aerofdc/sim/pilots.py
       - src/aerofdc/sim/simulate.py

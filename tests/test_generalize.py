@@ -9,11 +9,12 @@ import pytest
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import compose, validate
 from aerofdc.data.faults import N_CLASSES
+from aerofdc.data.folds import generalization_splits
+from aerofdc.errors import InputError
 from aerofdc.nets.baselines import ShallowSdiCnn, row_features
+from aerofdc.nets.kinds import Vgg16
 from aerofdc.nets.model import build_vgg16_fdc
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
-from aerofdc.stages.generalize import Models, split_table
-from aerofdc.stages.runner import InputError
 
 
 def test_shallow_cnn_takes_the_raw_sdi_with_2x2_valid_convolutions():
@@ -49,7 +50,8 @@ def test_leave_one_aircraft_out_never_tests_on_a_training_aircraft():
     folds = pd.DataFrame(
         {"splitter": "random", "fold": 0, "window": np.arange(18), "role": ["train"] * 18}
     )
-    table = split_table(folds, meta, 0.3, 0)
+    table, splits = generalization_splits(folds, meta, 0.3, 0)
+    assert [s.test_aircraft for s in splits] == ["all", "all", "A", "B", "C"]
     loao = table[table.splitter == "loao"]
     for k, aircraft in enumerate(["A", "B", "C"]):
         part = loao[loao.fold == k].set_index("window").role
@@ -126,6 +128,6 @@ def test_the_random_row_refuses_a_fold0_net_trained_on_other_folds(smoke_run, tm
         build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch),
         ModelMeta("all_tile", 32, 0.5, 0.25, splitter="grouped"),
     )
-    models = Models(cfg, smoke_run / "data" / "folds" / "folds.parquet", "all_tile")
+    vgg16 = Vgg16(cfg, smoke_run / "data" / "folds" / "folds.parquet", "all_tile")
     with pytest.raises(InputError, match=r"model\.pt: trained on 'grouped' folds"):
-        models.train("vgg16", "random", 0)
+        vgg16.fit("random", 0)

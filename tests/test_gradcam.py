@@ -11,11 +11,11 @@ from conftest import copy_run, mlflow_runs, run_pipeline_script
 from pytorch_grad_cam.utils.image import scale_cam_image
 from torch import nn
 
-from aerofdc.config import CAM_METHODS, ConfigError, compose, validate
+from aerofdc.config import ConfigError, compose, validate
 from aerofdc.data.augment import index_map, to_images
 from aerofdc.explain.gradcam import (
-    CAM_CLASSES,
     back_project,
+    check_gradcam,
     conv_layers,
     layer_cams,
     pointing_hit,
@@ -152,12 +152,16 @@ def test_layer_cams_equal_grad_cam_by_hand_and_leave_the_net_alone():
     assert np.allclose(got, scale_cam_image(scale_cam_image(cam, (32, 32))), atol=1e-5)
 
 
-def test_cam_methods_of_the_config_are_the_ones_built():
-    assert set(CAM_CLASSES) == set(CAM_METHODS)
-    with pytest.raises(ConfigError, match="gradcam.method"):
-        validate(compose("smoke", ["gradcam.method=scorecam"]))
-    with pytest.raises(ConfigError, match="gradcam.layers"):
-        validate(compose("smoke", ["gradcam.layers=[1,14]"]))
+def test_the_module_that_builds_the_maps_checks_their_settings():
+    for override, key in (
+        ("gradcam.method=scorecam", "gradcam.method"),
+        ("gradcam.target=other", "gradcam.target"),
+        ("gradcam.layers=[1,14]", "gradcam.layers"),
+        ("gradcam.windows_per_class=0", "gradcam.windows_per_class"),
+    ):
+        with pytest.raises(ConfigError, match=key):
+            check_gradcam(validate(compose("smoke", [override])))
+    check_gradcam(validate(compose("smoke", ["gradcam.method=gradcam++", "gradcam.layers=[13]"])))
 
 
 @pytest.fixture(scope="module")
@@ -219,7 +223,8 @@ def test_gradcam_without_evaluate_names_the_missing_file(smoke_trained, tmp_path
 
 
 def test_the_per_class_table_names_each_class_whatever_the_column_order():
-    from aerofdc.stages.gradcam import ALL, markdown
+    from aerofdc.explain.relevance import ALL
+    from aerofdc.report.gradcam import markdown
 
     row = {
         "net": "pruned",

@@ -14,6 +14,23 @@ from typing import Any
 
 from aerofdc.errors import InputError
 
+# the generalize stage's reports, by part (Artifacts.generalization)
+GENERALIZATION = {
+    "markdown": "generalization.md",
+    "splits": "generalization.csv",
+    "fresh": "generalization_fresh.csv",
+    "detector": "generalization_detector.csv",
+    "clean": "generalization_clean.csv",
+    "metrics": "generalization_metrics.json",
+}
+# the gradcam stage's reports beside its figures' folder, by part (Artifacts.gradcam)
+GRADCAM = {
+    "scores": "gradcam_scores.csv",
+    "markdown": "gradcam_scores.md",
+    "sensors": "gradcam_sensors.csv",
+    "metrics": "gradcam_metrics.json",
+}
+
 
 @dataclass(frozen=True)
 class Artifacts:
@@ -63,6 +80,11 @@ class Artifacts:
     def generalize(self) -> Path:
         return self.data / "generalize"
 
+    @property
+    def generalize_splits(self) -> Path:
+        """The generalize stage's splits, in the folds table's format."""
+        return self.generalize / "splits.parquet"
+
     # nets: finetune -> compare -> prune -> evaluate
     def finetuned(self, method: str, fold: int) -> Path:
         """A fine-tuned fold's directory (last.ckpt, history.csv, model.pt, summary.json)."""
@@ -99,11 +121,35 @@ class Artifacts:
     def best_model(self) -> Path:
         return self.reports / "best_model.json"
 
+    def generalization(self, part: str) -> Path:
+        """A report of the generalize stage, by its part (GENERALIZATION)."""
+        return self.reports / GENERALIZATION[part]
+
+    @property
+    def gradcam_dir(self) -> Path:
+        """The gradcam stage's figures: one per fault class, and relevance.png."""
+        return self.reports / "gradcam"
+
+    def gradcam(self, part: str) -> Path:
+        """A report of the gradcam stage, by its part (GRADCAM)."""
+        return self.reports / GRADCAM[part]
+
     def require(self, path: Path, stage: str) -> Path:
         """`path`, or an InputError naming the stage that writes it."""
         if not path.exists():
             raise InputError(f"{path}: missing; run the {stage} stage first")
         return path
+
+    def require_best(self) -> dict[str, Any]:
+        """evaluate's pick (best_model.json), its two model files checked to exist."""
+        path = self.require(self.best_model, "evaluate")
+        best = json.loads(path.read_text())
+        for key in ("pruned", "parent"):
+            if not best.get(key) or not Path(best[key]).is_file():
+                raise InputError(
+                    f"{path}: {key}: model file {best.get(key)!r} not found; rerun evaluate"
+                )
+        return best
 
     def require_picked_method(self) -> str:
         """The augmentation method compare picked for pruning."""

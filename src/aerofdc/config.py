@@ -32,9 +32,6 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
 TUNE_OBJECTIVES = ("accuracy", "pareto")
-CAM_METHODS = ("gradcam", "gradcam++")  # pytorch_grad_cam.GradCAM, GradCAMPlusPlus
-CAM_TARGETS = ("label", "predicted")
-GENERALIZE_MODELS = ("vgg16", "shallow_cnn", "boosting")
 
 # Field metadata of a runtime-only setting: it changes how fast or where a stage runs, never
 # what it computes, so it is kept out of DVC's params (tests/test_dvc_params.py), checkpoint
@@ -474,27 +471,7 @@ def _validate_training(cfg: Config) -> None:
         "tune.objective",
         f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}",
     )
-    gc = cfg.gradcam
-    check(
-        gc.method in CAM_METHODS,
-        "gradcam.method",
-        f"unknown {gc.method!r}; known: {', '.join(CAM_METHODS)}",
-    )
-    check(
-        gc.target in CAM_TARGETS,
-        "gradcam.target",
-        f"unknown {gc.target!r}; known: {', '.join(CAM_TARGETS)}",
-    )
-    check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
-    for layer in gc.layers:
-        check(1 <= layer <= 13, "gradcam.layers", f"VGG16 has conv layers 1..13, got {layer}")
     ge = cfg.generalize
-    for name in ge.models:
-        check(
-            name in GENERALIZE_MODELS,
-            "generalize.models",
-            f"unknown model {name!r}; known: {', '.join(GENERALIZE_MODELS)}",
-        )
     check(
         ge.shallow_epochs >= 1,
         "generalize.shallow_epochs",
@@ -520,11 +497,6 @@ def _validate_training(cfg: Config) -> None:
         len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3,
         "generalize.clean_seed",
         f"must differ from simulate.seed and generalize.fresh_seed, got {ge.clean_seed}",
-    )
-    check(
-        gc.windows_per_class >= 1,
-        "gradcam.windows_per_class",
-        f"must be >= 1, got {gc.windows_per_class}",
     )
 
 

@@ -19,7 +19,9 @@ from aerofdc.data.augment import check_augment
 from aerofdc.data.folds import check_ablate_splitters, check_splitters
 from aerofdc.data.sdi import check_sdi
 from aerofdc.errors import ConfigError
+from aerofdc.explain.gradcam import check_gradcam
 from aerofdc.io import write_text
+from aerofdc.nets.kinds import check_kinds
 from aerofdc.nets.model import check_model
 from aerofdc.nets.train import check_train
 from aerofdc.pruning.prune import check_pruning
@@ -34,6 +36,8 @@ CHECKS = (
     check_model,
     check_train,
     check_pruning,
+    check_gradcam,
+    check_kinds,
 )
 
 

@@ -13,6 +13,8 @@ For each splitter and test fold, every window has one role: `test` (the fold its
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pandas as pd
 
@@ -114,6 +116,44 @@ def windows(table: pd.DataFrame, splitter: str, fold: int, role: str) -> np.ndar
     """Sorted window indices with `role` in test fold `fold` of `splitter`."""
     pick = (table.splitter == splitter) & (table.fold == fold) & (table.role == role)
     return np.sort(table.window[pick].to_numpy())
+
+
+LOAO = "leave-one-aircraft-out"
+
+
+class Split(NamedTuple):
+    """One split the generalize stage scores: its name, splitter and fold in the splits table,
+    and the aircraft its test part holds (`all` for the shuffled and grouped folds)."""
+
+    name: str
+    splitter: str
+    fold: int
+    test_aircraft: str
+
+
+def generalization_splits(
+    folds: pd.DataFrame, meta: pd.DataFrame, val_fraction: float, seed: int
+) -> tuple[pd.DataFrame, list[Split]]:
+    """The splits the generalize stage scores, in the folds table's format, and their list:
+    fold 0 of `random` and `grouped`, and splitter `loao` with one fold per aircraft (test:
+    that aircraft; validation: a random share of the other aircraft's whole segments; train:
+    the rest)."""
+    parts = [folds[(folds.splitter.isin(["random", "grouped"])) & (folds.fold == 0)]]
+    splits = [Split("random", "random", 0, "all"), Split("grouped", "grouped", 0, "all")]
+    rng = np.random.default_rng(seed)
+    segment = segment_key(meta)
+    for k, aircraft in enumerate(sorted(meta.aircraft.unique())):
+        role = np.where(meta.aircraft == aircraft, "test", "train").astype(object)
+        others = segment[role == "train"].unique()
+        val = rng.choice(others, max(1, round(val_fraction * len(others))), replace=False)
+        role[(role == "train") & segment.isin(val).to_numpy()] = "val"
+        parts.append(
+            pd.DataFrame(
+                {"splitter": "loao", "fold": k, "window": np.arange(len(meta)), "role": role}
+            )
+        )
+        splits.append(Split(LOAO, "loao", k, str(aircraft)))
+    return pd.concat(parts, ignore_index=True), splits
 
 
 def summary(table: pd.DataFrame, labels: np.ndarray) -> pd.DataFrame:

@@ -22,10 +22,30 @@ from pytorch_grad_cam import GradCAM, GradCAMPlusPlus
 from pytorch_grad_cam.utils.model_targets import ClassifierOutputTarget
 from torch import nn
 
+from aerofdc.config import Config, check
 from aerofdc.data.augment import M_ROWS, N_COLS
-from aerofdc.nets.model import conv_blocks, relus_out_of_place
+from aerofdc.nets.model import N_CONVS, conv_blocks, relus_out_of_place
 
 CAM_CLASSES = {"gradcam": GradCAM, "gradcam++": GradCAMPlusPlus}
+CAM_TARGETS = ("label", "predicted")  # the class each map explains: the truth, or the answer
+
+
+def check_gradcam(cfg: Config) -> None:
+    """`gradcam.method`, `.target` and `.layers` name what this module builds; ConfigError
+    names the key."""
+    gc = cfg.gradcam
+    methods, targets = ", ".join(CAM_CLASSES), ", ".join(CAM_TARGETS)
+    check(gc.method in CAM_CLASSES, "gradcam.method", f"unknown {gc.method!r}; known: {methods}")
+    check(gc.target in CAM_TARGETS, "gradcam.target", f"unknown {gc.target!r}; known: {targets}")
+    check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
+    n = gc.windows_per_class
+    check(n >= 1, "gradcam.windows_per_class", f"must be >= 1, got {n}")
+    for layer in gc.layers:
+        check(
+            1 <= layer <= N_CONVS,
+            "gradcam.layers",
+            f"VGG16 has conv layers 1..{N_CONVS}, got {layer}",
+        )
 
 
 def conv_layers(net: nn.Module, positions: list[int]) -> list[nn.Module]:

@@ -21,7 +21,7 @@ import torch_pruning as tp
 from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
 from torch import nn
 
-from aerofdc.data.faults import N_CLASSES
+from aerofdc.data.faults import N_CLASSES, majority_rate
 from aerofdc.nets.latency import latency_ms
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import ModelMeta, net_input
@@ -62,6 +62,21 @@ def scores(labels: np.ndarray, predicted: np.ndarray) -> dict[str, Any]:
             }
         ),
         "confusion": confusion_matrix(labels, predicted, labels=classes),
+    }
+
+
+def split_scores(labels: np.ndarray, predicted: np.ndarray, covered: np.ndarray) -> dict[str, Any]:
+    """A test part's row of the generalize stage: windows, accuracy, macro-F1, the accuracy
+    without the windows a drift fully covers (`covered`: they look clean after row
+    normalisation), how many those are, and the majority-class rate."""
+    s, kept = scores(labels, predicted), ~covered
+    return {
+        "test_windows": len(labels),
+        "accuracy": s["accuracy"],
+        "macro_f1": s["macro_f1"],
+        "accuracy_without_fully_covered": float((labels[kept] == predicted[kept]).mean()),
+        "fully_covered_windows": int(covered.sum()),
+        "majority_rate": majority_rate(labels),
     }
 
 
