@@ -289,6 +289,8 @@ stages:
         - src/aerofdc/nets/train.py
         - src/aerofdc/pruning/__init__.py
         - src/aerofdc/pruning/prune.py
+        - src/aerofdc/pruning/retrain.py
+        - src/aerofdc/pruning/study.py
         - src/aerofdc/report/__init__.py
         - src/aerofdc/report/figure.py
         - src/aerofdc/report/training_figures.py

@@ -22,7 +22,7 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import load_params
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.nets.model import count_parameters
-from aerofdc.stages.prune import prune_and_finetune
+from aerofdc.pruning.retrain import prune_and_finetune
 
 
 def one_setting(params: str, overrides: list[str], criterion: str, ratio: float) -> None:

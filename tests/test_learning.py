@@ -26,7 +26,7 @@ from aerofdc.nets.model import build_vgg16_fdc, init_weights
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import fdc_module, make_trainer
 from aerofdc.pruning.prune import CRITERIA
-from aerofdc.stages.prune import prune_and_finetune
+from aerofdc.pruning.retrain import prune_and_finetune
 
 PER_CLASS = {"train": 100, "val": 8, "test": 16}  # windows of each class in each part
 EPOCHS = 6  # the smoke profile's 30 would cost 5x as long for nothing more to learn here

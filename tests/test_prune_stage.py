@@ -11,7 +11,7 @@ from conftest import copy_run, mlflow_runs, run_pipeline_script
 
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.stages.prune import sampler_seed
+from aerofdc.pruning.study import sampler_seed
 
 
 def _stage(work, stage, *overrides):

@@ -1,0 +1,241 @@
+"""Optuna's search for a criterion's pruning ratio, on fold 0's train/validation split, in a study
+that several workers may share (a PostgreSQL `tune.storage`; `tune.worker` 0 is the prune
+stage, 1, 2, ... extra workers that only run trials). Each trial prunes the fine-tuned fold-0
+net at a drawn ratio and fine-tunes it (aerofdc.pruning.retrain); trials over the parameter
+budget are infeasible (TPE's constraints). A running trial keeps a heartbeat in the storage,
+and a worker that died has its trial failed once the heartbeat is stale."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import random
+import time
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import mlflow
+import numpy as np
+import optuna
+import pandas as pd
+from optuna.trial import TrialState
+
+from aerofdc import tracking
+from aerofdc.artifacts import Artifacts
+from aerofdc.config import Config, tracked
+from aerofdc.data.datamodule import datamodule_for
+from aerofdc.errors import InputError
+from aerofdc.io import sha256_file
+from aerofdc.nets.latency import latency_ms
+from aerofdc.nets.model import count_parameters
+from aerofdc.pruning.retrain import prune_and_finetune
+
+# Trials that count towards tune.trials: finished, or being run by a live worker. A trial keeps a
+# heartbeat in the study's storage while it runs; one whose worker died is failed once its
+# heartbeat is GRACE_S old, so it neither fills the study nor keeps worker 0 waiting.
+COUNTED = (TrialState.COMPLETE, TrialState.RUNNING)
+HEARTBEAT_S = 30
+GRACE_S = 90
+POLL_S = 2.0  # how often worker 0 looks whether the other workers' trials have finished
+
+
+class StudyFull(Exception):
+    """Another worker took the study's last trial between this worker's check and its ask."""
+
+
+def study_name(cfg: Config, criterion: str, parent: Path) -> str:
+    """Same parent net and settings -> same study, so a rerun only adds missing trials, and
+    workers with the same config share one study."""
+    p = cfg.prune
+    tune = tracked(cfg.tune)
+    tune.pop("trials")  # more trials extend the same study
+    settings = {
+        "tune": tune,
+        "prune": {"taylor_batches": p.taylor_batches, "lr": p.lr, "min_channels": p.min_channels},
+        "train": tracked(cfg.train),
+        "parent": sha256_file(parent),
+    }
+    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
+    return f"prune-{criterion}-{digest}"
+
+
+def sampler_seed(seed: int, worker: int, started: int) -> int:
+    """The TPE seed of a worker that finds `started` trials in its study. The first worker of a
+    fresh study keeps `seed`, so a one-worker run draws what it always drew; every other worker,
+    and a rerun that extends a study, gets a stream of its own, so no two draw the same ratios."""
+    if worker == 0 and started == 0:
+        return seed
+    return int(np.random.SeedSequence([seed, worker, started]).generate_state(1)[0])
+
+
+def _storage(url: str) -> optuna.storages.RDBStorage:
+    """Optuna's RDB storage with heartbeats. Workers that meet a fresh database at once race to
+    create its tables (PostgreSQL: "duplicate key value violates unique constraint
+    pg_type_typname_nsp_index"); the loser tries again and finds them made."""
+    import sqlalchemy.exc
+
+    for attempt in range(5):
+        try:
+            with warnings.catch_warnings():  # heartbeats are marked experimental
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(
+                    url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S
+                )
+        except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError):
+            if attempt == 4:
+                raise
+            time.sleep(0.5 + random.random())
+    raise AssertionError("unreachable")
+
+
+def _counted(study: optuna.Study, below: int | None = None) -> int:
+    trials = study.get_trials(deepcopy=False, states=COUNTED)
+    return len([t for t in trials if below is None or t.number < below])
+
+
+def _fail_stale(study: optuna.Study) -> None:
+    with warnings.catch_warnings():  # so is fail_stale_trials
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+
+
+def _wait_for_other_workers(study: optuna.Study, criterion: str) -> None:
+    """Until no trial of the study runs. A worker that died stops its trial's heartbeat, and the
+    trial is failed GRACE_S later. A trial still RUNNING without the `worker` attribute that
+    every worker sets at once was left by a run without heartbeats (older code): it is failed."""
+    orphans: set[int] = set()
+    waited = False
+    while True:
+        _fail_stale(study)
+        running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        seen, orphans = orphans, {t.number for t in running if "worker" not in t.user_attrs}
+        for number in seen & orphans:
+            print(f"prune: {criterion}: trial {number} runs in no worker; marked failed")
+            with contextlib.suppress(ValueError, optuna.exceptions.UpdateFinishedTrialError):
+                study.tell(number, state=TrialState.FAIL)
+        if not [t for t in running if t.number not in seen & orphans]:
+            return
+        if not waited:
+            print(
+                f"prune: {criterion}: waiting for {len(running)} trial(s) of other workers",
+                flush=True,
+            )
+            waited = True
+        time.sleep(POLL_S)
+
+
+def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.Study:
+    """Run this worker's share of the study's `tune.trials` trials for `criterion` (fold 0's
+    train/val split). Any number of workers may share the study (`tune.storage`, `tune.worker`):
+    together they run `tune.trials` trials, and a worker that finds the study full runs none.
+    Worker 0 then waits for the other workers' trials, so its study is complete."""
+    tu = cfg.tune
+    parent = Artifacts.of(cfg).require_parent(method, 0)
+    # tuning never sees test data, and may fine-tune on a subset of the training part
+    datamodule = datamodule_for(cfg, method, 0, score_test=False, train_fraction=tu.train_fraction)
+    pareto = tu.objective == "pareto"
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = _storage(tracking.store_uri(tu.storage))
+    name = study_name(cfg, criterion, parent)
+    maximize, minimize = optuna.study.StudyDirection.MAXIMIZE, optuna.study.StudyDirection.MINIMIZE
+    directions = [maximize, minimize] if pareto else [maximize]
+    # load_if_exists: the first of several workers starting together creates it, the rest load it
+    study = optuna.create_study(
+        study_name=name, storage=storage, load_if_exists=True, directions=directions
+    )
+    _fail_stale(study)
+    # n_startup_trials: Optuna's default (10 random trials) would leave a shorter study all random
+    sampler = optuna.samplers.TPESampler(
+        seed=sampler_seed(tu.seed, tu.worker, len(study.trials)),
+        n_startup_trials=tu.startup_trials,
+        constraints_func=lambda trial: [trial.user_attrs["parameters"] - budget],
+    )
+    study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+    ran: list[int] = []
+
+    def objective(trial: optuna.Trial) -> float | tuple[float, float]:
+        trial.set_user_attr("worker", tu.worker)  # first: _wait_for_other_workers looks for it
+        # Trial numbers are drawn under a lock on the study, so the trials numbered below this one
+        # are all visible here: if they already fill the study, this trial is one too many.
+        if _counted(study, below=trial.number) >= tu.trials:
+            study.stop()
+            raise StudyFull(f"the study already has {tu.trials} trials")
+        ratio = trial.suggest_float("ratio", tu.ratio_min, tu.ratio_max)
+        with tracking.child_run(
+            f"tune {criterion} trial {trial.number}",
+            {"criterion": criterion, "trial": str(trial.number), "method": method},
+        ):
+            net, history = prune_and_finetune(
+                cfg, criterion, ratio, parent, datamodule, tu.epochs, tu.seed
+            )
+            parameters = count_parameters(net)
+            trial.set_user_attr("parameters", parameters)
+            val_acc = history[-1]["val_acc"]
+            metrics = {"val_acc": val_acc, "parameters": parameters}
+            if pareto:
+                metrics["latency_ms"] = latency_ms(net, cfg.augment.image_size)
+            mlflow.log_params({"ratio": ratio})
+            mlflow.log_metrics(metrics)
+        print(
+            f"prune: {criterion} trial {trial.number}: ratio {ratio:.3f}, {parameters:,} "
+            "parameters, "
+            f"val acc {val_acc:.3f}",
+            flush=True,
+        )
+        ran.append(trial.number)
+        return (val_acc, metrics["latency_ms"]) if pareto else val_acc
+
+    # MaxTrialsCallback stops before a trial that would overfill the study; StudyFull catches the
+    # one left that two workers finishing together can still start (it fails with no parameters).
+    full = optuna.study.MaxTrialsCallback(tu.trials, states=COUNTED)
+    while True:
+        if _counted(study) < tu.trials:
+            study.optimize(objective, callbacks=[full], catch=(StudyFull,))
+        if tu.worker > 0:
+            break
+        _wait_for_other_workers(study, criterion)
+        if len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))) >= tu.trials:
+            break  # else a worker died mid-trial: run its trial here
+    trials = study.get_trials(deepcopy=False)  # one snapshot for the counts
+    if tu.worker > 0 or any(t.user_attrs.get("worker", 0) != tu.worker for t in trials):
+        states = Counter(t.state for t in trials)
+        running = states[TrialState.RUNNING]
+        print(
+            f"prune: {criterion}: worker {tu.worker} ran {len(ran)} of the study's trials "
+            f"({', '.join(map(str, ran)) or 'none'}); {states[TrialState.COMPLETE]} complete"
+            + (f", {running} running in other workers" if running else ""),
+            flush=True,
+        )
+    return study
+
+
+def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[float, pd.DataFrame]:
+    """The Optuna-tuned ratio for `criterion` (fold 0's train/val split) and the trials table."""
+    pareto = cfg.tune.objective == "pareto"
+    study = tune_study(cfg, criterion, method, budget)
+    complete = study.get_trials(states=(TrialState.COMPLETE,))
+    table = pd.DataFrame(
+        [
+            {
+                "trial": t.number,
+                "ratio": t.params["ratio"],
+                "parameters": t.user_attrs["parameters"],
+                "val_acc": t.values[0],
+                **({"latency_ms": t.values[1]} if pareto else {}),
+                "within_budget": t.user_attrs["parameters"] <= budget,
+            }
+            for t in complete
+        ]
+    )
+    candidates = study.best_trials if pareto else complete
+    feasible = [t for t in candidates if t.user_attrs["parameters"] <= budget]
+    if not feasible:
+        raise InputError(
+            f"tune: no {criterion} trial within the budget of {budget:,} parameters; "
+            f"raise tune.ratio_max (now {cfg.tune.ratio_max})"
+        )
+    best = max(feasible, key=lambda t: (t.values[0], -t.user_attrs["parameters"]))
+    table["chosen"] = table.trial == best.number
+    return float(best.params["ratio"]), table
