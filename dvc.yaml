@@ -377,12 +377,14 @@ stages:
       - src/aerofdc/nets/latency.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/nets/table5.py
       - src/aerofdc/pruning/__init__.py
       - src/aerofdc/pruning/prune.py
       - src/aerofdc/registry.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/evaluation_figures.py
       - src/aerofdc/report/figure.py
+      - src/aerofdc/report/pruning.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/evaluate.py
       - src/aerofdc/stages/runner.py

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from aerofdc.nets.evaluate import paired_latency
+from aerofdc.nets.latency import paired_latency
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.pruning.prune import CRITERIA, importance_for, prune

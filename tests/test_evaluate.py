@@ -11,7 +11,9 @@ import pandas as pd
 import pytest
 import torch
 
-from aerofdc.nets.evaluate import scores, table5, table5_markdown
+from aerofdc.nets.evaluate import scores
+from aerofdc.nets.table5 import best_criterion, table5
+from aerofdc.report.pruning import table5_markdown
 
 
 def rows(criterion, before_acc, after_acc):
@@ -117,26 +119,23 @@ def pruned_rows(nets: dict[str, list[tuple[float, float, float]]]) -> pd.DataFra
 
 
 def test_evaluate_picks_by_mean_validation_accuracy_never_test_accuracy():
-    from aerofdc.stages.evaluate import _best
-
     nets = {
         "random": [(0.60, 0.95, 1.0), (0.62, 0.95, 1.0)],  # the best test accuracy, the fastest
         "l1": [(0.80, 0.70, 3.0), (0.70, 0.70, 3.0)],  # mean val 0.75: the pick
         "l2": [(0.90, 0.70, 2.0), (0.50, 0.70, 2.0)],  # the best fold 0, mean val 0.70
     }
-    assert _best(pruned_rows(nets)) == "l1"
+    assert best_criterion(pruned_rows(nets)) == "l1"
 
 
 def test_evaluate_breaks_a_validation_tie_by_mean_latency():
-    from aerofdc.stages.evaluate import _best
-
     nets = {
         "l1": [(0.75, 0.9, 2.0), (0.75, 0.9, 4.0)],  # mean latency 3.0
         "taylor": [(0.75, 0.8, 1.0), (0.75, 0.8, 4.0)],  # the same val, mean latency 2.5
         "l2": [(0.75, 0.9, 9.0), (0.75, 0.9, 9.0)],
     }
-    assert _best(pruned_rows(nets)) == "taylor"
-    assert _best(pruned_rows({k: nets[k] for k in ("l2", "l1")})) == "l1"  # whatever the order
+    assert best_criterion(pruned_rows(nets)) == "taylor"
+    reordered = {k: nets[k] for k in ("l2", "l1")}
+    assert best_criterion(pruned_rows(reordered)) == "l1"  # whatever the order
 
 
 def test_table5_has_a_block_per_criterion(evaluated):

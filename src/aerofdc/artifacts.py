@@ -23,6 +23,15 @@ GENERALIZATION = {
     "clean": "generalization_clean.csv",
     "metrics": "generalization_metrics.json",
 }
+# the evaluate stage's reports (beside best_model.json, confusion/ and predictions/), by part
+EVALUATION = {
+    "table5": "pruning.csv",
+    "markdown": "pruning.md",
+    "folds": "pruning_folds.csv",
+    "per_class": "per_class.csv",
+    "metrics": "metrics.json",
+    "feature_maps": "feature_maps.png",
+}
 # the gradcam stage's reports beside its figures' folder, by part (Artifacts.gradcam)
 GRADCAM = {
     "scores": "gradcam_scores.csv",
@@ -96,6 +105,10 @@ class Artifacts:
     def pruned_model(self, criterion: str, fold: int) -> Path:
         return self.pruned(criterion) / f"fold{fold}.pt"
 
+    def pruned_summary(self, criterion: str) -> Path:
+        """What prune wrote of a criterion: ratio, budget, each fold's parameters and scores."""
+        return self.pruned(criterion) / "summary.json"
+
     @property
     def curves_dir(self) -> Path:
         return self.reports / "curves"
@@ -120,6 +133,18 @@ class Artifacts:
     @property
     def best_model(self) -> Path:
         return self.reports / "best_model.json"
+
+    def evaluation(self, part: str) -> Path:
+        """A report of the evaluate stage, by its part (EVALUATION)."""
+        return self.reports / EVALUATION[part]
+
+    @property
+    def confusion_dir(self) -> Path:
+        return self.reports / "confusion"
+
+    def confusion(self, net: str) -> Path:
+        """The confusion matrix of one net (`unpruned` or a criterion) on the first fold."""
+        return self.confusion_dir / f"{net}.png"
 
     def generalization(self, part: str) -> Path:
         """A report of the generalize stage, by its part (GENERALIZATION)."""
@@ -150,6 +175,13 @@ class Artifacts:
                     f"{path}: {key}: model file {best.get(key)!r} not found; rerun evaluate"
                 )
         return best
+
+    def require_pruned(self, criterion: str, fold: int) -> Path:
+        """The pruned, re-trained model file of `criterion` x `fold`."""
+        path = self.pruned_model(criterion, fold)
+        if not path.is_file():
+            raise InputError(f"{path}: missing; run prune for {criterion} first")
+        return path
 
     def require_picked_method(self) -> str:
         """The augmentation method compare picked for pruning."""

@@ -1,16 +1,9 @@
-"""Evaluation of model files on a fold's test part: accuracy, per-class scores, confusion
-matrix, footprint (parameters, file size, MACs) and latency, for an unpruned net and its pruned
-child side by side in one process, plus the paper's Table 5.
-
-Latency is batch 1, after warm-up, the median of many runs, with the thread count stated;
-each before/after pair is measured alternately in the same process, so the ratio holds even
-when the machine's speed drifts.
-"""
+"""Evaluation of model files on a fold's test part: predictions, accuracy, per-class scores,
+confusion matrix and footprint (parameters, file size, MACs); the first conv layer's feature
+maps. Latency: aerofdc.nets.latency; Table 5 from these rows: aerofdc.nets.table5."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -21,9 +14,8 @@ import torch_pruning as tp
 from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
 from torch import nn
 
-from aerofdc.data.faults import N_CLASSES, majority_rate
-from aerofdc.nets.latency import latency_ms
-from aerofdc.nets.model import count_parameters
+from aerofdc.data.faults import CLASS_NAMES, N_CLASSES, majority_rate
+from aerofdc.nets.model import conv_blocks, count_parameters, features_of
 from aerofdc.nets.modelfile import ModelMeta, net_input
 
 
@@ -93,117 +85,40 @@ def footprint(net: nn.Module, path: Path, size: int) -> dict[str, float]:
     }
 
 
-def paired_latency(
-    before: nn.Module,
-    after: nn.Module,
+def net_row(
+    name: str,
+    net: nn.Module,
+    meta: ModelMeta,
+    path: Path,
+    sdi: np.ndarray,
+    labels: np.ndarray,
     size: int,
-    runs: int,
-    warmup: int,
-    rounds: int = 3,
-    device: str = "cpu",
-) -> tuple[float, float]:
-    """Median latency [ms] of both nets, in alternating rounds (the median of round medians)."""
-    b, a = [], []
-    for _ in range(rounds):
-        b.append(latency_ms(before, size, runs, warmup, device))
-        a.append(latency_ms(after, size, runs, warmup, device))
-    return float(np.median(b)), float(np.median(a))
+) -> tuple[dict[str, Any], dict[str, Any], pd.DataFrame]:
+    """A net's row of the test part: accuracy, macro-F1 and footprint; its scores; and
+    `actual,predicted` class names per window (DVC's confusion template)."""
+    predicted = predict(net, meta, sdi).argmax(1)
+    s = scores(labels, predicted)
+    names = np.asarray(CLASS_NAMES)
+    pairs = pd.DataFrame({"actual": names[labels], "predicted": names[predicted]})
+    return (
+        {
+            "net": name,
+            "accuracy": s["accuracy"],
+            "macro_f1": s["macro_f1"],
+            **footprint(net, path, size),
+        },
+        s,
+        pairs,
+    )
 
 
-def onnx_latency(net: nn.Module, size: int, runs: int, warmup: int) -> float:
-    """Median batch-1 latency [ms] of `net` exported to ONNX and run by onnxruntime on the CPU."""
-    import time
-
-    import onnxruntime as ort
-
-    x = torch.zeros(1, 1, size, size)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "net.onnx")
-        torch.onnx.export(net.eval(), (x,), path, dynamo=True, verbose=False)
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = torch.get_num_threads()
-        session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
-        feed = {session.get_inputs()[0].name: x.numpy()}
-        for _ in range(warmup):
-            session.run(None, feed)
-        times = []
-        for _ in range(runs):
-            started = time.perf_counter()
-            session.run(None, feed)
-            times.append(time.perf_counter() - started)
-    return 1000 * float(np.median(times))
-
-
-def table5(rows: pd.DataFrame) -> pd.DataFrame:
-    """The paper's Table 5 per criterion from per-fold rows (columns criterion, fold, stage
-    before|after, parameters, size_mib, size_mb, latency_ms, accuracy): mean over folds, the
-    relative change (after - before) / before of the first four, and accuracy as a difference
-    in points."""
-    out = []
-    for criterion, part in rows.groupby("criterion", sort=False):
-        mean = part.groupby("stage")[
-            ["parameters", "size_mib", "size_mb", "latency_ms", "accuracy"]
-        ].mean()
-        before, after = mean.loc["before"], mean.loc["after"]
-        for quantity in ("parameters", "size_mib", "size_mb", "latency_ms"):
-            out.append(
-                {
-                    "criterion": criterion,
-                    "quantity": quantity,
-                    "before": before[quantity],
-                    "after": after[quantity],
-                    "change": (after[quantity] - before[quantity]) / before[quantity],
-                }
-            )
-        out.append(
-            {
-                "criterion": criterion,
-                "quantity": "accuracy_pct",
-                "before": 100 * before.accuracy,
-                "after": 100 * after.accuracy,
-                "change": 100 * (after.accuracy - before.accuracy),
-            }
-        )
-    return pd.DataFrame(out)
-
-
-def table5_markdown(table: pd.DataFrame, header: str) -> str:
-    labels = {
-        "parameters": "Parameters",
-        "size_mib": "Size (MiB, 2^20 B)",
-        "size_mb": "Size (MB, 10^6 B)",
-        "latency_ms": "Time (ms)",
-        "accuracy_pct": "Accuracy (%)",
-    }
-    lines = ["# Pruning (cf. paper Table 5)", "", header, ""]
-    for criterion, part in table.groupby("criterion", sort=False):
-        lines += [f"## {criterion}", "", "| | Before | After | Change |", "|---|---|---|---|"]
-        for _, r in part.iterrows():
-            fmt = (
-                "{:,.0f}"
-                if r.quantity == "parameters"
-                else "{:.2f}"
-                if r.quantity != "latency_ms"
-                else "{:.3f}"
-            )
-            change = (
-                f"{r.change:+.2f} points"
-                if r.quantity == "accuracy_pct"
-                else f"{100 * r.change:+.2f} %"
-            )
-            lines.append(
-                f"| {labels[r.quantity]} | {fmt.format(r.before)} | {fmt.format(r.after)} | "
-                f"{change} |"
-            )
-        lines.append("")
-    lines += [
-        (
-            "Change is (After - Before) / Before, except accuracy: the difference in points, as "
-            "the paper's "
-            "1.53% is. Accuracy is the mean over the folds' test parts; parameters, size and "
-            "time are "
-            "the mean over the folds' nets (equal within a criterion)."
-        ),
-        "",
-    ]
-    return "\n".join(lines)
+@torch.inference_mode()
+def first_conv_maps(
+    net: nn.Module, meta: ModelMeta, sdi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The net's input image of one SDI [S, S] and its first conv layer's feature maps after
+    the ReLU [C, S, S] (through the BatchNorm2d in vgg16_bn)."""
+    image = net_input(sdi[None], meta)
+    features = features_of(net)
+    first = list(features).index(conv_blocks(net)[0]) + 1
+    return image[0, 0].numpy(), torch.relu(features[:first](image))[0].numpy()
