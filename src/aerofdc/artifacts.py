@@ -14,8 +14,10 @@ from typing import Any
 
 from aerofdc.errors import InputError
 
-# the generalize stage's reports, by part (Artifacts.generalization)
-GENERALIZATION = {
+# the report files of a stage, by part (Artifacts.report): the evaluate stage's beside
+# best_model.json, confusion/ and predictions/; the gradcam stage's beside its figures' folder
+REPORTS: dict[str, dict[str, str]] = {}
+REPORTS["generalize"] = {
     "markdown": "generalization.md",
     "splits": "generalization.csv",
     "fresh": "generalization_fresh.csv",
@@ -23,8 +25,7 @@ GENERALIZATION = {
     "clean": "generalization_clean.csv",
     "metrics": "generalization_metrics.json",
 }
-# the evaluate stage's reports (beside best_model.json, confusion/ and predictions/), by part
-EVALUATION = {
+REPORTS["evaluate"] = {
     "table5": "pruning.csv",
     "markdown": "pruning.md",
     "folds": "pruning_folds.csv",
@@ -32,8 +33,7 @@ EVALUATION = {
     "metrics": "metrics.json",
     "feature_maps": "feature_maps.png",
 }
-# the gradcam stage's reports beside its figures' folder, by part (Artifacts.gradcam)
-GRADCAM = {
+REPORTS["gradcam"] = {
     "scores": "gradcam_scores.csv",
     "markdown": "gradcam_scores.md",
     "sensors": "gradcam_sensors.csv",
@@ -134,10 +134,6 @@ class Artifacts:
     def best_model(self) -> Path:
         return self.reports / "best_model.json"
 
-    def evaluation(self, part: str) -> Path:
-        """A report of the evaluate stage, by its part (EVALUATION)."""
-        return self.reports / EVALUATION[part]
-
     @property
     def confusion_dir(self) -> Path:
         return self.reports / "confusion"
@@ -146,18 +142,18 @@ class Artifacts:
         """The confusion matrix of one net (`unpruned` or a criterion) on the first fold."""
         return self.confusion_dir / f"{net}.png"
 
-    def generalization(self, part: str) -> Path:
-        """A report of the generalize stage, by its part (GENERALIZATION)."""
-        return self.reports / GENERALIZATION[part]
+    def report(self, stage: str, part: str) -> Path:
+        """A report file of `stage`, by its part (REPORTS)."""
+        return self.reports / REPORTS[stage][part]
+
+    def reports_of(self, stage: str) -> list[Path]:
+        """Every report file of `stage` (REPORTS), in its order."""
+        return [self.report(stage, part) for part in REPORTS[stage]]
 
     @property
     def gradcam_dir(self) -> Path:
         """The gradcam stage's figures: one per fault class, and relevance.png."""
         return self.reports / "gradcam"
-
-    def gradcam(self, part: str) -> Path:
-        """A report of the gradcam stage, by its part (GRADCAM)."""
-        return self.reports / GRADCAM[part]
 
     def require(self, path: Path, stage: str) -> Path:
         """`path`, or an InputError naming the stage that writes it."""

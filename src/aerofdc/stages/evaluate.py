@@ -19,7 +19,7 @@ import pandas as pd
 import torch
 
 from aerofdc import tracking
-from aerofdc.artifacts import EVALUATION, Artifacts
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.datamodule import read_folds, read_store
 from aerofdc.data.folds import check_splitters, windows
@@ -115,17 +115,19 @@ def run(cfg: Config) -> None:
             "alternately "
             f"in one process."
         )
-        folds.to_csv(art.evaluation("folds"), index=False, float_format="%.6g")
-        t5.to_csv(art.evaluation("table5"), index=False, float_format="%.6g")
-        write_text(art.evaluation("markdown"), table5_markdown(t5, header))
+        folds.to_csv(art.report("evaluate", "folds"), index=False, float_format="%.6g")
+        t5.to_csv(art.report("evaluate", "table5"), index=False, float_format="%.6g")
+        write_text(art.report("evaluate", "markdown"), table5_markdown(t5, header))
         per_class_table = pd.concat(per_class)
-        per_class_table.to_csv(art.evaluation("per_class"), index=False, float_format="%.4f")
+        per_class_table.to_csv(
+            art.report("evaluate", "per_class"), index=False, float_format="%.4f"
+        )
         with atomic_dir(art.predictions_dir) as tmp:
             for net, pairs in predictions.items():
                 pairs.to_csv(tmp / art.predictions(net).name, index=False)
         best = best_criterion(folds)
         metrics = table5_metrics(folds, best)
-        write_text(art.evaluation("metrics"), json.dumps(metrics, indent=2) + "\n")
+        write_text(art.report("evaluate", "metrics"), json.dumps(metrics, indent=2) + "\n")
         mlflow.log_metrics(tracking.metric_values(metrics))
         for net, values in metrics.items():
             if isinstance(values, dict):  # a run per net: the UI's runs table lines them up
@@ -157,7 +159,7 @@ def run(cfg: Config) -> None:
         )
         first_test = windows(table, cfg.cv.splitter, cfg.folds_to_run()[0], "test")[0]
         _feature_maps(best_file, Path(best_meta.parent), np.asarray(sdi[first_test]), art)
-        for path in (*map(art.evaluation, EVALUATION), art.best_model):
+        for path in (*art.reports_of("evaluate"), art.best_model):
             mlflow.log_artifact(str(path))
         mlflow.log_artifacts(str(art.confusion_dir), "confusion")
     print(table5_markdown(t5, header))
@@ -173,4 +175,4 @@ def _feature_maps(pruned: Path, parent: Path, sdi: np.ndarray, art: Artifacts) -
     image, before = first_conv_maps(*load_model_file(parent), sdi)
     _, after = first_conv_maps(*load_model_file(pruned), sdi)
     title = f"first conv layer's feature maps for one test SDI ({pruned.parent.name} pruning)"
-    plot_feature_maps(image, before, after, title, art.evaluation("feature_maps"))
+    plot_feature_maps(image, before, after, title, art.report("evaluate", "feature_maps"))

@@ -14,7 +14,7 @@ seconds with training windows. This stage scores the same recipe where that cann
   models scored on them, and the registered best pruned net run as the flight-log detector
   (`aerofdc.logs.detect`) for detection rate, delay, false alarms and isolation.
 
-Writes the reports of artifacts.GENERALIZATION (markdown, the four tables, DVC metrics) and
+Writes the reports of artifacts.REPORTS (markdown, the four tables, DVC metrics) and
 logs them to one MLflow run with the numbers. The splits live in aerofdc.data.folds, the model
 kinds in aerofdc.nets.kinds, the flights flown again in aerofdc.sim.fresh, the detector's rows
 in aerofdc.logs.flown and the report in aerofdc.report.generalization.
@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from aerofdc import tracking
-from aerofdc.artifacts import GENERALIZATION, Artifacts
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.datamodule import read_folds, read_store
 from aerofdc.data.folds import generalization_splits, windows
@@ -147,14 +147,14 @@ def run(cfg: Config) -> None:
         fresh_table = fresh_table.assign(split="fresh flights")
         tables = {"splits": split_table, "fresh": fresh_table, "detector": detector}
         for part, df in (tables | {"clean": clean}).items():
-            df.to_csv(art.generalization(part), index=False, float_format="%.4f")
+            df.to_csv(art.report("generalize", part), index=False, float_format="%.4f")
         header = _header(cfg, method, len(fresh_sdi))
         text = markdown(split_table, fresh_table, detector, clean, header)
-        write_text(art.generalization("markdown"), text)
+        write_text(art.report("generalize", "markdown"), text)
         numbers = metrics(split_table, fresh_table, detector, clean)
         text_json = json.dumps(numbers, indent=2, allow_nan=False) + "\n"
-        write_text(art.generalization("metrics"), text_json)
+        write_text(art.report("generalize", "metrics"), text_json)
         mlflow.log_metrics(tracking.metric_values(numbers))
-        for part in GENERALIZATION:
-            mlflow.log_artifact(str(art.generalization(part)))
+        for path in art.reports_of("generalize"):
+            mlflow.log_artifact(str(path))
     log.info("\n%s", text)

@@ -25,7 +25,7 @@ import pandas as pd
 import torch
 
 from aerofdc import tracking
-from aerofdc.artifacts import GRADCAM, Artifacts
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.augment import index_map, to_images
 from aerofdc.data.datamodule import read_folds, read_store
@@ -129,15 +129,17 @@ def run(cfg: Config) -> None:
             f"(up to {gc.windows_per_class} per fault class), profile {cfg.profile}. Empty maps "
             f"(all zero) are left out of the means and counted."
         )
-        summary.to_csv(art.gradcam("scores"), index=False, float_format="%.4f")
-        write_text(art.gradcam("markdown"), markdown(summary, header, last, resolving))
+        summary.to_csv(art.report("gradcam", "scores"), index=False, float_format="%.4f")
+        write_text(art.report("gradcam", "markdown"), markdown(summary, header, last, resolving))
         sensors = sensor_shares(grids, y, layers)
-        sensors.to_csv(art.gradcam("sensors"), index=False, float_format="%.4f")
+        sensors.to_csv(art.report("gradcam", "sensors"), index=False, float_format="%.4f")
         m = metrics(summary, last, resolving)
-        write_text(art.gradcam("metrics"), json.dumps(m, indent=2, allow_nan=False) + "\n")
+        write_text(
+            art.report("gradcam", "metrics"), json.dumps(m, indent=2, allow_nan=False) + "\n"
+        )
         mlflow.log_metrics(tracking.metric_values(m))
-        for part in GRADCAM:
-            mlflow.log_artifact(str(art.gradcam(part)))
+        for path in art.reports_of("gradcam"):
+            mlflow.log_artifact(str(path))
         mlflow.log_artifacts(str(out), "gradcam")
     for r in summary[(summary["class"] == ALL) & (summary.layer == last)].itertuples():
         log.info(
