@@ -173,6 +173,7 @@ stages:
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
       - src/aerofdc/nets/__init__.py
+      - src/aerofdc/nets/checkpoint.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/nets/train.py

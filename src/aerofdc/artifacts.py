@@ -17,6 +17,14 @@ from aerofdc.errors import InputError
 # the report files of a stage, by part (Artifacts.report): the evaluate stage's beside
 # best_model.json, confusion/ and predictions/; the gradcam stage's beside its figures' folder
 REPORTS: dict[str, dict[str, str]] = {}
+# what finetune writes in a fold's directory, by part (Artifacts.fold_file)
+FOLD_FILES = {
+    "checkpoint": "last.ckpt",  # Lightning's, with the history and the fingerprint
+    "history": "history.csv",
+    "model": "model.pt",
+    "summary": "summary.json",
+    "curves": "curves.png",
+}
 REPORTS["generalize"] = {
     "markdown": "generalization.md",
     "splits": "generalization.csv",
@@ -98,6 +106,10 @@ class Artifacts:
     def finetuned(self, method: str, fold: int) -> Path:
         """A fine-tuned fold's directory (last.ckpt, history.csv, model.pt, summary.json)."""
         return self.models / "finetune" / method / f"fold{fold}"
+
+    def fold_file(self, method: str, fold: int, part: str) -> Path:
+        """A file of a fine-tuned fold's directory, by its part (FOLD_FILES)."""
+        return self.finetuned(method, fold) / FOLD_FILES[part]
 
     def pruned(self, criterion: str) -> Path:
         return self.models / "pruned" / criterion
@@ -185,7 +197,7 @@ class Artifacts:
 
     def require_parent(self, method: str, fold: int) -> Path:
         """The fine-tuned model file of `method` x `fold`, the parent a pruned net starts from."""
-        path = self.finetuned(method, fold) / "model.pt"
+        path = self.fold_file(method, fold, "model")
         if not path.is_file():
             raise InputError(f"{path}: missing; run finetune for {method} fold {fold} first")
         return path

@@ -103,7 +103,7 @@ class Vgg16(Kind):
         net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
         init_weights(net, cfg.model.weights)
         dm = self._datamodule(splitter, fold, self.art.index_map(self.method))
-        self.meta = ModelMeta(self.method, cfg.augment.image_size, cfg.model.mean, cfg.model.std)
+        self.meta = ModelMeta.of(cfg, self.method)
         self.net = self._fit(net, dm, vgg16_epochs(cfg))
 
     def predict(self, sdi: np.ndarray) -> np.ndarray:

@@ -20,7 +20,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from aerofdc.config import Config
 from aerofdc.data.augment import index_map, to_images
+from aerofdc.data.faults import CLASS_NAMES
 from aerofdc.io import atomic_file
 from aerofdc.nets.model import (
     DROPOUT,
@@ -53,6 +55,16 @@ class ModelMeta:
     ratio: float = 0.0
     parent: str | None = None
     persistence: dict[str, float] | None = None  # detector rule {k, n, threshold} (prune)
+
+    @classmethod
+    def of(cls, cfg: Config, method: str, **where: Any) -> ModelMeta:
+        """The metadata of a net `cfg` trains on `method`'s images; `where`: weights, splitter,
+        fold."""
+        m = cfg.model
+        return cls(
+            *(method, cfg.augment.image_size, m.mean, m.std, CLASS_NAMES, m.arch, m.width),
+            **where,
+        )
 
     def replace(self, **changes: Any) -> ModelMeta:
         return dataclasses.replace(self, **changes)

@@ -27,7 +27,7 @@ def run(cfg: Config) -> None:
     summaries, histories = [], {}
     for method in cfg.augment.methods:
         for fold in cfg.folds_to_run():
-            path = Artifacts.of(cfg).finetuned(method, fold) / "summary.json"
+            path = Artifacts.of(cfg).fold_file(method, fold, "summary")
             if not path.is_file():
                 raise InputError(f"{path}: missing; run finetune for {method} fold {fold} first")
             summary = json.loads(path.read_text())
@@ -37,7 +37,8 @@ def run(cfg: Config) -> None:
                     f"{cfg.cv.splitter}"
                 )
             summaries.append(summary)
-            histories[(method, fold)] = pd.read_csv(path.with_name("history.csv"))
+            history = Artifacts.of(cfg).fold_file(method, fold, "history")
+            histories[(method, fold)] = pd.read_csv(history)
     table = compare.comparison(summaries)
     picked = compare.pick(table)
     s0 = summaries[0]
@@ -73,7 +74,7 @@ def run(cfg: Config) -> None:
     art = Artifacts.of(cfg)
     with atomic_dir(art.curves_dir) as tmp:
         for method, fold in histories:
-            history = art.finetuned(method, fold) / "history.csv"
+            history = art.fold_file(method, fold, "history")
             shutil.copyfile(history, tmp / art.curves(method, fold).name)
     print(table.drop(columns="key").to_string(index=False, float_format="%.2f"))
     print(

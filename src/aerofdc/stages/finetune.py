@@ -1,32 +1,21 @@
 """Fine-tune VGG16-FDC on one augmentation method x cross-validation fold, resumably.
 
-A fold's directory (models/finetune/<method>/fold<k>/) holds:
-- `last.ckpt`: Lightning checkpoint after the latest epoch, with the per-epoch history and a
-  fingerprint of everything that shapes training (config, SDI store, folds, index map);
-- `history.csv`: one row per epoch (train/val/test loss, accuracy, macro-F1);
-- `model.pt`: the last epoch's net as a model file (aerofdc.nets.modelfile), what later stages use;
-- `summary.json`: the fold's numbers (the paper's Table 4 accuracy among them);
-- `curves.png`: the training curves.
-An interrupted fold resumes from `last.ckpt` with its history, but only when the fingerprint
-matches; after a config change it starts afresh.
+A fold's directory (models/finetune/<method>/fold<k>/, artifacts.FOLD_FILES) holds
+`last.ckpt` (Lightning's, after the latest epoch, with the history and the fingerprint of
+aerofdc.nets.checkpoint: an interrupted fold resumes from it only when that matches),
+`history.csv` (one row per epoch), `model.pt` (the last epoch's net, what later stages use),
+`summary.json` (the fold's numbers, Table 4's accuracy among them) and `curves.png`.
 
-Under DDP (`train.strategy`, `train.devices`, `train.num_nodes`) every rank runs this whole
-stage: Lightning's launcher re-runs the command line for ranks 1.., SLURM (srun, submitit) and
-torchrun start every rank themselves; one design holds for all three. Rank 0 alone writes the
-fold's files and logs to MLflow; the other ranks train beside it and open no MLflow run.
-ddp_spawn was measured and left out: it starts fresh workers for every fit (one smoke fold
-here: 104 s against ddp's 77 s, one process 47 s), runs EpochEnd in them, outside the MLflow
-run (its closure cannot even be pickled), and hands no history back to the stage.
+Under DDP (`train.strategy`, `.devices`, `.num_nodes`) every rank runs this whole stage, and
+rank 0 alone writes the fold's files and logs to MLflow (docs/scaling.md).
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import logging
 import time
-from pathlib import Path
 from statistics import fmean
 from typing import Any
 
@@ -37,11 +26,12 @@ import torch
 
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
-from aerofdc.config import Config, tracked
+from aerofdc.config import Config
 from aerofdc.data.datamodule import datamodule_for
-from aerofdc.data.faults import CLASS_NAMES, N_CLASSES, majority_rate
+from aerofdc.data.faults import N_CLASSES, majority_rate
 from aerofdc.errors import InputError
-from aerofdc.io import sha256_file, write_text
+from aerofdc.io import write_text
+from aerofdc.nets.checkpoint import fingerprint, input_files, resumable, training_config
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import (
@@ -50,7 +40,6 @@ from aerofdc.nets.train import (
     ddp_rank,
     fdc_module,
     make_trainer,
-    read_checkpoint_extra,
     table4_accuracy,
 )
 from aerofdc.report.training_figures import plot_training_curves
@@ -58,57 +47,20 @@ from aerofdc.report.training_figures import plot_training_curves
 log = logging.getLogger(__name__)
 
 
-def input_files(cfg: Config, method: str) -> list[Path]:
-    art = Artifacts.of(cfg)
-    return [art.sdi / "sdi.npy", art.sdi / "labels.npy", art.folds, art.index_map(method)]
-
-
-def training_config(cfg: Config, method: str, fold: int) -> dict[str, Any]:
-    """Everything that shapes what a fold learns (logged to MLflow, fingerprinted); runtime-only
-    settings (config.RUNTIME) may change on resume."""
-    cv = tracked(cfg.cv, leaving_out=("folds", "fold"))
-    return {
-        "method": method,
-        "fold": fold,
-        "image_size": cfg.augment.image_size,
-        "model": tracked(cfg.model),
-        "train": tracked(cfg.train),
-        "cv": cv,
-    }
-
-
-def fingerprint(cfg: Config, method: str, fold: int) -> str:
-    h = hashlib.sha256(json.dumps(training_config(cfg, method, fold), sort_keys=True).encode())
-    for path in input_files(cfg, method):
-        h.update(sha256_file(path).encode() if path.is_file() else b"missing")
-    return h.hexdigest()
-
-
-def _resumable(checkpoint: Path, expected: str, chief: bool) -> dict[str, Any] | None:
-    if not checkpoint.is_file():
-        return None
-    extra = read_checkpoint_extra(checkpoint)
-    if extra and extra.get("fingerprint") == expected:
-        return extra
-    if chief:  # every DDP rank comes to the same answer; rank 0 says it and removes the file
-        print(f"finetune: {checkpoint}: made with another config or data; this fold starts afresh")
-        checkpoint.unlink(missing_ok=True)
-    return None
-
-
 def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> dict[str, Any] | None:
     """Train (or resume) one fold; returns its summary. Call inside a parent MLflow run. A DDP
     rank other than 0 (`chief` false) trains beside rank 0, writes and logs nothing: None."""
-    out = Artifacts.of(cfg).finetuned(method, fold)
+    art = Artifacts.of(cfg)
+    out = art.finetuned(method, fold)
     out.mkdir(parents=True, exist_ok=True)
-    checkpoint = out / "last.ckpt"
+    checkpoint = art.fold_file(method, fold, "checkpoint")
     for path in input_files(cfg, method):
         if not path.is_file():
             raise InputError(f"{path}: missing; run the stages before finetune (dvc repro)")
     splitter, t = cfg.cv.splitter, cfg.train
     datamodule = datamodule_for(cfg, method, fold)
     expected = fingerprint(cfg, method, fold)
-    resumed = _resumable(checkpoint, expected, chief)
+    resumed = resumable(checkpoint, expected, chief)
     L.seed_everything(t.seed + fold, verbose=False)
     net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
@@ -133,7 +85,9 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
                     {k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"])
                 )
             logged = len(history)
-            write_text(out / "history.csv", pd.DataFrame(history).to_csv(index=False))
+            write_text(
+                art.fold_file(method, fold, "history"), pd.DataFrame(history).to_csv(index=False)
+            )
 
         trainer = make_trainer(
             t,
@@ -182,26 +136,15 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
             "mlflow_run_id": run.info.run_id,
         }
         save_model_file(
-            out / "model.pt",
+            art.fold_file(method, fold, "model"),
             module.net,
-            ModelMeta(
-                augment_method=method,
-                image_size=cfg.augment.image_size,
-                mean=cfg.model.mean,
-                std=cfg.model.std,
-                class_names=CLASS_NAMES,
-                arch=cfg.model.arch,
-                width=cfg.model.width,
-                weights=weights,
-                splitter=splitter,
-                fold=fold,
-            ),
+            ModelMeta.of(cfg, method, weights=weights, splitter=splitter, fold=fold),
         )
-        write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        write_text(art.fold_file(method, fold, "summary"), json.dumps(summary, indent=2) + "\n")
         plot_training_curves(
             pd.DataFrame(history),
             f"{method}, fold {fold} ({splitter} folds, {weights} init)",
-            out / "curves.png",
+            art.fold_file(method, fold, "curves"),
         )
         # the last epoch's numbers under their own names: the per-epoch series keep their steps
         mlflow.log_metrics(
@@ -212,8 +155,8 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
                 **{f"last_{k}": summary[k] for k in ("val_acc", "val_f1", "test_acc", "test_f1")},
             }
         )
-        for name in ("summary.json", "history.csv", "curves.png"):
-            mlflow.log_artifact(str(out / name))
+        for part in ("summary", "history", "curves"):
+            mlflow.log_artifact(str(art.fold_file(method, fold, part)))
     return summary
 
 
