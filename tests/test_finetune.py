@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import signal
@@ -21,7 +22,7 @@ from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.nets.model import build_vgg16_fdc
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.nets.train import EpochEnd, FdcModule, fdc_module, make_trainer
+from aerofdc.nets.train import EpochEnd, FdcModule, make_trainer
 
 FOLD = Path("models/finetune/all_tile/fold0")
 
@@ -180,10 +181,9 @@ def test_a_resumed_fold_is_the_fold_it_replaces(smoke_run, tmp_path):
 
     def fit(stop_after: int | None = None, resume: bool = False) -> FdcModule:
         L.seed_everything(0, verbose=False)
-        module = fdc_module(
+        module = FdcModule(
             build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout),
-            cfg.train,
-            seed=7,
+            dataclasses.replace(cfg.train, seed=7),
         )
         callbacks = [
             EpochEnd(checkpoint, lambda history: None, {}),

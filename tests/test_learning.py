@@ -24,7 +24,7 @@ from aerofdc.data.faults import N_CLASSES, majority_rate
 from aerofdc.data.sdi import N_COLUMNS, N_ROWS
 from aerofdc.nets.model import build_vgg16_fdc, init_weights
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
-from aerofdc.nets.train import fdc_module, make_trainer
+from aerofdc.nets.train import FdcModule, make_trainer
 from aerofdc.pruning.prune import CRITERIA
 from aerofdc.pruning.retrain import prune_and_finetune
 
@@ -92,7 +92,7 @@ def learnt(tmp_path_factory) -> Learnt:
     L.seed_everything(t.seed, verbose=False)
     net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     init_weights(net, cfg.model.weights)
-    module = fdc_module(net, t, seed=t.seed)
+    module = FdcModule(net, t)
     started = time.perf_counter()
     make_trainer(t, progress=False, root=root).fit(module, datamodule=datamodule)
     seconds = time.perf_counter() - started

@@ -15,6 +15,7 @@ trained on the train and validation windows of a splitter's fold and predicts cl
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from aerofdc.nets.baselines import ShallowSdiCnn, boosting, row_features
 from aerofdc.nets.evaluate import predict
 from aerofdc.nets.model import build_vgg16_fdc, init_weights
 from aerofdc.nets.modelfile import ModelMeta, load_model_file
-from aerofdc.nets.train import fdc_module, fit
+from aerofdc.nets.train import FdcModule, fit
 
 
 class Kind(ABC):
@@ -74,7 +75,7 @@ class Kind(ABC):
         """`net` trained with the train recipe (`changes` override single settings)."""
         t = self.cfg.train
         L.seed_everything(t.seed, verbose=False)
-        return fit(fdc_module(net, t, **changes), dm, t, epochs).net.eval()
+        return fit(FdcModule(net, dataclasses.replace(t, **changes)), dm, t, epochs).net.eval()
 
 
 def vgg16_epochs(cfg: Config) -> int:

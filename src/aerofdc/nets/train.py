@@ -56,35 +56,13 @@ warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*
 
 
 class FdcModule(L.LightningModule):
-    def __init__(
-        self,
-        net: nn.Module,
-        *,
-        num_classes: int,
-        optimizer: str,
-        lr: float,
-        momentum: float,
-        weight_decay: float,
-        scheduler: str = "none",
-        warmup_fraction: float = 0.0,
-        label_smoothing: float = 0.0,
-        channels_last: bool = False,
-        seed: int = 0,
-    ):
+    """A net trained by the recipe of a `Train` section (optimizer, lr, schedule, smoothing,
+    channels_last, seed; dataclasses.replace changes single settings, e.g. the shallow
+    baseline's own optimiser), with accuracy, macro-F1 and loss per split in `history`."""
+
+    def __init__(self, net: nn.Module, recipe: Train, num_classes: int = N_CLASSES):
         super().__init__()
-        self.net = net
-        self.optimizer, self.lr, self.momentum, self.weight_decay = (
-            optimizer,
-            lr,
-            momentum,
-            weight_decay,
-        )
-        self.scheduler, self.warmup_fraction, self.label_smoothing = (
-            scheduler,
-            warmup_fraction,
-            label_smoothing,
-        )
-        self.channels_last, self.seed = channels_last, seed
+        self.net, self.recipe = net, recipe
         # ModuleDict keys must not shadow nn.Module attributes ("train" is a method)
         self.metrics = nn.ModuleDict(
             {
@@ -101,7 +79,7 @@ class FdcModule(L.LightningModule):
         self.history: list[dict[str, float]] = []
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        if self.channels_last:
+        if self.recipe.channels_last:
             images = images.contiguous(memory_format=torch.channels_last)
         return self.net(images)
 
@@ -116,7 +94,7 @@ class FdcModule(L.LightningModule):
         images, labels = batch
         logits = self(images)
         # label smoothing shapes the training loss only; val/test losses stay plain cross-entropy
-        smoothing = self.label_smoothing if split == "train" else 0.0
+        smoothing = self.recipe.label_smoothing if split == "train" else 0.0
         loss = nn.functional.cross_entropy(logits, labels, label_smoothing=smoothing)
         self._loss(split).update(loss.detach(), weight=len(labels))
         self._metrics(split).update(logits.detach(), labels)
@@ -126,7 +104,9 @@ class FdcModule(L.LightningModule):
         # Dropout draws from the global generator: seeded per epoch, a resumed fold draws the
         # masks the uninterrupted one would (the shuffle is per epoch too: data.EpochShuffle);
         # each DDP rank draws its own masks (rank 0's are those of a single process).
-        torch.manual_seed(self.seed * 100_003 + self.current_epoch + 10_007 * self.global_rank)
+        torch.manual_seed(
+            self.recipe.seed * 100_003 + self.current_epoch + 10_007 * self.global_rank
+        )
 
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         loss = self._score("train", batch)
@@ -157,34 +137,29 @@ class FdcModule(L.LightningModule):
         )
 
     def _optimizer(self) -> torch.optim.Optimizer:
-        params = self.net.parameters()
-        if self.optimizer == "sgd":
+        r, params = self.recipe, self.net.parameters()
+        if r.optimizer == "sgd":
             return torch.optim.SGD(
-                params, lr=self.lr, momentum=self.momentum, weight_decay=self.weight_decay
+                params, lr=r.lr, momentum=r.momentum, weight_decay=r.weight_decay
             )
-        if (
-            self.optimizer == "adam"
-        ):  # decoupled weight decay (AdamW); equal to Adam at weight_decay 0
-            return torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
+        if r.optimizer == "adam":  # decoupled weight decay (AdamW); Adam's at weight_decay 0
+            return torch.optim.AdamW(params, lr=r.lr, weight_decay=r.weight_decay)
         raise ValueError(
-            f"train.optimizer: unknown {self.optimizer!r}; known: {', '.join(OPTIMIZERS)}"
+            f"train.optimizer: unknown {r.optimizer!r}; known: {', '.join(OPTIMIZERS)}"
         )
 
     def configure_optimizers(self) -> torch.optim.Optimizer | OptimizerLRSchedulerConfig:
-        optimizer = self._optimizer()
-        if self.scheduler == "none":
+        r, optimizer = self.recipe, self._optimizer()
+        if r.scheduler == "none":
             return optimizer
         steps = max(1, int(self.trainer.estimated_stepping_batches))
-        warmup = self.warmup_fraction
         schedule: torch.optim.lr_scheduler.LRScheduler
-        if (
-            self.scheduler == "onecycle"
-        ):  # lr rises to train.lr over the warm-up share, then anneals
+        if r.scheduler == "onecycle":  # lr rises to train.lr over the warm-up share, then anneals
             schedule = torch.optim.lr_scheduler.OneCycleLR(
-                optimizer, max_lr=self.lr, total_steps=steps, pct_start=max(warmup, 1e-3)
+                optimizer, max_lr=r.lr, total_steps=steps, pct_start=max(r.warmup_fraction, 1e-3)
             )
-        elif self.scheduler == "cosine":  # linear warm-up, then cosine decay to zero
-            rise = max(1, round(warmup * steps))
+        elif r.scheduler == "cosine":  # linear warm-up, then cosine decay to zero
+            rise = max(1, round(r.warmup_fraction * steps))
 
             def factor(step: int) -> float:
                 if step < rise:
@@ -195,9 +170,8 @@ class FdcModule(L.LightningModule):
 
             schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
         else:
-            raise ValueError(
-                f"train.scheduler: unknown {self.scheduler!r}; known: {', '.join(SCHEDULERS)}"
-            )
+            known = ", ".join(SCHEDULERS)
+            raise ValueError(f"train.scheduler: unknown {r.scheduler!r}; known: {known}")
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
@@ -205,23 +179,6 @@ class FdcModule(L.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         self.history = list(checkpoint.get("aerofdc_history", []))
-
-
-def fdc_module(net: nn.Module, t: Train, **changes: Any) -> FdcModule:
-    """An FdcModule with the recipe of `t` (train config section); `changes` override single
-    settings, e.g. the shallow baseline's own optimiser and lr."""
-    recipe: dict[str, Any] = {
-        "optimizer": t.optimizer,
-        "lr": t.lr,
-        "momentum": t.momentum,
-        "weight_decay": t.weight_decay,
-        "scheduler": t.scheduler,
-        "warmup_fraction": t.warmup_fraction,
-        "label_smoothing": t.label_smoothing,
-        "channels_last": t.channels_last,
-        "seed": t.seed,
-    }
-    return FdcModule(net, num_classes=N_CLASSES, **(recipe | changes))
 
 
 class EpochEnd(L.Callback):

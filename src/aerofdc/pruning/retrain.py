@@ -3,6 +3,7 @@ prune and fine-tune steps): what every Optuna trial and every fold of the prune 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import torch
 from aerofdc.config import Config
 from aerofdc.data.datamodule import SdiDataModule
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.nets.train import fdc_module, fit
+from aerofdc.nets.train import FdcModule, fit
 from aerofdc.pruning.prune import importance_for, prune
 
 
@@ -39,6 +40,6 @@ def prune_and_finetune(
     prune(net, importance, ratio, torch.zeros(1, 1, size, size), cfg.prune.min_channels)
     net.train()  # Lightning keeps each submodule's mode: dropout must be on for fine-tuning
     t = cfg.train
-    module = fdc_module(net, t, lr=cfg.prune.lr or t.lr)
+    module = FdcModule(net, dataclasses.replace(t, lr=cfg.prune.lr or t.lr))
     fit(module, datamodule, t, epochs, progress=False)
     return net, module.history

@@ -41,7 +41,7 @@ from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.folds import check_ablate_splitters
 from aerofdc.io import write_text
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
-from aerofdc.nets.train import FdcModule, check_training, fdc_module, fit
+from aerofdc.nets.train import FdcModule, check_training, fit
 
 ROOT = Path(__file__).resolve().parents[2]
 ABLATE_DIR = Path("data") / "ablate"
@@ -126,7 +126,7 @@ def train_fold0(cfg: Config, splitter: str) -> dict[str, float]:
     L.seed_everything(t.seed, verbose=False)
     net = build_vgg16_fdc(width=cfg.model.width, arch=cfg.model.arch, dropout=cfg.model.dropout)
     init_weights(net, cfg.model.weights)
-    module = fdc_module(net, t)
+    module = FdcModule(net, t)
     started = time.perf_counter()
     fit(module, datamodule, t, callbacks=[_Progress(splitter)], progress=False)
     seconds = time.perf_counter() - started

@@ -13,6 +13,7 @@ rank 0 alone writes the fold's files and logs to MLflow (docs/scaling.md).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import logging
 import time
@@ -36,9 +37,9 @@ from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import (
     EpochEnd,
+    FdcModule,
     check_training,
     ddp_rank,
-    fdc_module,
     make_trainer,
     table4_accuracy,
 )
@@ -64,7 +65,7 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
     L.seed_everything(t.seed + fold, verbose=False)
     net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
     weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
-    module = fdc_module(net, t, seed=t.seed + fold)
+    module = FdcModule(net, dataclasses.replace(t, seed=t.seed + fold))
     tags = {
         "method": method,
         "fold": str(fold),
