@@ -3,6 +3,7 @@ that make it correct (each rank's share of the data, rank 0 alone writing and lo
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -16,7 +17,7 @@ from lightning.pytorch.utilities import rank_zero
 from lightning_utilities.core import rank_zero as utils_rank_zero
 from test_learning import EPOCHS, MIN_TEST_ACC, synthetic_store
 
-from aerofdc.config import Train
+from aerofdc.config import compose, validate
 from aerofdc.data.datamodule import EpochShuffle
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.nets.modelfile import load_model_file
@@ -44,8 +45,9 @@ def test_a_lone_process_is_rank_0_and_a_launched_rank_its_own(monkeypatch):
         monkeypatch.setattr(
             module.rank_zero_only, "rank", getattr(module.rank_zero_only, "rank", 0)
         )
-    assert ddp_rank(Train(accelerator="cpu")) == 0
-    ddp = Train(accelerator="cpu", strategy="ddp", devices=2)
+    lone = dataclasses.replace(validate(compose("smoke")).train, accelerator="cpu")
+    assert ddp_rank(lone) == 0
+    ddp = dataclasses.replace(lone, strategy="ddp", devices=2)
     assert ddp_rank(ddp) == 0  # the launcher, before it starts rank 1
     monkeypatch.setenv("LOCAL_RANK", "1")
     assert ddp_rank(ddp) == 1  # what Lightning's launcher starts

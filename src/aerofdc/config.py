@@ -1,8 +1,11 @@
 """Configuration: compose conf/ with Hydra and type it against the schema below.
 
-`conf/` is the single source of truth. DVC stages read `params.yaml`, its composition for
-the default profile (aerofdc.params, i.e. `make params`). `validate` checks what the schema
-alone can tell (unknown keys, types, impossible numbers); the names and limits that belong to
+`conf/` is the single source of truth: every default is written there once (conf/config.yaml
+for the sections, conf/aircraft and conf/flights over the per-item defaults below), and the
+schema's sections hold types and ranges only (`setting`). DVC stages read `params.yaml`, its
+composition for the default profile (aerofdc.params, i.e. `make params`). `validate` checks
+what the schema alone can tell (unknown or missing keys, types, each field's range, settings
+that must agree); the names and limits that belong to
 one part of the code (JSBSim models, pilots, augmentation methods, splitters, archs,
 optimisers, criteria, the SDI window) are checked by the module that owns them, with `check`,
 when a stage that uses them starts, and all of them by `make params`. Either way a bad value
@@ -89,177 +92,224 @@ class Flight:
     go_around_ft: float = 50.0
 
 
+@dataclass(frozen=True)
+class Range:
+    """The values a number may take: a low and a high bound, each closed or open (either may be
+    absent); `null`: None too. A field's range is checked by `validate`, beside the field."""
+
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+    null: bool = False
+
+    def holds(self, value: Any) -> bool:
+        if value is None:
+            return self.null
+        if self.low is not None and (value <= self.low if self.open_low else value < self.low):
+            return False
+        return self.high is None or (value < self.high if self.open_high else value <= self.high)
+
+    def says(self) -> str:
+        if self.low is not None and self.high is not None:
+            left, right = "(" if self.open_low else "[", ")" if self.open_high else "]"
+            text = f"must lie in {left}{self.low:g}, {self.high:g}{right}"
+        elif self.low is not None:
+            text = f"must be {'>' if self.open_low else '>='} {self.low:g}"
+        else:
+            text = f"must be {'<' if self.open_high else '<='} {self.high:g}"
+        return text + (" or null" if self.null else "")
+
+
+def at_least(low: float, null: bool = False) -> Range:
+    return Range(low, null=null)
+
+
+def above(low: float, null: bool = False) -> Range:
+    return Range(low, open_low=True, null=null)
+
+
+def fraction(open_low: bool = False, open_high: bool = True, null: bool = False) -> Range:
+    """A share: [0, 1) unless said otherwise."""
+    return Range(0, 1, open_low, open_high, null)
+
+
+def setting(*, runtime: bool = False, check: Range | None = None) -> Any:
+    """A field of a section that conf/config.yaml states in full: no default here (the YAML's
+    is the one; a key missing there is an error naming it). `runtime`: it changes how fast or
+    where a stage runs, never what it computes (RUNTIME); `check`: the range its value must
+    lie in."""
+    metadata: dict[str, Any] = dict(RUNTIME) if runtime else {}
+    if check is not None:
+        metadata["check"] = check
+    return field(metadata=metadata)
+
+
+# The sections conf/config.yaml states in full, with their defaults and what each setting
+# means: the fields below are types and ranges only.
 @dataclass
 class Envelope:
-    min_agl_m: float = 3.0
-    alpha_max_deg: float = 18.0
-    bank_max_deg: float = 60.0
-    pitch_max_deg: float = 30.0
-    speed_min_mps: float = 35.0
+    min_agl_m: float
+    alpha_max_deg: float
+    bank_max_deg: float
+    pitch_max_deg: float
+    speed_min_mps: float
 
 
 @dataclass
 class Simulate:
-    seed: int = 0
-    workers: int = field(default=2, metadata=RUNTIME)  # same data with 1 or 2 (a test)
-    control_hz: int = 30
-    settle_s: float = 20.0
-    envelope: Envelope = field(default_factory=Envelope)
+    seed: int
+    workers: int = setting(runtime=True, check=at_least(1))  # same data with 1 or 2 (a test)
+    control_hz: int = setting()
+    settle_s: float = setting(check=at_least(0))
+    envelope: Envelope = setting()
 
 
 @dataclass
 class Inject:
-    seed: int = 1
-    block_s: float = 60.0
-    min_duration_s: float = 10.0
+    seed: int
+    block_s: float
+    min_duration_s: float
 
 
 @dataclass
 class Sdi:
     # The window is the paper's fixed Delta T = 30 s (aerofdc.data.sdi.WINDOW_S): the SDI's 31
     # columns, the detector and every model file assume it, so it is not a setting.
-    stride_s: float = 5.0
-    min_fault_s: float = 2.0
-    segment_s: float = 300.0
+    stride_s: float = setting(check=above(0))
+    min_fault_s: float = setting()
+    segment_s: float = setting()
 
 
 @dataclass
 class Augment:
-    methods: list[str] = field(default_factory=list)  # names of aerofdc.data.augment.METHODS
-    image_size: int = 224  # the paper's VGG16 input
+    methods: list[str]  # names of aerofdc.data.augment.METHODS (conf/augment/)
+    image_size: int
 
 
 @dataclass
 class Model:
-    arch: str = "vgg16"  # vgg16 (the paper's) | vgg16_bn (a BatchNorm2d after every conv)
-    width: float = 1.0  # channel multiplier of every layer; 1.0 is the paper's VGG16
-    dropout: float = 0.5  # of both hidden Linears (torchvision's 0.5)
-    weights: str = "imagenet"  # imagenet | random | auto (ImageNet, else random, recorded)
-    # The net's input normalisation: ImageNet's RGB mean and std averaged, the grey-level
-    # equivalent of what its pretrained weights expect.
-    mean: float = 0.449
-    std: float = 0.226
+    arch: str
+    width: float = setting(check=fraction(open_low=True, open_high=False))
+    dropout: float = setting(check=fraction())
+    weights: str = setting()
+    mean: float = setting()
+    std: float = setting(check=above(0))
 
 
 @dataclass
 class Train:
-    optimizer: str = "sgd"  # sgd | adam
-    lr: float = 1e-4
-    momentum: float = 0.9  # SGD only
-    weight_decay: float = 0.0  # SGD's L2; Adam's is decoupled (AdamW)
-    scheduler: str = "none"  # none (the paper's constant lr) | onecycle | cosine, stepped per batch
-    warmup_fraction: float = 0.0  # share of the steps the lr rises over (onecycle, cosine)
-    label_smoothing: float = 0.0
-    batch_size: int = 100
-    epochs: int = 50
-    # training batches per epoch (Lightning's limit_train_batches); None: every batch (the
-    # paper's). A cap changes what is learned: a test of the full-width paths on a CPU sets it
-    limit_batches: int | None = None
-    seed: int = 0
-    accelerator: str = field(default="auto", metadata=RUNTIME)  # Lightning's: a GPU if any
-    strategy: str = "auto"  # auto | ddp (aerofdc.nets.train.STRATEGIES)
-    devices: Any = 1  # per node: a number or "auto" (OmegaConf 2.3 types no int | str)
-    num_nodes: int = 1
-    precision: str = "32-true"  # Lightning precision, e.g. bf16-mixed on a GPU
-    channels_last: bool = False
-    threads: int = field(default=0, metadata=RUNTIME)  # torch CPU threads; 0 = one per core
-    eval_batch_size: int = field(default=500, metadata=RUNTIME)
+    optimizer: str
+    lr: float = setting(check=above(0))
+    momentum: float = setting()
+    weight_decay: float = setting(check=at_least(0))
+    scheduler: str = setting()
+    warmup_fraction: float = setting(check=fraction())
+    label_smoothing: float = setting(check=fraction())
+    batch_size: int = setting(check=at_least(1))
+    epochs: int = setting(check=at_least(1))
+    limit_batches: int | None = setting(check=at_least(1, null=True))
+    seed: int = setting()
+    accelerator: str = setting(runtime=True)
+    strategy: str = setting()
+    devices: Any = setting()  # a number or "auto" (OmegaConf 2.3 types no int | str)
+    num_nodes: int = setting()
+    precision: str = setting()
+    channels_last: bool = setting()
+    threads: int = setting(runtime=True, check=at_least(0))
+    eval_batch_size: int = setting(runtime=True, check=at_least(1))
 
 
 @dataclass
 class Cv:
-    splitter: str = "random"  # random (the paper's) | grouped (whole flight segments)
-    n_folds: int = 5
-    folds: list[int] = field(default_factory=lambda: [0, 1, 2, 3, 4])  # the folds trained
-    fold: int | None = None  # one fold only (a DVC matrix entry or a Hydra sweep)
-    seed: int = 0
-    val_fraction: float = 0.1  # of each fold's training part, for model selection
+    splitter: str
+    n_folds: int = setting(check=at_least(2))
+    folds: list[int] = setting()
+    fold: int | None = setting()
+    seed: int = setting()
+    val_fraction: float = setting(check=fraction(open_low=True))
 
 
 @dataclass
 class Prune:
-    criteria: list[str] = field(default_factory=lambda: ["random", "l1", "l2", "taylor"])
-    ratio: float | None = None  # share of channels removed per layer; null: tuned by Optuna
-    taylor_batches: int = 10  # training batches the Taylor scores average over
-    epochs: int = 10  # fine-tuning after pruning, on the same fold's training part
-    lr: float | None = None  # of that fine-tuning (and of the tuning trials); null: train.lr
-    min_channels: int = 4  # every pruned layer keeps at least this many channels
+    criteria: list[str]  # conf/prune/
+    ratio: float | None = setting(check=fraction(null=True))
+    taylor_batches: int = setting(check=at_least(1))
+    epochs: int = setting(check=at_least(1))
+    lr: float | None = setting(check=above(0, null=True))
+    min_channels: int = setting(check=at_least(1))
 
 
 @dataclass
 class Tune:
-    trials: int = 20  # complete Optuna trials per criterion (a rerun adds only the missing ones)
-    startup_trials: int = 10  # random trials before TPE models the objective (Optuna's default)
-    epochs: int = 2  # fine-tuning per trial before it is scored on fold 0's validation part
-    train_fraction: float = 1.0  # share of fold 0's training windows a trial fine-tunes on
-    ratio_min: float = 0.80
-    ratio_max: float = 0.97
-    # parameter budget as a share of the unpruned net: the paper's 1,387,333 of 134,300,362
-    param_budget_fraction: float = 0.01033
-    objective: str = "accuracy"  # accuracy (under the budget) | pareto (accuracy vs latency)
-    # a PostgreSQL URL shares one study among workers
-    storage: str = field(default="sqlite:///optuna.db", metadata=RUNTIME)
-    seed: int = 0
-    # 0: the prune stage's own worker (tunes, waits for the other workers' trials, prunes);
-    # 1, 2, ...: an extra worker on the same study that only runs trials (its own random draws)
-    worker: int = field(default=0, metadata=RUNTIME)
+    trials: int = setting(check=at_least(1))
+    startup_trials: int = setting(check=at_least(1))
+    epochs: int = setting(check=at_least(1))
+    train_fraction: float = setting(check=fraction(open_low=True, open_high=False))
+    ratio_min: float = setting()
+    ratio_max: float = setting()
+    param_budget_fraction: float = setting(check=fraction(open_low=True, open_high=False))
+    objective: str = setting()
+    storage: str = setting(runtime=True)
+    seed: int = setting()
+    worker: int = setting(runtime=True, check=at_least(0))
 
 
 @dataclass
 class Evaluate:
-    latency_runs: int = 50  # timed forward passes per measurement (batch 1); the median is kept
-    latency_warmup: int = 10
-    latency_sizes: list[int] = field(default_factory=lambda: [224])  # besides the trained size
-    onnx: bool = True  # also time the pruned net exported to ONNX in onnxruntime
-    threads: int = 0  # torch CPU threads for latency; 0 = one per core
-    registered_model: str = "aerofdc-vgg16-fdc"
-    alias: str = "best"
+    latency_runs: int = setting(check=at_least(1))
+    latency_warmup: int = setting(check=at_least(0))
+    latency_sizes: list[int] = setting()
+    onnx: bool = setting()
+    threads: int = setting()
+    registered_model: str = setting()
+    alias: str = setting()
 
 
 @dataclass
 class Gradcam:
-    # 1-based conv positions (paper Fig. 8)
-    layers: list[int] = field(default_factory=lambda: [1, 2, 6, 10, 13])
-    method: str = "gradcam"  # gradcam | gradcam++
-    windows_per_class: int = 20  # fold-0 test windows explained per fault class
-    target: str = "label"  # label (explain the true class) | predicted
-    seed: int = 0  # which windows of each class are drawn
+    layers: list[int]
+    method: str
+    windows_per_class: int = setting(check=at_least(1))
+    target: str = setting()
+    seed: int = setting()
 
 
 @dataclass
 class Generalize:
-    models: list[str] = field(default_factory=lambda: ["vgg16", "shallow_cnn", "boosting"])
-    # the VGG16 nets it trains for the grouped and leave-one-aircraft-out splits (None: the
-    # finetune stage's train.epochs; the random split's net is finetune's own)
-    vgg16_epochs: int | None = None
-    shallow_epochs: int = 30  # the shallow-CNN baseline (prior art), Adam
-    shallow_lr: float = 1e-3
-    fresh_seed: int = (
-        1  # turbulence, noise and fault seed of the fresh flights (the pipeline uses 0)
-    )
-    clean_seed: int = 2  # the fault-free flights' turbulence and noise (for false alarms per hour)
-    flight_scale: float = 1.0  # the fresh and fault-free flights fly this share of each duration
+    models: list[str]
+    vgg16_epochs: int | None = setting(check=at_least(1, null=True))
+    shallow_epochs: int = setting(check=at_least(1))
+    shallow_lr: float = setting()
+    fresh_seed: int = setting()
+    clean_seed: int = setting()
+    flight_scale: float = setting(check=fraction(open_low=True, open_high=False))
 
 
 @dataclass
 class Ablate:
-    splitters: list[str] = field(default_factory=lambda: ["random", "grouped"])  # fold 0 of each
-    # one JSON file per setting done (a rerun skips those)
-    rows: str = field(default="data/ablate/rows", metadata=RUNTIME)
+    splitters: list[str]
+    rows: str = setting(runtime=True)
 
 
 @dataclass
 class Tracking:
-    uri: str = "sqlite:///mlflow.db"  # MLFLOW_TRACKING_URI in the environment wins
-    experiment: str = "aerofdc"
-    parent_run: str | None = None  # a run id the stage's (or a sweep's) parent run nests under
+    uri: str
+    experiment: str
+    parent_run: str | None
+
+    @classmethod
+    def default(cls) -> Tracking:
+        """conf/config.yaml's tracking section: where runs go when no params.yaml says."""
+        conf = cast(DictConfig, OmegaConf.load(CONF_DIR / "config.yaml"))
+        return cls(**cast(dict[str, Any], OmegaConf.to_container(conf.tracking)))
 
 
 @dataclass
 class Paths:
-    data: str = "data"
-    models: str = "models"
-    reports: str = "reports"
+    data: str
+    models: str
+    reports: str
 
 
 @dataclass
@@ -267,21 +317,21 @@ class Config:
     profile: str
     aircraft: dict[str, Aircraft]
     flights: dict[str, Flight]
-    paths: Paths = field(default_factory=Paths, metadata=RUNTIME)  # DVC tracks the files
-    simulate: Simulate = field(default_factory=Simulate)
-    inject: Inject = field(default_factory=Inject)
-    sdi: Sdi = field(default_factory=Sdi)
-    augment: Augment = field(default_factory=Augment)
-    model: Model = field(default_factory=Model)
-    train: Train = field(default_factory=Train)
-    cv: Cv = field(default_factory=Cv)
-    prune: Prune = field(default_factory=Prune)
-    tune: Tune = field(default_factory=Tune)
-    evaluate: Evaluate = field(default_factory=Evaluate)
-    gradcam: Gradcam = field(default_factory=Gradcam)
-    generalize: Generalize = field(default_factory=Generalize)
-    ablate: Ablate = field(default_factory=Ablate)
-    tracking: Tracking = field(default_factory=Tracking, metadata=RUNTIME)
+    paths: Paths = setting(runtime=True)  # DVC tracks the files
+    simulate: Simulate = setting()
+    inject: Inject = setting()
+    sdi: Sdi = setting()
+    augment: Augment = setting()
+    model: Model = setting()
+    train: Train = setting()
+    cv: Cv = setting()
+    prune: Prune = setting()
+    tune: Tune = setting()
+    evaluate: Evaluate = setting()
+    gradcam: Gradcam = setting()
+    generalize: Generalize = setting()
+    ablate: Ablate = setting()
+    tracking: Tracking = setting(runtime=True)
 
     def folds_to_run(self) -> list[int]:
         return self.cv.folds if self.cv.fold is None else [self.cv.fold]
@@ -335,6 +385,7 @@ def validate(raw: DictConfig | ListConfig | dict[str, Any]) -> Config:
         key = getattr(e, "full_key", None) or "config"
         reason = str(e).splitlines()[0]
         raise ConfigError(f"{key}: {reason}") from None
+    _check_ranges(cfg)
     check(
         cfg.profile in PROFILES,
         "profile",
@@ -351,18 +402,13 @@ def validate(raw: DictConfig | ListConfig | dict[str, Any]) -> Config:
                 f"{k}.envelope.{limit}",
                 f"unknown limit; known: {', '.join(sorted(envelope_names))}",
             )
-    s = cfg.simulate
-    check(s.workers >= 1, "simulate.workers", f"must be >= 1, got {s.workers}")
-    check(s.settle_s >= 0, "simulate.settle_s", f"must be >= 0, got {s.settle_s}")
-    sdi, inj = cfg.sdi, cfg.inject
-    check(sdi.stride_s > 0, "sdi.stride_s", f"must be > 0, got {sdi.stride_s}")
+    inj = cfg.inject
     check(
         0 < inj.min_duration_s < inj.block_s,
         "inject.min_duration_s",
         f"must lie in (0, inject.block_s={inj.block_s}), got {inj.min_duration_s}",
     )
-    aug = cfg.augment
-    check(len(aug.methods) > 0, "augment.methods", "no augmentation method configured")
+    check(len(cfg.augment.methods) > 0, "augment.methods", "no augmentation method configured")
     _validate_training(cfg)
     for name, f in cfg.flights.items():
         k = f"flights.{name}"
@@ -387,32 +433,21 @@ def validate(raw: DictConfig | ListConfig | dict[str, Any]) -> Config:
     return cfg
 
 
+def _check_ranges(section: Any, prefix: str = "") -> None:
+    """Every field with a `check` range (`setting`), in `section` and the sections below it."""
+    for f in dataclasses.fields(section):
+        value = getattr(section, f.name)
+        span = f.metadata.get("check")
+        if span is not None:
+            check(span.holds(value), prefix + f.name, f"{span.says()}, got {value}")
+        if dataclasses.is_dataclass(value):
+            _check_ranges(value, f"{prefix}{f.name}.")
+
+
 def _validate_training(cfg: Config) -> None:
-    m, t, cv = cfg.model, cfg.train, cfg.cv
-    check(0 <= m.dropout < 1, "model.dropout", f"must lie in [0, 1), got {m.dropout}")
-    check(
-        0 <= t.warmup_fraction < 1,
-        "train.warmup_fraction",
-        f"must lie in [0, 1), got {t.warmup_fraction}",
-    )
-    check(
-        0 <= t.label_smoothing < 1,
-        "train.label_smoothing",
-        f"must lie in [0, 1), got {t.label_smoothing}",
-    )
-    check(t.weight_decay >= 0, "train.weight_decay", f"must be >= 0, got {t.weight_decay}")
-    check(0 < m.width <= 1, "model.width", f"must lie in (0, 1], got {m.width}")
-    check(m.std > 0, "model.std", f"must be > 0, got {m.std}")
-    check(t.lr > 0, "train.lr", f"must be > 0, got {t.lr}")
-    for key in ("batch_size", "epochs", "eval_batch_size"):
-        check(getattr(t, key) >= 1, f"train.{key}", f"must be >= 1, got {getattr(t, key)}")
-    check(t.threads >= 0, "train.threads", f"must be >= 0, got {t.threads}")
-    check(
-        t.limit_batches is None or t.limit_batches >= 1,
-        "train.limit_batches",
-        f"must be >= 1 or null, got {t.limit_batches}",
-    )
-    check(cv.n_folds >= 2, "cv.n_folds", f"must be >= 2, got {cv.n_folds}")
+    """What no single field's range says: the folds against n_folds, non-empty lists, and
+    settings that must agree with each other."""
+    cv, p, tu = cfg.cv, cfg.prune, cfg.tune
     for k in cfg.folds_to_run():
         check(
             0 <= k < cv.n_folds,
@@ -420,26 +455,7 @@ def _validate_training(cfg: Config) -> None:
             f"fold {k} outside 0..{cv.n_folds - 1}",
         )
     check(len(cfg.folds_to_run()) > 0, "cv.folds", "no fold configured")
-    check(0 < cv.val_fraction < 1, "cv.val_fraction", f"must lie in (0, 1), got {cv.val_fraction}")
-    p, tu = cfg.prune, cfg.tune
     check(len(p.criteria) > 0, "prune.criteria", "no pruning criterion configured")
-    check(
-        p.ratio is None or 0 <= p.ratio < 1,
-        "prune.ratio",
-        f"must lie in [0, 1) or be null, got {p.ratio}",
-    )
-    for key in ("taylor_batches", "epochs", "min_channels"):
-        check(getattr(p, key) >= 1, f"prune.{key}", f"must be >= 1, got {getattr(p, key)}")
-    check(p.lr is None or p.lr > 0, "prune.lr", f"must be > 0 or null, got {p.lr}")
-    check(
-        0 < tu.train_fraction <= 1,
-        "tune.train_fraction",
-        f"must lie in (0, 1], got {tu.train_fraction}",
-    )
-    check(tu.trials >= 1, "tune.trials", f"must be >= 1, got {tu.trials}")
-    check(1 <= tu.startup_trials, "tune.startup_trials", f"must be >= 1, got {tu.startup_trials}")
-    check(tu.epochs >= 1, "tune.epochs", f"must be >= 1, got {tu.epochs}")
-    check(tu.worker >= 0, "tune.worker", f"must be >= 0, got {tu.worker}")
     check(
         tu.worker == 0 or p.ratio is None,
         "tune.worker",
@@ -450,17 +466,7 @@ def _validate_training(cfg: Config) -> None:
         "tune.ratio_min",
         f"need 0 <= tune.ratio_min < tune.ratio_max < 1, got {tu.ratio_min}, {tu.ratio_max}",
     )
-    check(
-        0 < tu.param_budget_fraction <= 1,
-        "tune.param_budget_fraction",
-        f"must lie in (0, 1], got {tu.param_budget_fraction}",
-    )
-    ev = cfg.evaluate
-    check(ev.latency_runs >= 1, "evaluate.latency_runs", f"must be >= 1, got {ev.latency_runs}")
-    check(
-        ev.latency_warmup >= 0, "evaluate.latency_warmup", f"must be >= 0, got {ev.latency_warmup}"
-    )
-    for size in ev.latency_sizes:
+    for size in cfg.evaluate.latency_sizes:
         check(
             size >= 32,
             "evaluate.latency_sizes",
@@ -473,25 +479,10 @@ def _validate_training(cfg: Config) -> None:
     )
     ge = cfg.generalize
     check(
-        ge.shallow_epochs >= 1,
-        "generalize.shallow_epochs",
-        f"must be >= 1, got {ge.shallow_epochs}",
-    )
-    check(
-        ge.vgg16_epochs is None or ge.vgg16_epochs >= 1,
-        "generalize.vgg16_epochs",
-        f"must be null or >= 1, got {ge.vgg16_epochs}",
-    )
-    check(
         ge.fresh_seed != cfg.simulate.seed,
         "generalize.fresh_seed",
         f"must differ from simulate.seed ({cfg.simulate.seed}): fresh flights need new "
         "turbulence and noise",
-    )
-    check(
-        0 < ge.flight_scale <= 1,
-        "generalize.flight_scale",
-        f"must lie in (0, 1], got {ge.flight_scale}",
     )
     check(
         len({cfg.simulate.seed, ge.fresh_seed, ge.clean_seed}) == 3,

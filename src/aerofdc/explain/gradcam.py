@@ -32,14 +32,12 @@ CAM_TARGETS = ("label", "predicted")  # the class each map explains: the truth, 
 
 def check_gradcam(cfg: Config) -> None:
     """`gradcam.method`, `.target` and `.layers` name what this module builds; ConfigError
-    names the key."""
+    names the key (`gradcam.windows_per_class`'s range is the schema's)."""
     gc = cfg.gradcam
     methods, targets = ", ".join(CAM_CLASSES), ", ".join(CAM_TARGETS)
     check(gc.method in CAM_CLASSES, "gradcam.method", f"unknown {gc.method!r}; known: {methods}")
     check(gc.target in CAM_TARGETS, "gradcam.target", f"unknown {gc.target!r}; known: {targets}")
     check(len(gc.layers) > 0, "gradcam.layers", "no layer configured")
-    n = gc.windows_per_class
-    check(n >= 1, "gradcam.windows_per_class", f"must be >= 1, got {n}")
     for layer in gc.layers:
         check(
             1 <= layer <= N_CONVS,

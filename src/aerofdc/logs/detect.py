@@ -58,7 +58,7 @@ def load_detector(model: str) -> tuple[nn.Module, ModelMeta]:
 
         # the store the pipeline wrote: tracking.uri of ./params.yaml (else its default)
         params = Path("params.yaml")
-        tracking = load_params(params).tracking if params.is_file() else Tracking()
+        tracking = load_params(params).tracking if params.is_file() else Tracking.default()
         setup(tracking.uri, tracking.experiment)
         try:
             wrapped = mlflow.pyfunc.load_model(model).unwrap_python_model()

@@ -42,7 +42,7 @@ _WHERE = ("tracking.", "paths.", "hydra.")
 
 def _tracking(raw: DictConfig) -> tuple[str, str, str | None]:
     """uri, experiment and parent run of a composed config, before (or without) validation."""
-    default = Tracking()
+    default = Tracking.default()
     return (
         str(OmegaConf.select(raw, "tracking.uri", default=default.uri)),
         str(OmegaConf.select(raw, "tracking.experiment", default=default.experiment)),
