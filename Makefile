@@ -67,11 +67,15 @@ lint: install ## ruff (rules and formatting), then mypy, over src, tests, pipeli
 	$(RUN) ruff format --check src tests pipelines benchmarks
 	$(RUN) mypy
 
+# pytest-xdist: TEST_WORKERS processes; the tests of the smoke pipeline's fixtures stay on one
+# (tests/conftest.py groups them), the others take the rest. TEST_WORKERS=0: one process.
+TEST_WORKERS ?= 2
+PYTEST = $(RUN) pytest -q -n $(TEST_WORKERS) --dist loadgroup
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
-	$(RUN) pytest -q
+	$(PYTEST)
 
 test-fast: install ## the tests that run no pipeline stage (not marked slow): the edit loop
-	$(RUN) pytest -q -m "not slow"
+	$(PYTEST) -m "not slow"
 
 # BENCH_ARGS=--quick: each benchmark at its smallest size, a check that it runs
 BENCH_ARGS ?=

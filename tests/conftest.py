@@ -25,10 +25,18 @@ ROOT = Path(__file__).resolve().parents[1]
 PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated", "swept", "dvc_repo"}
 
 
+@pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups into the node ids
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark the tests of PIPELINE_FIXTURES slow, and group the tests for pytest-xdist (`make
+    test` runs `-n 2 --dist loadgroup`): those of PIPELINE_FIXTURES in one group, so that one
+    worker builds the fixtures once while the others run the rest, each module's other tests in
+    a group of their own, so that its module fixtures are built once too."""
     for item in items:
+        group = item.nodeid.partition("::")[0]
         if PIPELINE_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+            group = "pipeline"
+        item.add_marker(pytest.mark.xdist_group(group))
 
 
 def missing_tool(reason: str) -> None:

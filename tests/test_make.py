@@ -162,8 +162,8 @@ def test_run_and_generalize_reproduce_their_stage_on_the_profile(target, profile
     [
         ("ablate", [f"{RUN} python -m aerofdc.stages.ablate"]),
         ("results", [f"{RUN} python -m aerofdc.report.results"]),
-        ("test", [f"{RUN} pytest -q"]),
-        ("test-fast", [f'{RUN} pytest -q -m "not slow"']),
+        ("test", [f"{RUN} pytest -q -n 2 --dist loadgroup"]),
+        ("test-fast", [f'{RUN} pytest -q -n 2 --dist loadgroup -m "not slow"']),
         (
             "lint",
             [

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -50,7 +52,7 @@ def test_same_seed_gives_byte_identical_data_with_1_or_2_workers(smoke_run, tmp_
     assert len(one) > 10 and one == two
 
 
-@pytest.mark.slow  # runs the whole smoke pipeline under DVC (the fixture), then parts again
+@pytest.mark.slow  # runs the whole smoke pipeline under DVC (the fixture), then prune@l1
 def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo, tmp_path):
     work = copy_repo(dvc_repo, tmp_path / "repo")
     first = (work / "first_repro.log").read_text()
@@ -73,26 +75,30 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo, tmp_path):
     shown = dvc(work, "metrics", "show", "--json")
     assert "best_criterion" in shown and "relevance_mass" in shown and "detection_rate" in shown
 
-    # A pruning setting reruns prune and evaluate, never the stages before them: prune.lr,
-    # which dvc.yaml once missed
+    # What a changed setting makes stale, by DVC's own status: a Grad-CAM setting gradcam
+    # alone; prune.lr, which dvc.yaml once missed, the four prune stages alone. Then prune@l1
+    # reruns on its own, and what reads its net is stale (evaluate, and generalize and gradcam
+    # as dvc.yaml wires them), nothing upstream.
     params = work / "params.yaml"
+    original = params.read_text()
     composed = OmegaConf.load(params)
-    composed.prune.lr = 4e-3
-    params.write_text(OmegaConf.to_yaml(composed))
-    changed = dvc(work, "repro")
-    assert "Running stage 'prune@l1'" in changed and "Running stage 'evaluate'" in changed
-    assert "Running stage 'gradcam'" in changed
-    for stage in ("simulate", "stack", "folds", "finetune@all_tile-0", "compare"):
-        assert f"Running stage '{stage}'" not in changed
-
-    # A Grad-CAM setting reruns gradcam alone.
     composed.gradcam.windows_per_class = 1
     params.write_text(OmegaConf.to_yaml(composed))
-    explained = dvc(work, "repro")
-    assert "Running stage 'gradcam'" in explained
-    assert (
-        "Running stage 'evaluate'" not in explained and "Running stage 'prune@l1'" not in explained
-    )
+    assert set(stale(work)) == {"gradcam"}
+    composed = OmegaConf.create(original)
+    composed.prune.lr = 4e-3
+    params.write_text(OmegaConf.to_yaml(composed))
+    assert set(stale(work)) == {f"prune@{c}" for c in composed.prune.criteria}
+    changed = dvc(work, "repro", "prune@l1")
+    assert "Running stage 'prune@l1'" in changed and changed.count("Running stage") == 1
+    others = {f"prune@{c}" for c in composed.prune.criteria} - {"prune@l1"}
+    downstream = {"evaluate", "gradcam", "generalize", *others}
+    assert {"evaluate", *others} <= set(stale(work)) <= downstream
+
+
+def stale(work) -> dict:
+    """`dvc status`: the stages whose dependencies, settings or outputs changed."""
+    return json.loads(dvc(work, "status", "--json"))
 
 
 @pytest.mark.slow
