@@ -144,8 +144,14 @@ def test_the_plan_starts_every_kind_at_the_profiles_own_seed():
     ]
     assert samples[0].experiment is samples[3].experiment  # one experiment for both kinds
     assert samples[0].experiment.overrides == ("profile=cpu",)
-    assert samples[1].experiment.overrides == ("profile=cpu", "train.seed=1")
-    assert samples[4].experiment.overrides == ("profile=cpu", "simulate.seed=3", "inject.seed=4")
+    assert samples[1].experiment.overrides == (
+        *("profile=cpu", "train.seed=1"),
+        "evaluate.alias=spread-cpu-train1",  # the pipeline's @best is left alone
+    )
+    assert samples[4].experiment.overrides == (
+        *("profile=cpu", "simulate.seed=3", "inject.seed=4"),
+        "evaluate.alias=spread-cpu-simulate1",
+    )
     assert "  fresh_seed: 1\n  clean_seed: 2\n" in params_yaml("cpu")
 
 

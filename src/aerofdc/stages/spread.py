@@ -86,7 +86,10 @@ def plan(profile: str, seeds: int, kinds: list[str]) -> list[Sample]:
         if kind not in KINDS:
             raise ConfigError(f"kinds: {kind!r}: not one of {', '.join(KINDS)}")
         for k, (label, overrides) in enumerate(_seeds(kind, cfg, seeds)):
-            exp = base if k == 0 else Experiment(f"spread-{profile}-{kind}{k}", overrides)
+            name = f"spread-{profile}-{kind}{k}"
+            # its evaluate registers its best net under an alias of its own, in the project's
+            # registry: `@best` stays the pipeline's net
+            exp = base if k == 0 else Experiment(name, (*overrides, f"evaluate.alias={name}"))
             out.append(Sample(kind, label, exp))
     return out
 
