@@ -84,21 +84,21 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo, tmp_path):
     composed = OmegaConf.load(params)
     composed.gradcam.windows_per_class = 1
     params.write_text(OmegaConf.to_yaml(composed))
-    assert set(stale(work)) == {"gradcam"}
+    assert stale(work) == {"gradcam"}
     composed = OmegaConf.create(original)
     composed.prune.lr = 4e-3
     params.write_text(OmegaConf.to_yaml(composed))
-    assert set(stale(work)) == {f"prune@{c}" for c in composed.prune.criteria}
+    prunes = {f"prune@{c}" for c in composed.prune.criteria}
+    assert stale(work) == prunes
     changed = dvc(work, "repro", "prune@l1")
     assert "Running stage 'prune@l1'" in changed and changed.count("Running stage") == 1
-    others = {f"prune@{c}" for c in composed.prune.criteria} - {"prune@l1"}
-    downstream = {"evaluate", "gradcam", "generalize", *others}
-    assert {"evaluate", *others} <= set(stale(work)) <= downstream
+    others = prunes - {"prune@l1"}
+    assert {"evaluate", *others} <= stale(work) <= {"evaluate", "gradcam", "generalize", *others}
 
 
-def stale(work) -> dict:
+def stale(work) -> set[str]:
     """`dvc status`: the stages whose dependencies, settings or outputs changed."""
-    return json.loads(dvc(work, "status", "--json"))
+    return set(json.loads(dvc(work, "status", "--json")))
 
 
 @pytest.mark.slow
