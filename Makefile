@@ -44,7 +44,7 @@ generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, f
 	$(REPRO) generalize
 
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
-	$(RUN) python -m aerofdc.stages.ablate
+	$(RUN) python -m aerofdc.studies.ablation
 
 # Tables 4, 5 and the generalize splits under SEEDS training seeds (train.seed) and SEEDS
 # simulation seeds (simulate.seed with inject.seed), each seed a DVC experiment on PROFILE
@@ -55,7 +55,7 @@ SPREAD ?= train simulate
 SPREAD_STAGES ?= compare evaluate generalize
 .PHONY: spread
 spread: install ## Tables 4, 5 and generalize over seeds -> reports/spread.csv (cpu: hours)
-	$(RUN) python -m aerofdc.stages.spread --profile $(PROFILE) --seeds $(SEEDS) --kinds $(SPREAD) --stages $(SPREAD_STAGES)
+	$(RUN) python -m aerofdc.studies.spread --profile $(PROFILE) --seeds $(SEEDS) --kinds $(SPREAD) --stages $(SPREAD_STAGES)
 	$(RUN) python -m aerofdc.report.spread
 
 .PHONY: results

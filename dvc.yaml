@@ -13,6 +13,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
       - src/aerofdc/report/flight_figures.py
@@ -47,6 +48,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
       - src/aerofdc/report/flight_figures.py
@@ -78,6 +80,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
       - src/aerofdc/report/sdi_figures.py
@@ -111,6 +114,7 @@ stages:
         - src/aerofdc/data/signals.py
         - src/aerofdc/errors.py
         - src/aerofdc/io.py
+        - src/aerofdc/progress.py
         - src/aerofdc/report/__init__.py
         - src/aerofdc/report/figure.py
         - src/aerofdc/report/sdi_figures.py
@@ -140,6 +144,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/progress.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/folds.py
       - src/aerofdc/stages/runner.py
@@ -177,6 +182,7 @@ stages:
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/nets/train.py
+      - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
       - src/aerofdc/report/training_figures.py
@@ -230,6 +236,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/compare.py
       - src/aerofdc/report/figure.py
@@ -288,6 +295,7 @@ stages:
         - src/aerofdc/nets/model.py
         - src/aerofdc/nets/modelfile.py
         - src/aerofdc/nets/train.py
+        - src/aerofdc/progress.py
         - src/aerofdc/pruning/__init__.py
         - src/aerofdc/pruning/prune.py
         - src/aerofdc/pruning/retrain.py
@@ -379,6 +387,7 @@ stages:
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/nets/table5.py
+      - src/aerofdc/progress.py
       - src/aerofdc/pruning/__init__.py
       - src/aerofdc/pruning/prune.py
       - src/aerofdc/registry.py
@@ -450,6 +459,7 @@ stages:
       - src/aerofdc/nets/__init__.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
       - src/aerofdc/report/gradcam.py
@@ -508,6 +518,7 @@ stages:
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
       - src/aerofdc/nets/train.py
+      - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/generalization.py
       - src/aerofdc/report/markdown.py

@@ -123,7 +123,7 @@ generalize:           # `make generalize`: random vs grouped vs leave-one-aircra
   clean_seed: 2       # every flight again without faults: false alarms per flight hour
   flight_scale: 1.0   # the fresh and fault-free flights fly this share of each flight's duration
 
-ablate:               # `make ablate` (aerofdc.stages.ablate): one factor at a time on fold 0
+ablate:               # `make ablate` (aerofdc.studies.ablation): one factor at a time on fold 0
   splitters: [random, grouped]  # validation accuracy of fold 0 of each
   rows: data/ablate/rows  # one JSON file per setting done; a rerun skips those
 
@@ -136,6 +136,23 @@ hydra:
   callbacks:          # a multirun is one parent MLflow run, each job a member run under it
     sweep_run:
       _target_: aerofdc.stages.sweep.SweepRun
+  job_logging:        # as under DVC (aerofdc.progress): `<stage>: ...`, errors on stderr
+    formatters:
+      simple:
+        format: "${hydra:job.name}: %(message)s"
+    filters:
+      progress:
+        "()": aerofdc.progress.BelowWarning
+    handlers:
+      console:
+        filters: [progress]
+      errors:
+        class: logging.StreamHandler
+        formatter: simple
+        level: WARNING
+        stream: ext://sys.stderr
+    root:
+      handlers: [console, errors, file]
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

@@ -1,4 +1,4 @@
-"""DVC stage `ablate` (aerofdc.stages.ablate). Under DVC:
+"""The `ablate` stage (aerofdc.stages.ablate): one setting of `make ablate`. Under DVC:
 `python pipelines/ablate.py --params params.yaml [key=value ...]`; without --params, a Hydra
 app over conf/ (`-m` sweeps); see aerofdc.stages.runner."""
 

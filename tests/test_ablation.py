@@ -9,6 +9,7 @@ import mlflow
 import pytest
 
 from aerofdc.config import compose, validate
+from aerofdc.report.ablation import report
 from aerofdc.stages import ablate
 
 
@@ -75,7 +76,7 @@ def test_the_report_names_each_rows_factor_against_the_base(tmp_path):
                 }
             )
         )
-    table = ablate.report(base, rows, tmp_path / "reports")
+    table = report(base, rows, tmp_path / "reports")
     assert table.factor.tolist() == ["base", "model.dropout=0.25, train.epochs=7"]
     md = (tmp_path / "reports" / "ablation.md").read_text()
     assert "| base" in md and "12.5" in md  # grouped 0.25 / 2 in %

@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "aerofdc"
 # lowest first; a top-level module or a subpackage, by its first name under aerofdc
 LAYERS = [
-    {"__init__", "errors"},
+    {"__init__", "errors", "progress"},
     {"config"},
     {"io", "tracking", "artifacts"},
     {"data"},
@@ -23,6 +23,7 @@ LAYERS = [
     {"report"},
     {"registry"},
     {"stages"},
+    {"studies"},
     {"params", "cli"},
 ]
 
@@ -83,3 +84,51 @@ def test_no_import_cycle():
 
     for module in GRAPH:
         visit(module, [])
+
+
+def _prints(tree: ast.AST, inside: tuple[str, ...] = ()) -> list[int]:
+    """Lines of `print(...)` calls that are progress: outside a command's `main()` and not an
+    error's line on stderr (`file=sys.stderr`)."""
+    found = []
+    for node in ast.iter_child_nodes(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            found += _prints(node, (*inside, node.name))
+            continue
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id == "print"
+            and "main" not in inside
+            and not any(k.arg == "file" and "stderr" in ast.unparse(k.value) for k in node.keywords)
+        ):
+            found.append(node.lineno)
+        found += _prints(node, inside)
+    return found
+
+
+def test_progress_goes_through_logging():
+    """Modules log (aerofdc.progress shows it); print is for a command's output: cli.py, the
+    `main()` of a `python -m` module, and one-line errors on stderr."""
+    found = {
+        _name(p): lines
+        for p in sorted(PACKAGE.rglob("*.py"))
+        if p.name != "cli.py" and (lines := _prints(ast.parse(p.read_text())))
+    }
+    assert not found, f"print outside a command's output (module: lines): {found}"
+
+
+def test_report_paths_are_spelt_in_artifacts_only():
+    """No `reports / "name"` outside artifacts.py: every report file is named there once."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path.name == "artifacts.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (
+                isinstance(node, ast.BinOp)
+                and isinstance(node.op, ast.Div)
+                and ast.unparse(node.left).split(".")[-1] == "reports"
+                and isinstance(node.right, ast.Constant | ast.JoinedStr)
+            ):
+                found.append(f"{_name(path)}:{node.lineno}")
+    assert not found, f"report paths spelt outside artifacts.py: {found}"

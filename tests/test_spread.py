@@ -19,7 +19,7 @@ from conftest import ROOT, copy_repo, stage_env
 from aerofdc.config import params_yaml
 from aerofdc.errors import ConfigError, InputError
 from aerofdc.report import spread as collect
-from aerofdc.stages import spread
+from aerofdc.studies import spread
 
 # ---- the collector on hand-made reports ----
 
@@ -249,7 +249,7 @@ def _dry(target: str, *variables: str) -> list[str]:
 
 
 def test_make_spread_runs_the_experiments_then_collects_their_reports():
-    run = "uv run --frozen python -m aerofdc.stages.spread"
+    run = "uv run --frozen python -m aerofdc.studies.spread"
     collect = "uv run --frozen python -m aerofdc.report.spread"
     default = f"{run} --profile cpu --seeds 3 --kinds train simulate --stages compare evaluate"
     assert _dry("spread") == [f"{default} generalize", collect]

@@ -25,6 +25,16 @@ FOLD_FILES = {
     "summary": "summary.json",
     "curves": "curves.png",
 }
+REPORTS["stack"] = {"examples": "sdi_examples.png", "classes": "sdi_classes.csv"}
+REPORTS["inject"] = {"figure": "injection.png"}
+REPORTS["folds"] = {"summary": "folds.csv"}
+REPORTS["compare"] = {
+    "table4": "augment_comparison.csv",
+    "markdown": "augment_comparison.md",
+    "pick": "augment_pick.json",  # what prune reads (Artifacts.require_picked_method)
+    "curves": "finetune_curves.png",
+}
+REPORTS["spread"] = {"table": "spread.csv", "markdown": "spread.md"}
 REPORTS["generalize"] = {
     "markdown": "generalization.md",
     "splits": "generalization.csv",
@@ -71,6 +81,11 @@ class Artifacts:
         return self.data / "flights"
 
     @property
+    def flight_figures(self) -> Path:
+        """simulate's figures: one trace per flight."""
+        return self.reports / "flights"
+
+    @property
     def injected(self) -> Path:
         return self.data / "injected"
 
@@ -92,6 +107,10 @@ class Artifacts:
 
     def index_map(self, method: str) -> Path:
         return self.index_maps / f"{method}.npy"
+
+    def augment_report(self, method: str, suffix: str) -> Path:
+        """augment's check of a method's map (`.json`) and its figure (`.png`)."""
+        return self.reports / "augment" / f"{method}{suffix}"
 
     @property
     def generalize(self) -> Path:
@@ -117,6 +136,10 @@ class Artifacts:
     def pruned_model(self, criterion: str, fold: int) -> Path:
         return self.pruned(criterion) / f"fold{fold}.pt"
 
+    def tuning(self, criterion: str, suffix: str) -> Path:
+        """prune's Optuna trials of a criterion (`.csv`) and their figure (`.png`)."""
+        return self.reports / "prune" / f"{criterion}_tuning{suffix}"
+
     def pruned_summary(self, criterion: str) -> Path:
         """What prune wrote of a criterion: ratio, budget, each fold's parameters and scores."""
         return self.pruned(criterion) / "summary.json"
@@ -131,7 +154,7 @@ class Artifacts:
 
     @property
     def augment_pick(self) -> Path:
-        return self.reports / "augment_pick.json"
+        return self.report("compare", "pick")
 
     @property
     def predictions_dir(self) -> Path:
@@ -161,6 +184,11 @@ class Artifacts:
     def reports_of(self, stage: str) -> list[Path]:
         """Every report file of `stage` (REPORTS), in its order."""
         return [self.report(stage, part) for part in REPORTS[stage]]
+
+    @property
+    def spread_dir(self) -> Path:
+        """`make spread`'s per-seed reports (aerofdc.report.spread reads them)."""
+        return self.reports / "spread"
 
     @property
     def gradcam_dir(self) -> Path:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +15,8 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, tracked
 from aerofdc.io import sha256_file
 from aerofdc.nets.train import read_checkpoint_extra
+
+log = logging.getLogger(__name__)
 
 
 def input_files(cfg: Config, method: str) -> list[Path]:
@@ -53,6 +56,6 @@ def resumable(checkpoint: Path, expected: str, chief: bool) -> dict[str, Any] | 
     if extra and extra.get("fingerprint") == expected:
         return extra
     if chief:  # every DDP rank comes to the same answer; rank 0 says it and removes the file
-        print(f"finetune: {checkpoint}: made with another config or data; this fold starts afresh")
+        log.info(f"{checkpoint}: made with another config or data; this fold starts afresh")
         checkpoint.unlink(missing_ok=True)
     return None

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import logging
 import random
 import time
 import warnings
@@ -31,6 +32,8 @@ from aerofdc.io import sha256_file
 from aerofdc.nets.latency import latency_ms
 from aerofdc.nets.model import count_parameters
 from aerofdc.pruning.retrain import prune_and_finetune
+
+log = logging.getLogger(__name__)
 
 # Trials that count towards tune.trials: finished, or being run by a live worker. A trial keeps a
 # heartbeat in the study's storage while it runs; one whose worker died is failed once its
@@ -112,15 +115,14 @@ def _wait_for_other_workers(study: optuna.Study, criterion: str) -> None:
         running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
         seen, orphans = orphans, {t.number for t in running if "worker" not in t.user_attrs}
         for number in seen & orphans:
-            print(f"prune: {criterion}: trial {number} runs in no worker; marked failed")
+            log.info(f"{criterion}: trial {number} runs in no worker; marked failed")
             with contextlib.suppress(ValueError, optuna.exceptions.UpdateFinishedTrialError):
                 study.tell(number, state=TrialState.FAIL)
         if not [t for t in running if t.number not in seen & orphans]:
             return
         if not waited:
-            print(
-                f"prune: {criterion}: waiting for {len(running)} trial(s) of other workers",
-                flush=True,
+            log.info(
+                f"{criterion}: waiting for {len(running)} trial(s) of other workers",
             )
             waited = True
         time.sleep(POLL_S)
@@ -178,11 +180,10 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
                 metrics["latency_ms"] = latency_ms(net, cfg.augment.image_size)
             mlflow.log_params({"ratio": ratio})
             mlflow.log_metrics(metrics)
-        print(
-            f"prune: {criterion} trial {trial.number}: ratio {ratio:.3f}, {parameters:,} "
+        log.info(
+            f"{criterion} trial {trial.number}: ratio {ratio:.3f}, {parameters:,} "
             "parameters, "
             f"val acc {val_acc:.3f}",
-            flush=True,
         )
         ran.append(trial.number)
         return (val_acc, metrics["latency_ms"]) if pareto else val_acc
@@ -202,11 +203,10 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
     if tu.worker > 0 or any(t.user_attrs.get("worker", 0) != tu.worker for t in trials):
         states = Counter(t.state for t in trials)
         running = states[TrialState.RUNNING]
-        print(
-            f"prune: {criterion}: worker {tu.worker} ran {len(ran)} of the study's trials "
+        log.info(
+            f"{criterion}: worker {tu.worker} ran {len(ran)} of the study's trials "
             f"({', '.join(map(str, ran)) or 'none'}); {states[TrialState.COMPLETE]} complete"
             + (f", {running} running in other workers" if running else ""),
-            flush=True,
         )
     return study
 

@@ -1,5 +1,5 @@
 """The spread of the headline numbers over seeds: `reports/spread.csv` and `reports/spread.md`
-from the per-seed reports that `make spread` (aerofdc.stages.spread) exported.
+from the per-seed reports that `make spread` (aerofdc.studies.spread) exported.
 
 Input, under `reports/spread/`: `experiments.csv` (one row per kind and seed: kind
 `train` or `simulate`, the seed's label, the DVC experiment's name, overrides and commit) and,
@@ -21,10 +21,10 @@ from pathlib import Path
 
 import pandas as pd
 
+from aerofdc.artifacts import REPORTS, Artifacts
 from aerofdc.errors import InputError
 from aerofdc.io import write_text
 
-SPREAD_DIR = "spread"  # under reports/
 MANIFEST = "experiments.csv"
 MANIFEST_COLUMNS = ("kind", "seed", "name", "profile", "overrides", "stages", "baseline", "commit")
 KINDS = {"train": "training seeds", "simulate": "simulation seeds"}
@@ -224,10 +224,10 @@ def markdown(df: pd.DataFrame, manifest: pd.DataFrame) -> str:
 
 def write(reports: Path) -> pd.DataFrame:
     """reports/spread.csv and reports/spread.md from reports/spread/; the table written."""
-    folder = reports / SPREAD_DIR
-    df = spread(folder)
-    write_text(reports / "spread.csv", df.to_csv(index=False, float_format="%.4f"))
-    write_text(reports / "spread.md", markdown(df, read_manifest(folder)))
+    art = Artifacts(Path("data"), Path("models"), reports)
+    df = spread(art.spread_dir)
+    write_text(art.report("spread", "table"), df.to_csv(index=False, float_format="%.4f"))
+    write_text(art.report("spread", "markdown"), markdown(df, read_manifest(art.spread_dir)))
     return df
 
 
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spread: error: {err}", file=sys.stderr)
         return 2
     numbers = df.groupby(["table", "item", "quantity"]).ngroups
-    print(f"spread: {args.reports / 'spread.csv'}: {numbers} numbers, {len(df)} rows")
+    print(f"spread: {args.reports / REPORTS['spread']['table']}: {numbers} numbers, {len(df)} rows")
     return 0
 
 

@@ -9,6 +9,7 @@ torch gather equal to numpy on the whole SDI store).
 """
 
 import json
+import logging
 
 import numpy as np
 import pandas as pd
@@ -31,6 +32,8 @@ from aerofdc.data.sdi import fault_region
 from aerofdc.io import write_array, write_text
 from aerofdc.report.sdi_figures import plot_inflation
 
+log = logging.getLogger(__name__)
+
 
 def run(cfg: Config) -> None:
     check_augment(cfg)
@@ -44,9 +47,7 @@ def run(cfg: Config) -> None:
     example = int(drifts.fault_overlap_s.idxmax()) if len(drifts) else 0
     size, lay = cfg.augment.image_size, Layout.for_size(cfg.augment.image_size)
     sample = np.array(sdi[:512])  # a writable copy of the memory map, checked by every method
-    out, reports = art.index_maps, art.reports / "augment"
-    out.mkdir(parents=True, exist_ok=True)
-    reports.mkdir(parents=True, exist_ok=True)
+    art.index_maps.mkdir(parents=True, exist_ok=True)
     for method in cfg.augment.methods:
         index = index_map(method, size)
         counts = np.bincount(index.ravel(), minlength=sdi.shape[1] * sdi.shape[2] + 1)
@@ -65,7 +66,7 @@ def run(cfg: Config) -> None:
         if not (check["every_cell_copied_a_times_b"] and check["torch_equals_numpy"]):
             raise SystemExit(f"augment: {method}: check failed: {check}")
         write_array(index, art.index_map(method))
-        write_text(reports / f"{method}.json", json.dumps(check, indent=2) + "\n")
+        write_text(art.augment_report(method, ".json"), json.dumps(check, indent=2) + "\n")
         row = meta.iloc[example]
         region = fault_region(row)
         plot_inflation(
@@ -76,6 +77,6 @@ def run(cfg: Config) -> None:
             f"{METHODS[method]}: {CLASS_NAMES[int(row.case)]} ({row.flight}, t_end "
             f"{row.t_end:.0f} s); "
             f"cf. paper Fig. 7",
-            reports / f"{method}.png",
+            art.augment_report(method, ".png"),
         )
-        print(f"augment: {METHODS[method]}: {size}x{size}, {lay.a}x{lay.b} copies, check passed")
+        log.info(f"{METHODS[method]}: {size}x{size}, {lay.a}x{lay.b} copies, check passed")

@@ -9,6 +9,7 @@ too); logs them to an MLflow run of stage compare.
 """
 
 import json
+import logging
 import shutil
 
 import mlflow
@@ -21,6 +22,8 @@ from aerofdc.errors import InputError
 from aerofdc.io import atomic_dir, write_text
 from aerofdc.report import compare
 from aerofdc.report.training_figures import plot_method_curves
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg: Config) -> None:
@@ -48,15 +51,16 @@ def run(cfg: Config) -> None:
         f"{cfg.augment.image_size}x{cfg.augment.image_size} images, VGG16 width {cfg.model.width}, "
         f"{s0['weights']} initialisation, {s0['train_windows']} training windows per fold."
     )
-    reports = Artifacts.of(cfg).reports
-    reports.mkdir(parents=True, exist_ok=True)
-    table.to_csv(reports / "augment_comparison.csv", index=False, float_format="%.4f")
+    art = Artifacts.of(cfg)
+    art.reports.mkdir(parents=True, exist_ok=True)
+    table.to_csv(art.report("compare", "table4"), index=False, float_format="%.4f")
     write_text(
-        reports / "augment_comparison.md", compare.markdown(table, picked, cfg.cv.splitter, header)
+        art.report("compare", "markdown"),
+        compare.markdown(table, picked, cfg.cv.splitter, header),
     )
     best = table[table.key == picked].iloc[0]
     write_text(
-        Artifacts.of(cfg).augment_pick,
+        art.augment_pick,
         json.dumps(
             {
                 "method": picked,
@@ -70,15 +74,14 @@ def run(cfg: Config) -> None:
         )
         + "\n",
     )
-    plot_method_curves(histories, reports / "finetune_curves.png")
-    art = Artifacts.of(cfg)
+    plot_method_curves(histories, art.report("compare", "curves"))
     with atomic_dir(art.curves_dir) as tmp:
         for method, fold in histories:
             history = art.fold_file(method, fold, "history")
             shutil.copyfile(history, tmp / art.curves(method, fold).name)
-    print(table.drop(columns="key").to_string(index=False, float_format="%.2f"))
-    print(
-        f"compare: picked {picked} (mean val acc {best.val_mean:.2f}%); test macro-F1 "
+    log.info("\n%s", table.drop(columns="key").to_string(index=False, float_format="%.2f"))
+    log.info(
+        f"picked {picked} (mean val acc {best.val_mean:.2f}%); test macro-F1 "
         f"{best.test_macro_f1:.3f} "
         f"beside a majority-class rate of {best.majority_rate:.1f}%"
     )
@@ -93,10 +96,5 @@ def run(cfg: Config) -> None:
                 "picked_test_macro_f1": best.test_macro_f1,
             }
         )
-        for name in (
-            "augment_comparison.csv",
-            "augment_comparison.md",
-            "augment_pick.json",
-            "finetune_curves.png",
-        ):
-            mlflow.log_artifact(str(reports / name))
+        for path in art.reports_of("compare"):
+            mlflow.log_artifact(str(path))

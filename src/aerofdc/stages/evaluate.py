@@ -11,6 +11,7 @@ DVC's confusion template) and reports/feature_maps.png.
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import mlflow
@@ -33,6 +34,8 @@ from aerofdc.pruning.prune import check_pruning
 from aerofdc.registry import register
 from aerofdc.report.evaluation_figures import plot_confusion, plot_feature_maps
 from aerofdc.report.pruning import table5_markdown
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg: Config) -> None:
@@ -98,8 +101,8 @@ def run(cfg: Config) -> None:
                         f"{criterion}-pruned {method}, fold {fold} test part",
                         art.confusion(criterion),
                     )
-                print(
-                    f"evaluate: fold {fold} {criterion}: accuracy {brow['accuracy']:.3f} -> "
+                log.info(
+                    f"fold {fold} {criterion}: accuracy {brow['accuracy']:.3f} -> "
                     f"{arow['accuracy']:.3f}, "
                     f"{brow['parameters']:,} -> {arow['parameters']:,} parameters, "
                     f"{blat['latency_ms']:.2f} -> {alat['latency_ms']:.2f} ms ({threads} threads)"
@@ -162,9 +165,9 @@ def run(cfg: Config) -> None:
         for path in (*art.reports_of("evaluate"), art.best_model):
             mlflow.log_artifact(str(path))
         mlflow.log_artifacts(str(art.confusion_dir), "confusion")
-    print(table5_markdown(t5, header))
-    print(
-        f"evaluate: best pruned net: {best} (registered as "
+    log.info("\n%s", table5_markdown(t5, header))
+    log.info(
+        f"best pruned net: {best} (registered as "
         f"{cfg.evaluate.registered_model}@{cfg.evaluate.alias}, "
         f"version {version})"
     )

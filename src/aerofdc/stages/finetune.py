@@ -99,7 +99,7 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
             distributed=True,
         )
         if resumed and chief:
-            print(f"finetune: {method} fold {fold}: resuming from {checkpoint}")
+            log.info(f"{method} fold {fold}: resuming from {checkpoint}")
         started = time.perf_counter()
         trainer.fit(
             module,
@@ -186,8 +186,8 @@ def run(cfg: Config) -> list[dict[str, Any]]:
             for fold in cfg.folds_to_run():
                 s = finetune_fold(cfg, method, fold)
                 assert s is not None  # rank 0's
-                print(
-                    f"finetune: {method} fold {fold}: Table 4 test acc {s['table4_test_acc']:.3f}, "
+                log.info(
+                    f"{method} fold {fold}: Table 4 test acc {s['table4_test_acc']:.3f}, "
                     f"last epoch test acc {s['test_acc']:.3f}, macro-F1 {s['test_f1']:.3f} "
                     f"(majority class {s['test_majority_rate']:.3f}), val acc {s['val_acc']:.3f}"
                 )

@@ -5,6 +5,8 @@ reports/folds.csv (windows per splitter, fold and role, and each test part's maj
 rate). Every later stage reads its folds from this file.
 """
 
+import logging
+
 import numpy as np
 import pandas as pd
 
@@ -13,6 +15,8 @@ from aerofdc.config import Config
 from aerofdc.data import folds
 from aerofdc.errors import ConfigError
 from aerofdc.io import atomic_dir, write_table
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg: Config) -> None:
@@ -28,7 +32,6 @@ def run(cfg: Config) -> None:
     summary = folds.summary(table, labels)
     with atomic_dir(art.folds_dir) as out:
         write_table(table, out / art.folds.name)
-    reports = Artifacts.of(cfg).reports
-    reports.mkdir(parents=True, exist_ok=True)
-    summary.to_csv(reports / "folds.csv", index=False, float_format="%.4f")
-    print(summary.to_string(index=False, float_format="%.3f"))
+    art.reports.mkdir(parents=True, exist_ok=True)
+    summary.to_csv(art.report("folds", "summary"), index=False, float_format="%.4f")
+    log.info("\n%s", summary.to_string(index=False, float_format="%.3f"))

@@ -5,6 +5,8 @@ Writes data/injected/<flight>.parquet (time_s, measured signals with faults, per
 start_s, end_s, magnitudes), data/injected/flights.csv, and reports/injection.png.
 """
 
+import logging
+
 import pandas as pd
 
 from aerofdc.artifacts import Artifacts
@@ -14,6 +16,8 @@ from aerofdc.data.faults import plan_and_inject
 from aerofdc.io import atomic_dir, write_table
 from aerofdc.report.flight_figures import plot_injection
 from aerofdc.sim.simulate import flight_seed
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg: Config) -> None:
@@ -35,9 +39,9 @@ def run(cfg: Config) -> None:
             write_table(faulty, out / f"{row.flight}.parquet")
             plans.append(plan.assign(flight=row.flight, aircraft=row.aircraft))
             if row.Index == 0:
-                plot_injection(clean, faulty, plan, Artifacts.of(cfg).reports / "injection.png")
-            print(
-                f"inject: {row.flight}: {len(plan)} faults, cases "
+                plot_injection(clean, faulty, plan, art.report("inject", "figure"))
+            log.info(
+                f"{row.flight}: {len(plan)} faults, cases "
                 f"{plan.case.value_counts().sort_index().to_dict()}"
             )
         write_table(pd.concat(plans, ignore_index=True), out / "faults.parquet")

@@ -13,6 +13,7 @@ they run `tune.trials` trials; worker 0 waits for the others' last trials before
 from __future__ import annotations
 
 import json
+import logging
 from typing import Any
 
 import mlflow
@@ -32,6 +33,8 @@ from aerofdc.pruning.prune import check_pruning
 from aerofdc.pruning.retrain import prune_and_finetune
 from aerofdc.pruning.study import tune_ratio, tune_study
 from aerofdc.report.training_figures import plot_tuning
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg: Config) -> None:
@@ -63,32 +66,33 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
     if cfg.tune.worker > 0:
         tune_study(cfg, criterion, method, budget)
         return
-    reports = Artifacts.of(cfg).reports / "prune"
-    reports.mkdir(parents=True, exist_ok=True)
+    art = Artifacts.of(cfg)
+    csv, png = art.tuning(criterion, ".csv"), art.tuning(criterion, ".png")
+    csv.parent.mkdir(parents=True, exist_ok=True)
     if cfg.prune.ratio is None:
         ratio, trials = tune_ratio(cfg, criterion, method, budget)
-        trials.to_csv(reports / f"{criterion}_tuning.csv", index=False, float_format="%.5f")
+        trials.to_csv(csv, index=False, float_format="%.5f")
         plot_tuning(
             trials,
             budget,
             f"{criterion}: Optuna trials on fold 0 (validation)",
-            reports / f"{criterion}_tuning.png",
+            png,
         )
-        mlflow.log_artifact(str(reports / f"{criterion}_tuning.csv"))
-        mlflow.log_artifact(str(reports / f"{criterion}_tuning.png"))
+        mlflow.log_artifact(str(csv))
+        mlflow.log_artifact(str(png))
         source = "optuna"
     else:
         ratio, source = cfg.prune.ratio, "config"
         columns = ["trial", "ratio", "parameters", "val_acc", "within_budget", "chosen"]
-        pd.DataFrame(columns=columns).to_csv(reports / f"{criterion}_tuning.csv", index=False)
+        pd.DataFrame(columns=columns).to_csv(csv, index=False)
         plot_tuning(
             pd.DataFrame(columns=columns),
             budget,
             f"{criterion}: ratio {ratio} fixed by prune.ratio (no tuning)",
-            reports / f"{criterion}_tuning.png",
+            png,
         )
     mlflow.log_params({"ratio": ratio, "ratio_source": source, "param_budget": budget})
-    print(f"prune: {criterion}: ratio {ratio:.3f} ({source}); budget {budget:,} parameters")
+    log.info(f"{criterion}: ratio {ratio:.3f} ({source}); budget {budget:,} parameters")
     folds: list[dict[str, Any]] = []
     spans = validation_spans(Artifacts.of(cfg))  # the detector's rule is chosen on these
     with atomic_dir(Artifacts.of(cfg).pruned(criterion)) as out:
@@ -138,8 +142,8 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                     {"parameters": summary["parameters"], "last_val_acc": summary["val_acc"]}
                 )
                 folds.append(summary)
-                print(
-                    f"prune: {criterion} fold {fold}: {summary['parameters']:,} parameters, "
+                log.info(
+                    f"{criterion} fold {fold}: {summary['parameters']:,} parameters, "
                     f"val acc {summary['val_acc']:.3f}, test acc {summary['test_acc']:.3f}; "
                     f"detector rule {rule.k} of {rule.n} windows at P(fault) >= {rule.threshold:g}"
                 )

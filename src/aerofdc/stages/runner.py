@@ -15,12 +15,12 @@ does not import: DVC stages never load MLflow or the sweep's code.
 
 from __future__ import annotations
 
-import logging
 import sys
 import traceback
 from collections.abc import Callable
 from typing import NamedTuple
 
+from aerofdc import progress
 from aerofdc.config import CONF_DIR, Config, load_params, reads_recorded_for, validate
 from aerofdc.errors import ConfigError, InputError
 
@@ -58,22 +58,12 @@ def _sweep_job(
     return None
 
 
-def _progress_to_stdout(name: str) -> None:
-    """The package's progress (its loggers' INFO) on stdout, each line `<stage>: ...`, as a
-    Hydra app's logging shows it; other libraries' loggers stay at their WARNING default."""
-    handler = logging.StreamHandler(sys.stdout)
-    handler.setFormatter(logging.Formatter(f"{name}: %(message)s"))
-    logger = logging.getLogger("aerofdc")
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-
-
 def run_stage(name: str, fn: Callable[[Config], object]) -> None:
     argv = sys.argv[1:]
     if argv[:1] == ["--params"]:
         if len(argv) < 2:
             sys.exit(f"{name}: error: usage: --params PARAMS.yaml [key=value ...]")
-        _progress_to_stdout(name)
+        progress.show(name)
         _guarded(name, fn, lambda: load_params(argv[1], overrides=argv[2:]))
         return
     import hydra

@@ -5,7 +5,7 @@ data/flights/flights.csv (one row per flight) and a trace figure per flight unde
 reports/flights/. A diverged flight is reported and written nowhere; the stage then fails.
 """
 
-import sys
+import logging
 
 import pandas as pd
 
@@ -15,18 +15,20 @@ from aerofdc.io import atomic_dir, write_table
 from aerofdc.report.flight_figures import plot_flight_trace
 from aerofdc.sim.simulate import FlightDiverged, check_flights, fly_all
 
+log = logging.getLogger(__name__)
+
 
 def run(cfg: Config) -> None:
     check_flights(cfg)
     rows, failures = [], []
     with (
         atomic_dir(Artifacts.of(cfg).flights) as out,
-        atomic_dir(Artifacts.of(cfg).reports / "flights") as figs,
+        atomic_dir(Artifacts.of(cfg).flight_figures) as figs,
     ):
         for result in fly_all(cfg):
             if isinstance(result, FlightDiverged):
                 failures.append(str(result))
-                print(f"simulate: {result}", file=sys.stderr)
+                log.error("%s", result)
                 continue
             flight = cfg.flights[result.name]
             write_table(result.table, out / f"{result.name}.parquet")
@@ -37,8 +39,8 @@ def run(cfg: Config) -> None:
                 figs / f"{result.name}.png",
             )
             speed = result.sim_s / result.wall_s
-            print(
-                f"simulate: {result.name}: {result.sim_s:.0f} sim-s in {result.wall_s:.1f} s "
+            log.info(
+                f"{result.name}: {result.sim_s:.0f} sim-s in {result.wall_s:.1f} s "
                 f"({speed:.0f} sim-s per wall-s), mass {result.mass_kg / 1000:.1f} t"
             )
             rows.append(
@@ -57,4 +59,4 @@ def run(cfg: Config) -> None:
             raise SystemExit(f"simulate: {len(failures)} flight(s) diverged; nothing was written")
         summary = pd.DataFrame(rows).sort_values("flight").drop(columns="sim_s_per_wall_s")
         summary.to_csv(out / "flights.csv", index=False)
-    print(pd.DataFrame(rows).sort_values("flight").to_string(index=False))
+    log.info("\n%s", pd.DataFrame(rows).sort_values("flight").to_string(index=False))

@@ -6,6 +6,7 @@ data/sdi/meta.parquet (one row per window), plus reports/sdi_examples.png (cf. p
 reports/sdi_classes.csv (windows per class and flight).
 """
 
+import logging
 import time
 
 import numpy as np
@@ -17,6 +18,8 @@ from aerofdc.data.faults import CLASS_NAMES
 from aerofdc.data.sdi import check_sdi, stack_flight
 from aerofdc.io import atomic_dir, write_array, write_table
 from aerofdc.report.sdi_figures import plot_sdi_examples
+
+log = logging.getLogger(__name__)
 
 
 def run(cfg: Config) -> None:
@@ -48,17 +51,16 @@ def run(cfg: Config) -> None:
         write_array(sdi, out / "sdi.npy")
         write_array(y, out / "labels.npy")
         write_table(meta, out / "meta.parquet")
-    reports = Artifacts.of(cfg).reports
-    plot_sdi_examples(sdi, y, reports / "sdi_examples.png", meta)
+    plot_sdi_examples(sdi, y, art.report("stack", "examples"), meta)
     counts = pd.crosstab(meta["flight"], meta["case"]).reindex(
         columns=range(len(CLASS_NAMES)), fill_value=0
     )
     counts.columns = [f"{c}:{CLASS_NAMES[c]}" for c in counts.columns]
     counts.loc["total"] = counts.sum()
-    counts.to_csv(reports / "sdi_classes.csv")
-    print(
-        f"stack: {len(y)} SDIs from {len(flights)} flights in {elapsed:.1f} s "
+    counts.to_csv(art.report("stack", "classes"))
+    log.info(
+        f"{len(y)} SDIs from {len(flights)} flights in {elapsed:.1f} s "
         f"({len(y) / max(elapsed, 1e-9):.0f} SDIs/s); {int(meta.fully_covered.sum())} fully "
         "covered by a drift"
     )
-    print(counts.to_string())
+    log.info("\n%s", counts.to_string())

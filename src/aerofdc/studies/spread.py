@@ -25,7 +25,7 @@ which no committed change touched what the stages run (FINGERPRINTED), is reused
 spread` after an interruption, or after commits of reports, tests or docs, runs only the seeds
 still missing. One of that name on this baseline that differs is replaced.
 
-    python -m aerofdc.stages.spread --profile cpu --seeds 3 --kinds train simulate \\
+    python -m aerofdc.studies.spread --profile cpu --seeds 3 --kinds train simulate \\
         --stages compare evaluate generalize
 """
 
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -44,10 +45,12 @@ from typing import Any
 import pandas as pd
 import yaml
 
+from aerofdc import progress
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import PROFILES, params_yaml
 from aerofdc.errors import ConfigError, InputError
 from aerofdc.io import write_text
-from aerofdc.report.spread import KINDS, MANIFEST, MANIFEST_COLUMNS, SPREAD_DIR, TABLES
+from aerofdc.report.spread import KINDS, MANIFEST, MANIFEST_COLUMNS, TABLES
 
 # the stage that writes each table's report (dvc.yaml; tests/test_spread.py checks them)
 TABLE_STAGES = {"compare": "table4", "evaluate": "table5", "generalize": "generalization"}
@@ -55,8 +58,10 @@ DEFAULT_STAGES = ("compare", "evaluate", "generalize")
 # what an experiment runs besides the baseline commit: its uncommitted changes to these
 FINGERPRINTED = (
     *("dvc.yaml", "dvc.lock", "params.yaml", ".dvc/config", "uv.lock"),
-    *("conf", "src", "pipelines"),
+    *("conf", "src", "pipelines", ":(exclude)src/aerofdc/studies"),  # studies run no stage
 )
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -213,14 +218,14 @@ def run_experiment(root: Path, exp: Experiment, stages: list[str], changes: str)
     baseline = _git(root, "rev-parse", "HEAD").strip()
     ref, text = exp_ref(baseline, exp.name), message(exp, stages, changes)
     if hit := reusable(root, exp.name, text):
-        print(f"spread: {exp.name}: reused ({hit[1][:7]} on {hit[0][:7]}, {text})", flush=True)
+        log.info(f"{exp.name}: reused ({hit[1][:7]} on {hit[0][:7]}, {text})")
         return hit
     saved = _git(root, "rev-parse", "--verify", "-q", ref, check=False).strip()
     if saved:  # another run under this name: replaced
         _git(root, "update-ref", "-d", ref)
     sets = [arg for o in exp.overrides for arg in ("-S", o)]
     command = [sys.executable, "-m", "dvc", "exp", "run", "--temp", "-n", exp.name, "-m", text]
-    print(f"spread: {exp.name}: dvc exp run --temp {' '.join(sets)} {' '.join(stages)}", flush=True)
+    log.info(f"{exp.name}: dvc exp run --temp {' '.join(sets)} {' '.join(stages)}")
     done = subprocess.run([*command, *sets, *stages], cwd=root, env=_env(), check=False)
     if done.returncode != 0:
         raise InputError(f"{exp.name}: dvc exp run exited {done.returncode}")
@@ -249,7 +254,7 @@ def run(root: Path, profile: str, seeds: int, kinds: list[str], stages: list[str
     for s in samples:
         if s.experiment.name not in commits:
             commits[s.experiment.name] = run_experiment(root, s.experiment, stages, changes)
-    out = root / "reports" / SPREAD_DIR
+    out = root / Artifacts.default().spread_dir
     shutil.rmtree(out, ignore_errors=True)  # this run's seeds only
     rows = []
     for s in samples:
@@ -272,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stages", nargs="+", default=list(DEFAULT_STAGES))
     parser.add_argument("--root", type=Path, default=Path("."), help="the project (a git repo)")
     args = parser.parse_args(argv)
+    progress.show("spread")
     try:
         out = run(args.root.resolve(), args.profile, args.seeds, args.kinds, args.stages)
     except (ConfigError, InputError) as err:
