@@ -4,13 +4,18 @@ under the parent MLflow run, and the report names each row's factor against the 
 from __future__ import annotations
 
 import json
+import re
 
 import mlflow
 import pytest
+import yaml
 
 from aerofdc.config import compose, validate
+from aerofdc.errors import ConfigError
 from aerofdc.report.ablation import report
 from aerofdc.stages import ablate
+from aerofdc.studies.ablation import GRID, load_grid, table1_minutes
+from aerofdc.studies.ablation import main as ablation_main
 
 
 @pytest.fixture
@@ -81,3 +86,34 @@ def test_the_report_names_each_rows_factor_against_the_base(tmp_path):
     md = (tmp_path / "reports" / "ablation.md").read_text()
     assert "| base" in md and "12.5" in md  # grouped 0.25 / 2 in %
     assert (tmp_path / "reports" / "ablation.csv").is_file()
+
+
+def test_the_grid_is_config_over_table_1():
+    grid = load_grid()
+    table1 = table1_minutes()
+    assert table1 == {"B1_cruise": 151, "B1_free": 327, "B2_lto": 67, "D_cruise": 162, "Y_lto": 295}
+    assert f"flights.Y_lto.duration_min={2 * 295}" in grid.flight_sets["table1x2"]
+    assert grid.base_data == "table1_stride2" and grid.methods[0] == grid.base_method
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        ({"extra": 1}, "unknown key(s) extra"),
+        ({"data_settings": {"x": {"flights": "nope"}}}, "data_settings.x.flights"),
+        ({"flight_sets": {"y": {}}}, "flight_sets.y: give `times` or `minutes`"),
+    ],
+)
+def test_a_bad_grid_is_refused_naming_its_key(tmp_path, edit, message):
+    raw = yaml.safe_load(GRID.read_text())
+    raw.update(edit)
+    path = tmp_path / "grid.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        load_grid(path)
+
+
+def test_an_unknown_setting_is_one_line(capsys):
+    assert ablation_main(["--data", "nowhere", "--report-only"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ablate: error: --data: nowhere") and "\n" not in err

@@ -6,9 +6,8 @@
 base_method: all_tile
 
 # Flight sets, as overrides of the profile; each pins its durations [min] (the profile's own may
-# change: the cpu profile flies 4x Table 1). table1: the paper's Table 1.
-table1_min: {Y_lto: 295, B1_cruise: 151, B1_free: 327, B2_lto: 67, D_cruise: 162}
-flight_sets:                 # name -> a multiple of table1_min, or minutes for every flight
+# change: the cpu profile flies 4x Table 1). Table 1's durations: conf/flights/<flight>.yaml.
+flight_sets:                 # name -> a multiple of Table 1's durations, or minutes per flight
   table1: {times: 1}
   table1x2: {times: 2}
   table1x4: {times: 4}

@@ -63,17 +63,25 @@ class Grid:
         return [self.base_method, *map(str, self.training_factors.get("augment", []))]
 
 
+def table1_minutes() -> dict[str, float]:
+    """Each flight's duration in the paper's Table 1 [min], as conf/flights/ states it."""
+    return {
+        f.stem: yaml.safe_load(f.read_text())["duration_min"]
+        for f in sorted((CONF_DIR / "flights").glob("*.yaml"))
+    }
+
+
 def load_grid(path: Path = GRID) -> Grid:
     """The grid of `path`; a missing or unknown key, or a data setting naming a flight set
     that is not there, is a ConfigError naming it."""
     raw = yaml.safe_load(path.read_text()) or {}
-    keys = {"base_method", "table1_min", "flight_sets", "data_settings"}
+    keys = {"base_method", "flight_sets", "data_settings"}
     keys |= {"training_factors", "image_sizes"}
     if missing := keys - raw.keys():
         raise ConfigError(f"{path}: missing {', '.join(sorted(missing))}")
     if unknown := raw.keys() - keys:
         raise ConfigError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}")
-    minutes: dict[str, float] = raw["table1_min"]
+    minutes = table1_minutes()
     flight_sets = {}
     for name, spec in raw["flight_sets"].items():
         if "times" in spec:
