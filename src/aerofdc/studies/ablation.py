@@ -222,12 +222,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--out", default="reports", type=Path)
     args = parser.parse_args(argv)
-    progress.show("ablate")
     try:
         if unknown := set(args.data) - grid.data_settings.keys():
             raise ConfigError(f"--data: {', '.join(sorted(unknown))}: not in {GRID}")
         if unknown := set(args.factors) - grid.training_factors.keys():
             raise ConfigError(f"--factors: {', '.join(sorted(unknown))}: not in {GRID}")
+        progress.show("ablate")
         if not args.report_only:
             train_all(grid, args.params, args.data, args.factors, args.sizes, args.sizes_on)
         rows = Path(load_params(args.params).ablate.rows)
