@@ -117,6 +117,17 @@ def test_progress_goes_through_logging():
     assert not found, f"print outside a command's output (module: lines): {found}"
 
 
+def test_a_python_m_module_logs_under_the_package():
+    """A module run as `python -m` is `__main__` there: its logger must be named
+    `aerofdc.<module>`, or aerofdc.progress shows none of its lines."""
+    found = [
+        _name(p)
+        for p in sorted(PACKAGE.rglob("*.py"))
+        if '__name__ == "__main__"' in (text := p.read_text()) and "getLogger(__name__)" in text
+    ]
+    assert not found, f"logging under __main__ when run as a command: {found}"
+
+
 def test_report_paths_are_spelt_in_artifacts_only():
     """No `reports / "name"` outside artifacts.py: every report file is named there once."""
     found = []

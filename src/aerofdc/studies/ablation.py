@@ -38,7 +38,7 @@ from aerofdc.errors import ConfigError, InputError
 from aerofdc.report.ablation import report
 from aerofdc.stages.ablate import setting
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("aerofdc.studies.ablation")  # not __name__: as `python -m` it is __main__
 
 ROOT = Path(__file__).resolve().parents[3]
 GRID = CONF_DIR / "ablation" / "grid.yaml"

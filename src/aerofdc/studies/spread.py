@@ -61,7 +61,7 @@ FINGERPRINTED = (
     *("conf", "src", "pipelines", ":(exclude)src/aerofdc/studies"),  # studies run no stage
 )
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("aerofdc.studies.spread")  # not __name__: as `python -m` it is __main__
 
 
 @dataclass(frozen=True)
