@@ -156,12 +156,13 @@ train:
   epochs: 12
   limit_batches: null
   seed: 0
-  accelerator: auto
   strategy: auto
   devices: 1
   num_nodes: 1
   precision: 32-true
   channels_last: false
+runtime:
+  accelerator: auto
   threads: 0
   eval_batch_size: 500
 cv:

@@ -111,20 +111,20 @@ def bench_training(
 
 def bench_gpu(device: torch.device, cfg: Config, budget: Budget) -> None:
     """The GPU check (module docstring, part 3) of the profile composed in `cfg`."""
-    t, size, cv = cfg.train, cfg.augment.image_size, cfg.cv
+    t, size, cv, scoring = cfg.train, cfg.augment.image_size, cfg.cv, cfg.runtime.eval_batch_size
     train_part = PAPER_SDIS * (1 - 1 / cv.n_folds) * (1 - cv.val_fraction)
     scored = PAPER_SDIS - train_part  # the fold's validation and test parts
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else str(device)
     print(
         f"GPU check ({name}, torch {torch.__version__}): the {cfg.profile} profile's "
         f"{cfg.model.arch} at width {cfg.model.width}, {size}x{size}, batch {t.batch_size} "
-        f"(scoring {t.eval_batch_size}); paper epoch = {train_part:,.0f} training images + "
+        f"(scoring {scoring}); paper epoch = {train_part:,.0f} training images + "
         f"{scored:,.0f} scored (one fold of {PAPER_SDIS:,} SDIs), {t.epochs} epochs a fold"
     )
     index = torch.from_numpy(index_map("all_tile", size)).to(device)
     sdi = torch.rand(t.batch_size, 15, 31, device=device)
     labels = torch.randint(0, 10, (t.batch_size,), device=device)
-    eval_sdi = torch.rand(t.eval_batch_size, 15, 31, device=device)
+    eval_sdi = torch.rand(scoring, 15, 31, device=device)
     for precision in ("32-true", "bf16-mixed"):
         for channels_last in (False, True):
             model = build_vgg16_fdc(width=cfg.model.width, arch=cfg.model.arch).to(device)
@@ -167,7 +167,7 @@ def bench_gpu(device: torch.device, cfg: Config, budget: Budget) -> None:
             model.train()
             train_rate = t.batch_size / median_seconds(step, *budget.gpu)
             model.eval()
-            score_rate = t.eval_batch_size / median_seconds(score, *budget.gpu)
+            score_rate = scoring / median_seconds(score, *budget.gpu)
             epoch_s = train_part / train_rate + scored / score_rate
             print(
                 f"  {precision:10s} channels_last {'on ' if channels_last else 'off'}  "

@@ -61,12 +61,15 @@ train:                # the paper's recipe (Section 4.2)
   limit_batches: null # training batches per epoch; null: all (the paper's). A cap changes what
                       # is learned: for tests of the full-width paths on a CPU (test_paper_profile)
   seed: 0
-  accelerator: auto   # Lightning picks a GPU when there is one
   strategy: auto      # auto | ddp (Lightning's DDP, one process per device; auto is ddp on more than one)
   devices: 1          # per node: a number, or auto (every GPU); finetune alone trains on more than one
   num_nodes: 1        # machines, each with `devices` processes (SLURM: docs/scaling.md)
   precision: 32-true  # Lightning precision, or auto: bf16-mixed on a GPU with bf16 units, else fp32
   channels_last: false
+
+runtime:              # how fast and where the nets train and score, never what they learn:
+                      # DVC, checkpoint fingerprints and Optuna study names leave it out
+  accelerator: auto   # Lightning picks a GPU when there is one
   threads: 0          # torch CPU threads; 0 = one per core
   eval_batch_size: 500
 

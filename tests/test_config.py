@@ -184,7 +184,7 @@ def test_runtime_settings_are_marked_once_and_left_out_of_tracked():
     from aerofdc.config import schema_leaves, tracked
 
     runtime = {k for k, rt in schema_leaves().items() if rt}
-    assert {"train.threads", "train.accelerator", "train.eval_batch_size"} <= runtime
+    assert {"runtime.threads", "runtime.accelerator", "runtime.eval_batch_size"} <= runtime
     assert {"simulate.workers", "tune.storage", "tune.worker", "paths.data"} <= runtime
     assert "train.lr" not in runtime and "train.precision" not in runtime
     train = tracked(validate(compose("smoke")).train)

@@ -24,7 +24,7 @@ from aerofdc.nets.modelfile import load_model_file
 from aerofdc.nets.train import ddp_rank
 
 FOLD = Path("models/finetune/all_tile/fold0")
-DDP = ["train.accelerator=cpu", "train.strategy=ddp", "train.devices=2"]
+DDP = ["runtime.accelerator=cpu", "train.strategy=ddp", "train.devices=2"]
 # |DDP - one process| test accuracy on the synthetic task: 8 of its 160 test windows (measured
 # 0.000: both 1.000); each must also reach test_learning's MIN_TEST_ACC (a one-class net: 0.100)
 DDP_TOLERANCE = 0.05
@@ -45,12 +45,13 @@ def test_a_lone_process_is_rank_0_and_a_launched_rank_its_own(monkeypatch):
         monkeypatch.setattr(
             module.rank_zero_only, "rank", getattr(module.rank_zero_only, "rank", 0)
         )
-    lone = dataclasses.replace(validate(compose("smoke")).train, accelerator="cpu")
-    assert ddp_rank(lone) == 0
+    cfg = validate(compose("smoke"))
+    lone, cpu = cfg.train, dataclasses.replace(cfg.runtime, accelerator="cpu")
+    assert ddp_rank(lone, cpu) == 0
     ddp = dataclasses.replace(lone, strategy="ddp", devices=2)
-    assert ddp_rank(ddp) == 0  # the launcher, before it starts rank 1
+    assert ddp_rank(ddp, cpu) == 0  # the launcher, before it starts rank 1
     monkeypatch.setenv("LOCAL_RANK", "1")
-    assert ddp_rank(ddp) == 1  # what Lightning's launcher starts
+    assert ddp_rank(ddp, cpu) == 1  # what Lightning's launcher starts
 
 
 # joblib's workers (parallel) are what a check of '-m' in sys.argv missed; the slower of the two
@@ -104,7 +105,7 @@ def test_ddp_on_two_processes_learns_what_one_process_learns(tmp_path):
     They cannot be equal: the ranks' shares, the global batch (2 x train.batch_size, so half
     the steps) and the batch-norm statistics differ."""
     summaries, seconds = {}, {}
-    for name, extra in (("one", ["train.accelerator=cpu"]), ("ddp", DDP)):
+    for name, extra in (("one", ["runtime.accelerator=cpu"]), ("ddp", DDP)):
         work = tmp_path / name
         synthetic_store(work / "data")
         started = time.perf_counter()
@@ -113,7 +114,7 @@ def test_ddp_on_two_processes_learns_what_one_process_learns(tmp_path):
             "augment=all_tile",
             "cv.fold=0",
             f"train.epochs={EPOCHS}",
-            "train.threads=1",
+            "runtime.threads=1",
             *extra,
             cwd=work,
         )

@@ -20,7 +20,7 @@ from conftest import ROOT, majority_rate_of, mlflow_runs, run_pipeline_script, s
 from aerofdc.config import compose, validate
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.faults import N_CLASSES
-from aerofdc.nets.model import build_vgg16_fdc
+from aerofdc.nets.model import vgg16_fdc_of
 from aerofdc.nets.modelfile import load_model_file
 from aerofdc.nets.train import EpochEnd, FdcModule, make_trainer
 
@@ -182,14 +182,14 @@ def test_a_resumed_fold_is_the_fold_it_replaces(smoke_run, tmp_path):
     def fit(stop_after: int | None = None, resume: bool = False) -> FdcModule:
         L.seed_everything(0, verbose=False)
         module = FdcModule(
-            build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout),
+            vgg16_fdc_of(cfg.model),
             dataclasses.replace(cfg.train, seed=7),
         )
         callbacks = [
             EpochEnd(checkpoint, lambda history: None, {}),
             *([_StopAfter(stop_after)] if stop_after else []),
         ]
-        make_trainer(cfg.train, 4, callbacks, progress=False).fit(
+        make_trainer(cfg.train, cfg.runtime, 4, callbacks, progress=False).fit(
             module,
             datamodule=datamodule_for(cfg, "all_tile", 0),
             ckpt_path=checkpoint if resume else None,

@@ -22,7 +22,7 @@ from aerofdc.data.augment import index_map
 from aerofdc.data.datamodule import SdiDataModule, datamodule_for
 from aerofdc.data.faults import N_CLASSES, majority_rate
 from aerofdc.data.sdi import N_COLUMNS, N_ROWS
-from aerofdc.nets.model import build_vgg16_fdc, init_weights
+from aerofdc.nets.model import init_weights, vgg16_fdc_of
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import FdcModule, make_trainer
 from aerofdc.pruning.prune import CRITERIA
@@ -90,11 +90,11 @@ def learnt(tmp_path_factory) -> Learnt:
     t = cfg.train
     datamodule = datamodule_for(cfg, "all_tile", 0)
     L.seed_everything(t.seed, verbose=False)
-    net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
+    net = vgg16_fdc_of(cfg.model)
     init_weights(net, cfg.model.weights)
     module = FdcModule(net, t)
     started = time.perf_counter()
-    make_trainer(t, progress=False, root=root).fit(module, datamodule=datamodule)
+    make_trainer(t, cfg.runtime, progress=False, root=root).fit(module, datamodule=datamodule)
     seconds = time.perf_counter() - started
     floor = majority_rate(labels[datamodule.windows["test"]])
     print(

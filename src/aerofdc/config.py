@@ -210,14 +210,18 @@ class Train:
     epochs: int = setting(check=at_least(1))
     limit_batches: int | None = setting(check=at_least(1, null=True))
     seed: int = setting()
-    accelerator: str = setting(runtime=True)
     strategy: str = setting()
     devices: Any = setting()  # a number or "auto" (OmegaConf 2.3 types no int | str)
     num_nodes: int = setting()
     precision: str = setting()
     channels_last: bool = setting()
-    threads: int = setting(runtime=True, check=at_least(0))
-    eval_batch_size: int = setting(runtime=True, check=at_least(1))
+
+
+@dataclass
+class Runtime:
+    accelerator: str
+    threads: int = setting(check=at_least(0))
+    eval_batch_size: int = setting(check=at_least(1))
 
 
 @dataclass
@@ -324,6 +328,7 @@ class Config:
     augment: Augment = setting()
     model: Model = setting()
     train: Train = setting()
+    runtime: Runtime = setting(runtime=True)  # how fast and where nets train, never what
     cv: Cv = setting()
     prune: Prune = setting()
     tune: Tune = setting()

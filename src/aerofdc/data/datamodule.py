@@ -216,7 +216,7 @@ def datamodule_for(
         splitter=cfg.cv.splitter,
         fold=fold,
         batch_size=t.batch_size,
-        eval_batch_size=t.eval_batch_size,
+        eval_batch_size=cfg.runtime.eval_batch_size,
         mean=cfg.model.mean,
         std=cfg.model.std,
         seed=t.seed + fold,

@@ -1,4 +1,4 @@
-"""Baselines the VGG16 route must beat, on the same folds (issue 6, "is the accuracy real?").
+"""Baselines the VGG16 route must beat, on the same folds (`make generalize`).
 
 - `ShallowSdiCnn`: the prior art the paper improves on (its refs. [AST], [EAAI]: ~80-90 %):
   a shallow CNN trained from scratch on the raw 15 x 31 SDI with 2 x 2 kernels and valid

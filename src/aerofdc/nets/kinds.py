@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +29,11 @@ from torch import nn
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, check
 from aerofdc.data.datamodule import SdiDataModule, read_folds, read_store
-from aerofdc.data.faults import N_CLASSES
 from aerofdc.data.folds import windows
 from aerofdc.errors import InputError
 from aerofdc.nets.baselines import ShallowSdiCnn, boosting, row_features
 from aerofdc.nets.evaluate import predict
-from aerofdc.nets.model import build_vgg16_fdc, init_weights
+from aerofdc.nets.model import init_weights, vgg16_fdc_of
 from aerofdc.nets.modelfile import ModelMeta, load_model_file
 from aerofdc.nets.train import FdcModule, fit
 
@@ -64,18 +64,23 @@ class Kind(ABC):
             splitter=splitter,
             fold=fold,
             batch_size=t.batch_size,
-            eval_batch_size=t.eval_batch_size,
+            eval_batch_size=self.cfg.runtime.eval_batch_size,
             mean=m.mean,
             std=m.std,
             seed=t.seed,
             score_test=False,
         )
 
-    def _fit(self, net: nn.Module, dm: SdiDataModule, epochs: int, **changes: Any) -> nn.Module:
-        """`net` trained with the train recipe (`changes` override single settings)."""
+    def _fit(
+        self, build: Callable[[], nn.Module], dm: SdiDataModule, epochs: int, **changes: Any
+    ) -> nn.Module:
+        """The net `build` makes, trained with the train recipe (`changes` override single
+        settings). Seeded before it is built: its initial weights are the seed's alone, whatever
+        drew from torch's generator earlier in the process."""
         t = self.cfg.train
         L.seed_everything(t.seed, verbose=False)
-        return fit(FdcModule(net, dataclasses.replace(t, **changes)), dm, t, epochs).net.eval()
+        module = FdcModule(build(), dataclasses.replace(t, **changes))
+        return fit(module, dm, self.cfg.runtime, epochs).net.eval()
 
 
 def vgg16_epochs(cfg: Config) -> int:
@@ -101,11 +106,14 @@ class Vgg16(Kind):
                     "net of cv.splitter=random (rerun finetune)"
                 )
             return
-        net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
-        init_weights(net, cfg.model.weights)
         dm = self._datamodule(splitter, fold, self.art.index_map(self.method))
         self.meta = ModelMeta.of(cfg, self.method)
-        self.net = self._fit(net, dm, vgg16_epochs(cfg))
+        self.net = self._fit(self._fresh, dm, vgg16_epochs(cfg))
+
+    def _fresh(self) -> nn.Module:
+        net = vgg16_fdc_of(self.cfg.model)
+        init_weights(net, self.cfg.model.weights)
+        return net
 
     def predict(self, sdi: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
@@ -119,7 +127,7 @@ class ShallowCnn(Kind):
         g = self.cfg.generalize
         # the prior art's own recipe: Adam at a constant lr, no schedule or smoothing
         self.net = self._fit(
-            ShallowSdiCnn(),
+            ShallowSdiCnn,
             self._datamodule(splitter, fold, None),
             g.shallow_epochs,
             optimizer="adam",

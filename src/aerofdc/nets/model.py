@@ -24,7 +24,8 @@ from torch import nn
 from torchvision.models import VGG16_BN_Weights, VGG16_Weights
 from torchvision.models.vgg import cfgs, make_layers
 
-from aerofdc.config import Config, check
+from aerofdc.config import Config, Model, check
+from aerofdc.data.faults import N_CLASSES
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +81,11 @@ def build_vgg16_fdc(
     return build_from_widths(
         convs, [_scale(HIDDEN, width)] * 2, num_classes, arch == "vgg16_bn", dropout
     )
+
+
+def vgg16_fdc_of(m: Model) -> nn.Module:
+    """A fresh VGG16-FDC (torchvision's init) of the `model` section, for the ten cases."""
+    return build_vgg16_fdc(N_CLASSES, m.width, m.arch, m.dropout)
 
 
 def build_from_widths(

@@ -30,7 +30,7 @@ from torch import nn
 from torchmetrics import MeanMetric, MetricCollection
 from torchmetrics.classification import MulticlassAccuracy, MulticlassF1Score
 
-from aerofdc.config import Config, Train, check
+from aerofdc.config import Config, Runtime, Train, check
 from aerofdc.data.augment import check_augment
 from aerofdc.data.datamodule import TEST, VAL, Batch
 from aerofdc.data.faults import N_CLASSES
@@ -236,22 +236,23 @@ def table4_accuracy(history: list[dict[str, float]], last: int = 5) -> float:
 
 def make_trainer(
     t: Train,
+    rt: Runtime,
     epochs: int | None = None,
     callbacks: Iterable[L.Callback] = (),
     progress: bool = True,
     root: Path | None = None,
     distributed: bool = False,
 ) -> L.Trainer:
-    """A Trainer as every stage uses it, for `epochs` (default `t.epochs`) on `t`'s accelerator and
-    precision: no logger (MLflow is written by the stages), no Lightning checkpoints (EpochEnd
-    writes them), no sanity validation (it would add a history row), at most `t.limit_batches`
-    training batches per epoch when set. One device unless
+    """A Trainer as every stage uses it, for `epochs` (default `t.epochs`) on `rt`'s accelerator
+    at `t`'s precision: no logger (MLflow is written by the stages), no Lightning checkpoints
+    (EpochEnd writes them), no sanity validation (it would add a history row), at most
+    `t.limit_batches` training batches per epoch when set. One device unless
     `distributed` (finetune): then `t`'s strategy, devices and nodes."""
     return L.Trainer(
         max_epochs=t.epochs if epochs is None else epochs,
         # None: every batch (Lightning's 1.0); a number caps each training epoch's batches
         limit_train_batches=1.0 if t.limit_batches is None else t.limit_batches,
-        accelerator=t.accelerator,
+        accelerator=rt.accelerator,
         strategy=t.strategy if distributed else "auto",
         devices=t.devices if distributed else 1,
         num_nodes=t.num_nodes if distributed else 1,
@@ -259,7 +260,7 @@ def make_trainer(
         # pad the test part (scoring some windows twice) and hide EpochShuffle's set_epoch
         use_distributed_sampler=False,
         # a config string: Trainer checks it against its Literal of names when it starts
-        precision=resolve_precision(t.precision, t.accelerator),  # type: ignore[arg-type]
+        precision=resolve_precision(t.precision, rt.accelerator),  # type: ignore[arg-type]
         logger=False,
         enable_checkpointing=False,
         enable_model_summary=False,
@@ -273,14 +274,14 @@ def make_trainer(
 def fit(
     module: FdcModule,
     datamodule: L.LightningDataModule,
-    t: Train,
+    rt: Runtime,
     epochs: int | None = None,
     callbacks: Iterable[L.Callback] = (),
     progress: bool = True,
 ) -> FdcModule:
-    """Train `module` on `datamodule` with make_trainer's Trainer; returns `module` (its
-    `history` and `net` trained)."""
-    make_trainer(t, epochs, callbacks, progress).fit(module, datamodule=datamodule)
+    """Train `module` on `datamodule` with make_trainer's Trainer for its recipe; returns
+    `module` (its `history` and `net` trained)."""
+    make_trainer(module.recipe, rt, epochs, callbacks, progress).fit(module, datamodule=datamodule)
     return module
 
 
@@ -292,12 +293,12 @@ def _in_hydra_multirun() -> bool:
     return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
 
 
-def ddp_rank(t: Train) -> int:
+def ddp_rank(t: Train, rt: Runtime) -> int:
     """This process's global rank among those finetune trains with under `t` (0 when it trains
     alone), as Lightning numbers it before fit starts: from the variables of whatever started
     the process (Lightning's own launcher: LOCAL_RANK, NODE_RANK; SLURM: SLURM_PROCID; torchrun:
     RANK). ConfigError where Lightning's launcher would re-run a Hydra multirun in every rank."""
-    trainer = make_trainer(t, progress=False, distributed=True)
+    trainer = make_trainer(t, rt, progress=False, distributed=True)
     environment = getattr(trainer.strategy, "cluster_environment", None)
     launches = (
         trainer.world_size > 1

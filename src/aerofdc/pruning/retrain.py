@@ -41,5 +41,5 @@ def prune_and_finetune(
     net.train()  # Lightning keeps each submodule's mode: dropout must be on for fine-tuning
     t = cfg.train
     module = FdcModule(net, dataclasses.replace(t, lr=cfg.prune.lr or t.lr))
-    fit(module, datamodule, t, epochs, progress=False)
+    fit(module, datamodule, cfg.runtime, epochs, progress=False)
     return net, module.history

@@ -107,7 +107,7 @@ def _fail_stale(study: optuna.Study) -> None:
 def _wait_for_other_workers(study: optuna.Study, criterion: str) -> None:
     """Until no trial of the study runs. A worker that died stops its trial's heartbeat, and the
     trial is failed GRACE_S later. A trial still RUNNING without the `worker` attribute that
-    every worker sets at once was left by a run without heartbeats (older code): it is failed."""
+    every worker sets at once was left by a worker that never set it: it is failed."""
     orphans: set[int] = set()
     waited = False
     while True:
@@ -181,9 +181,8 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
             mlflow.log_params({"ratio": ratio})
             mlflow.log_metrics(metrics)
         log.info(
-            f"{criterion} trial {trial.number}: ratio {ratio:.3f}, {parameters:,} "
-            "parameters, "
-            f"val acc {val_acc:.3f}",
+            f"{criterion} trial {trial.number}: ratio {ratio:.3f}, "
+            f"{parameters:,} parameters, val acc {val_acc:.3f}"
         )
         ran.append(trial.number)
         return (val_acc, metrics["latency_ms"]) if pareto else val_acc

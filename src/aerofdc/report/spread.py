@@ -15,6 +15,7 @@ small hand-made tables.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -83,9 +84,9 @@ def generalization_numbers(df: pd.DataFrame) -> Numbers:
 
 # table -> (the report file an experiment exported, its headline numbers)
 TABLES: dict[str, tuple[str, Callable[[pd.DataFrame], Numbers]]] = {
-    "table4": ("augment_comparison.csv", table4_numbers),
-    "table5": ("pruning.csv", table5_numbers),
-    "generalization": ("generalization.csv", generalization_numbers),
+    "table4": (REPORTS["compare"]["table4"], table4_numbers),
+    "table5": (REPORTS["evaluate"]["table5"], table5_numbers),
+    "generalization": (REPORTS["generalize"]["splits"], generalization_numbers),
 }
 QUANTITIES = {
     "test_accuracy_pct": "test accuracy [%]",
@@ -224,7 +225,7 @@ def markdown(df: pd.DataFrame, manifest: pd.DataFrame) -> str:
 
 def write(reports: Path) -> pd.DataFrame:
     """reports/spread.csv and reports/spread.md from reports/spread/; the table written."""
-    art = Artifacts(Path("data"), Path("models"), reports)
+    art = dataclasses.replace(Artifacts.default(), reports=reports)
     df = spread(art.spread_dir)
     write_text(art.report("spread", "table"), df.to_csv(index=False, float_format="%.4f"))
     write_text(art.report("spread", "markdown"), markdown(df, read_manifest(art.spread_dir)))

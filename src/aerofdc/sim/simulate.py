@@ -133,7 +133,7 @@ def control_pilot(
     flight: Flight, aircraft: Aircraft, sim: Simulate, rng: np.random.Generator, psi0: float
 ) -> Pilot:
     """The flight's pilot at `sim.control_hz`: its loops and its stick noise share that step
-    (built at JSBSim's 120 Hz, the noise's time constant was 4x the configured one)."""
+    (at JSBSim's 120 Hz instead, the noise's time constant would be 4x the configured one)."""
     return PILOTS[flight.pilot](flight, Gains(**aircraft.gains), rng, 1.0 / sim.control_hz, psi0)
 
 

@@ -24,7 +24,7 @@ from aerofdc.config import Config, tracked
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.folds import check_ablate_splitters
 from aerofdc.io import write_text
-from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
+from aerofdc.nets.model import count_parameters, init_weights, vgg16_fdc_of
 from aerofdc.nets.train import FdcModule, check_training, fit
 
 log = logging.getLogger(__name__)
@@ -67,11 +67,11 @@ def train_fold0(cfg: Config, splitter: str) -> dict[str, float]:
     method, t = cfg.augment.methods[0], cfg.train
     datamodule = datamodule_for(cfg, method, 0, score_test=False)
     L.seed_everything(t.seed, verbose=False)
-    net = build_vgg16_fdc(width=cfg.model.width, arch=cfg.model.arch, dropout=cfg.model.dropout)
+    net = vgg16_fdc_of(cfg.model)
     init_weights(net, cfg.model.weights)
     module = FdcModule(net, t)
     started = time.perf_counter()
-    fit(module, datamodule, t, callbacks=[_Progress(splitter)], progress=False)
+    fit(module, datamodule, cfg.runtime, callbacks=[_Progress(splitter)], progress=False)
     seconds = time.perf_counter() - started
     last = module.history[-1]
     for row in module.history:
@@ -92,8 +92,8 @@ def run(cfg: Config) -> dict[str, Any]:
     """One setting (every splitter), unless its row exists; returns the row."""
     check_training(cfg)
     check_ablate_splitters(cfg)
-    if cfg.train.threads:
-        torch.set_num_threads(cfg.train.threads)
+    if cfg.runtime.threads:
+        torch.set_num_threads(cfg.runtime.threads)
     values = setting(cfg)
     row_file = Path(cfg.ablate.rows) / f"{_digest(values)}.json"
     if row_file.is_file():

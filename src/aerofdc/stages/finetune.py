@@ -29,11 +29,11 @@ from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
 from aerofdc.data.datamodule import datamodule_for
-from aerofdc.data.faults import N_CLASSES, majority_rate
+from aerofdc.data.faults import majority_rate
 from aerofdc.errors import InputError
 from aerofdc.io import write_text
 from aerofdc.nets.checkpoint import fingerprint, input_files, resumable, training_config
-from aerofdc.nets.model import build_vgg16_fdc, count_parameters, init_weights
+from aerofdc.nets.model import count_parameters, init_weights, vgg16_fdc_of
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import (
     EpochEnd,
@@ -63,7 +63,7 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
     expected = fingerprint(cfg, method, fold)
     resumed = resumable(checkpoint, expected, chief)
     L.seed_everything(t.seed + fold, verbose=False)
-    net = build_vgg16_fdc(N_CLASSES, cfg.model.width, cfg.model.arch, cfg.model.dropout)
+    net = vgg16_fdc_of(cfg.model)
     weights = resumed["weights"] if resumed else init_weights(net, cfg.model.weights)
     module = FdcModule(net, dataclasses.replace(t, seed=t.seed + fold))
     tags = {
@@ -92,6 +92,7 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
 
         trainer = make_trainer(
             t,
+            cfg.runtime,
             callbacks=[
                 EpochEnd(checkpoint, on_epoch, {"fingerprint": expected, "weights": weights})
             ],
@@ -164,9 +165,9 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
 def run(cfg: Config) -> list[dict[str, Any]]:
     """Every configured method x fold, under one parent MLflow run."""
     check_training(cfg)
-    if cfg.train.threads:
-        torch.set_num_threads(cfg.train.threads)
-    if ddp_rank(cfg.train) != 0:
+    if cfg.runtime.threads:
+        torch.set_num_threads(cfg.runtime.threads)
+    if ddp_rank(cfg.train, cfg.runtime) != 0:
         for method in cfg.augment.methods:
             for fold in cfg.folds_to_run():
                 finetune_fold(cfg, method, fold, chief=False)
