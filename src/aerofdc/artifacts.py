@@ -35,6 +35,12 @@ REPORTS["compare"] = {
     "curves": "finetune_curves.png",
 }
 REPORTS["spread"] = {"table": "spread.csv", "markdown": "spread.md"}
+# make fidelity (aerofdc.studies.fidelity): how well a tuning trial ranks the pruning ratios
+REPORTS["fidelity"] = {
+    "table": "prune/fidelity.csv",
+    "points": "prune/fidelity_points.csv",
+    "figure": "prune/fidelity.png",
+}
 REPORTS["generalize"] = {
     "markdown": "generalization.md",
     "splits": "generalization.csv",
