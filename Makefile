@@ -5,7 +5,7 @@ PROFILE ?= cpu
 UV ?= $(shell command -v uv 2>/dev/null || echo .tools/bin/uv)
 RUN := $(UV) run --frozen
 
-.PHONY: help install params run generalize ablate lint test test-fast bench bench-gpu ui clean
+.PHONY: help install params run generalize fidelity ablate lint test test-fast bench bench-gpu ui clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -42,6 +42,11 @@ run: install ## run the pipeline through gradcam (dvc repro gradcam) on PROFILE 
 
 generalize: install ## random vs grouped vs leave-one-aircraft-out, baselines, fresh flights (after make run)
 	$(REPRO) generalize
+
+# FIDELITY: overrides of the trials' recipe (tune.epochs=4 tune.train_fraction=0.5), or of prune.*
+FIDELITY ?=
+fidelity: install ## does a tuning trial rank the pruning ratios as a full re-training does? -> reports/prune/fidelity.csv (after make run)
+	$(RUN) python -m aerofdc.studies.fidelity $(FIDELITY)
 
 ablate: install ## one factor at a time on fold 0 (data and training settings) -> reports/ablation.md (about 2 h)
 	$(RUN) python -m aerofdc.studies.ablation

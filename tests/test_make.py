@@ -161,6 +161,7 @@ def test_run_and_generalize_reproduce_their_stage_on_the_profile(target, profile
     ("target", "expected"),
     [
         ("ablate", [f"{RUN} python -m aerofdc.studies.ablation"]),
+        ("fidelity", [f"{RUN} python -m aerofdc.studies.fidelity"]),
         ("results", [f"{RUN} python -m aerofdc.report.results"]),
         ("test", [f"{RUN} pytest -q -n 2 --dist loadgroup"]),
         ("test-fast", [f'{RUN} pytest -q -n 2 --dist loadgroup -m "not slow"']),

@@ -1,0 +1,159 @@
+"""`make fidelity`: does a tuning trial rank the pruning ratios as the full re-training does?
+
+For each criterion of `prune.criteria` and each ratio of `--ratios`, fold 0's fine-tuned net of
+the picked method is pruned and re-trained twice (aerofdc.pruning.retrain), both scored on fold
+0's validation part (the test parts stay held out):
+
+- as a tuning trial does (aerofdc.pruning.study): `tune.epochs` on `tune.train_fraction` of
+  the training windows, seed `tune.seed`;
+- as the prune stage does: `prune.epochs` on the whole training part, seed `train.seed`.
+
+The Spearman rank correlation of the two over the ratios is the criterion's fidelity:
+reports/prune/fidelity.csv (a row per criterion), fidelity_points.csv, fidelity.png, and one
+MLflow run. Each re-training is kept as a row file under `--rows`, named by a digest of what
+shapes it, so trying another trial recipe (`make fidelity FIDELITY="tune.epochs=4"`) runs only
+the trials. Needs `make run` first (params.yaml, data/, models/finetune).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import mlflow
+import pandas as pd
+
+from aerofdc import progress, tracking
+from aerofdc.artifacts import Artifacts
+from aerofdc.config import Config, load_params, tracked
+from aerofdc.data.datamodule import datamodule_for
+from aerofdc.errors import ConfigError, InputError
+from aerofdc.io import sha256_file, write_text
+from aerofdc.nets.model import count_parameters
+from aerofdc.pruning.prune import check_pruning
+from aerofdc.pruning.retrain import prune_and_finetune
+from aerofdc.report.fidelity import POINT_COLUMNS, figure, summary
+from aerofdc.report.figure import save_figure
+
+log = logging.getLogger("aerofdc.studies.fidelity")  # not __name__: as `python -m` it is __main__
+
+RATIOS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95)  # across [0.5, 0.95]: from 1/4 of the parent to ~1/400
+ROWS = Path("data") / "fidelity"
+
+
+def trial_recipe(cfg: Config) -> str:
+    tu = cfg.tune
+    return f"{tu.epochs} epochs on {tu.train_fraction:g} of the training windows"
+
+
+def retrained(cfg: Config, criterion: str, ratio: float, kind: str, rows: Path) -> dict[str, Any]:
+    """Fold 0's parent pruned by `criterion` at `ratio` and re-trained as a `trial` or `full`:
+    its parameters, validation accuracy and seconds (read back when its row file exists)."""
+    art = Artifacts.of(cfg)
+    method = art.require_picked_method()
+    parent = art.require_parent(method, 0)
+    tu, p = cfg.tune, cfg.prune
+    trial = kind == "trial"
+    epochs, fraction, seed = (
+        (tu.epochs, tu.train_fraction, tu.seed) if trial else (p.epochs, 1.0, cfg.train.seed)
+    )
+    shapes = {
+        "parent": sha256_file(parent),
+        "criterion": criterion,
+        "ratio": ratio,
+        "epochs": epochs,
+        "train_fraction": fraction,
+        "seed": seed,
+        "prune": {"lr": p.lr, "min_channels": p.min_channels, "taylor_batches": p.taylor_batches},
+        "train": tracked(cfg.train),
+    }
+    digest = hashlib.sha256(json.dumps(shapes, sort_keys=True).encode()).hexdigest()[:16]
+    row_file = rows / f"{digest}.json"
+    if row_file.is_file():
+        return json.loads(row_file.read_text())
+    datamodule = datamodule_for(cfg, method, 0, score_test=False, train_fraction=fraction)
+    started = time.perf_counter()
+    net, history = prune_and_finetune(cfg, criterion, ratio, parent, datamodule, epochs, seed)
+    row = {
+        "parameters": count_parameters(net),
+        "val_acc": history[-1]["val_acc"],
+        "seconds": time.perf_counter() - started,
+        "curve": [h["val_acc"] for h in history],
+    }
+    log.info(
+        f"{criterion} ratio {ratio:g} {kind}: {row['parameters']:,} parameters, "
+        f"val acc {row['val_acc']:.3f} ({row['seconds']:.0f} s)"
+    )
+    write_text(row_file, json.dumps(row, indent=2))
+    return row
+
+
+def measure(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
+    """One row per criterion x ratio (report.fidelity.POINT_COLUMNS)."""
+    points = []
+    for criterion in cfg.prune.criteria:
+        for ratio in ratios:
+            trial = retrained(cfg, criterion, ratio, "trial", rows)
+            full = retrained(cfg, criterion, ratio, "full", rows)
+            points.append(
+                (
+                    criterion,
+                    ratio,
+                    full["parameters"],
+                    trial["val_acc"],
+                    trial["seconds"],
+                    full["val_acc"],
+                    full["seconds"],
+                )
+            )
+    return pd.DataFrame(points, columns=list(POINT_COLUMNS))
+
+
+def run(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
+    """Measure, write the reports and the MLflow run; the table of rho per criterion."""
+    art = Artifacts.of(cfg)
+    recipe = trial_recipe(cfg)
+    tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
+    with tracking.stage_run("fidelity", {"trial_recipe": recipe, "ratios": ratios}):
+        points = measure(cfg, ratios, rows)
+        rho = summary(points, recipe)
+        write_text(
+            art.report("fidelity", "points"), points.to_csv(index=False, float_format="%.4f")
+        )
+        write_text(art.report("fidelity", "table"), rho.to_csv(index=False, float_format="%.4f"))
+        save_figure(figure(points, rho, recipe), art.report("fidelity", "figure"))
+        mlflow.log_metrics({f"rho_{r.criterion}": r.spearman_rho for r in rho.itertuples()})
+        for path in art.reports_of("fidelity"):
+            mlflow.log_artifact(str(path))
+    return rho
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("overrides", nargs="*", help="key=value over params.yaml (the trials')")
+    parser.add_argument("--params", default="params.yaml", help="the params file (params.yaml)")
+    parser.add_argument("--ratios", type=float, nargs="+", default=list(RATIOS))
+    parser.add_argument("--rows", type=Path, default=ROWS, help="where each re-training is kept")
+    args = parser.parse_args(argv)
+    try:
+        if len(args.ratios) < 2 or not all(0 < r < 1 for r in args.ratios):
+            raise ConfigError(f"--ratios: at least 2 in (0, 1), got {args.ratios}")
+        cfg = load_params(args.params, args.overrides)
+        check_pruning(cfg)
+        progress.show("fidelity")
+        rho = run(cfg, sorted(args.ratios), args.rows)
+    except (ConfigError, InputError) as err:
+        print(f"fidelity: error: {err}", file=sys.stderr)
+        return 2
+    print(rho.to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
