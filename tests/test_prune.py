@@ -181,3 +181,15 @@ def test_every_pruned_layer_keeps_min_channels():
     convs, hidden = widths_of(model)
     assert min(convs) == 4 and convs[-1] == 6 and hidden == [51, 51]  # 64 and 512 lose 90 %
     assert model.eval()(torch.zeros(2, 1, 32, 32)).shape == (2, 10)
+
+
+def test_a_model_files_bytes_depend_on_the_net_and_its_metadata_only(tmp_path):
+    """Not on the file's name or the process that wrote it: torch, given a path, names the
+    archive's records after the (temporary) file, so reruns wrote different bytes (and sizes)."""
+    from aerofdc.nets.modelfile import ModelMeta, save_model_file
+
+    model = build_vgg16_fdc(width=0.0625)
+    meta = ModelMeta("all_tile", 32, 0.449, 0.226)
+    save_model_file(tmp_path / "a.pt", model, meta)
+    save_model_file(tmp_path / "another" / "fold0.pt", model, meta)
+    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "another" / "fold0.pt").read_bytes()

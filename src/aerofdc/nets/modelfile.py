@@ -92,8 +92,10 @@ def save_model_file(path: str | Path, model: nn.Module, meta: ModelMeta) -> None
         "metadata": meta.to_dict(),
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
     }
-    with atomic_file(path) as tmp:
-        torch.save(payload, tmp)
+    # to a file object, not a path: given a path, torch names the archive's records after the
+    # file (here the temporary one, with the writer's pid), and the bytes differ run to run
+    with atomic_file(path) as tmp, tmp.open("wb") as out:
+        torch.save(payload, out)
 
 
 def load_model_file(path: str | Path) -> tuple[nn.Module, ModelMeta]:
