@@ -4,10 +4,20 @@ only the trials."""
 
 from __future__ import annotations
 
+import json
+
+import numpy as np
 import pandas as pd
 import pytest
+import torch
+from test_learning import synthetic_store
 
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import compose, validate
+from aerofdc.io import write_text
+from aerofdc.nets.model import vgg16_fdc_of
+from aerofdc.nets.modelfile import ModelMeta, save_model_file
+from aerofdc.report.fidelity import summary
 from aerofdc.studies import fidelity
 
 
@@ -22,42 +32,66 @@ def test_a_missing_params_file_is_named(tmp_path, capsys):
     assert "none.yaml: no such params file" in capsys.readouterr().err
 
 
-@pytest.mark.slow  # two criteria x two ratios, each re-trained twice, on the smoke nets
-def test_rho_per_criterion_and_a_new_trial_recipe_reruns_the_trials_only(smoke_trained, tmp_path):
-    def config(*extra: str):
+def test_rho_is_the_spearman_correlation_of_trial_and_full_scores_per_criterion():
+    full = [0.9, 0.8, 0.7, 0.6]
+    points = pd.DataFrame(
+        {
+            "criterion": ["alike"] * 4 + ["reversed"] * 4 + ["one_swap"] * 4,
+            "trial_val_acc": [0.5, 0.4, 0.3, 0.2] + [0.2, 0.3, 0.4, 0.5] + [0.4, 0.5, 0.3, 0.2],
+            "full_val_acc": full * 3,
+            "trial_seconds": 1.0,
+            "full_seconds": 10.0,
+        }
+    )
+    rho = summary(points, "a recipe").set_index("criterion").spearman_rho
+    assert rho.to_dict() == pytest.approx({"alike": 1.0, "reversed": -1.0, "one_swap": 0.8})
+
+
+def test_rho_per_criterion_and_a_new_trial_recipe_reruns_the_trials_only(tmp_path):
+    # the synthetic task of tests/test_learning.py and an untrained parent: the study's
+    # bookkeeping, not what the nets learn (that is `make fidelity` on the cpu profile)
+    synthetic_store(tmp_path / "data")
+    art = Artifacts(tmp_path / "data", tmp_path / "models", tmp_path / "reports")
+
+    def config(trial_epochs: int):
         return validate(
             compose(
                 "smoke",
                 [
-                    f"paths.data={smoke_trained / 'data'}",
-                    f"paths.models={smoke_trained / 'models'}",
-                    f"paths.reports={tmp_path / 'reports'}",
+                    f"paths.data={art.data}",
+                    f"paths.models={art.models}",
+                    f"paths.reports={art.reports}",
                     f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
                     "prune.criteria=[l1,random]",
                     "prune.epochs=2",
-                    "tune.epochs=1",
-                    *extra,
+                    f"tune.epochs={trial_epochs}",
+                    "tune.train_fraction=0.5",  # else a 2-epoch trial is the full re-training
+                    "runtime.threads=1",
                 ],
             )
         )
 
+    cfg = config(1)
+    torch.manual_seed(0)
+    m = cfg.model
+    meta = ModelMeta("all_tile", 32, m.mean, m.std, arch=m.arch, width=m.width, fold=0)
+    save_model_file(art.fold_file("all_tile", 0, "model"), vgg16_fdc_of(m), meta)
+    write_text(art.augment_pick, json.dumps({"method": "all_tile"}))
     rows = tmp_path / "rows"
-    # the picked method's nets and compare's pick are read from the trained run
-    (tmp_path / "reports").mkdir()
-    pick = smoke_trained / "reports" / "augment_pick.json"
-    (tmp_path / "reports" / pick.name).write_text(pick.read_text())
-    rho = fidelity.run(config(), [0.5, 0.9], rows)
+    torch.set_num_threads(1)
+
+    rho = fidelity.run(cfg, [0.5, 0.9], rows)
     assert list(rho.criterion) == ["l1", "random"] and set(rho.ratios) == {2}
-    assert rho.spearman_rho.abs().eq(1).all()  # two points rank alike or opposite
-    points = pd.read_csv(tmp_path / "reports/prune/fidelity_points.csv")
+    points = pd.read_csv(art.report("fidelity", "points"))
+    assert np.allclose(rho.spearman_rho, summary(points, "").spearman_rho, equal_nan=True)
     assert len(points) == 4 and points.trial_val_acc.between(0, 1).all()
     for _, part in points.groupby("criterion"):  # a higher ratio keeps fewer parameters
         assert part.sort_values("ratio").parameters.is_monotonic_decreasing
-    assert (tmp_path / "reports/prune/fidelity.png").stat().st_size > 10_000
+    assert art.report("fidelity", "figure").stat().st_size > 10_000
     assert len(list(rows.glob("*.json"))) == 8
 
-    again = fidelity.run(config("tune.epochs=2"), [0.5, 0.9], rows)
+    again = fidelity.run(config(2), [0.5, 0.9], rows)
     assert len(list(rows.glob("*.json"))) == 12  # four new trials, no full re-training
-    assert set(again.trial_recipe) == {"2 epochs on 1 of the training windows"}
-    table = pd.read_csv(tmp_path / "reports/prune/fidelity.csv")
-    assert list(table.trial_recipe.unique()) == ["2 epochs on 1 of the training windows"]
+    recipe = "2 epochs on 0.5 of the training windows"
+    assert set(again.trial_recipe) == {recipe}
+    assert list(pd.read_csv(art.report("fidelity", "table")).trial_recipe.unique()) == [recipe]
