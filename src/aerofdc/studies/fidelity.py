@@ -32,7 +32,7 @@ import pandas as pd
 from aerofdc import progress, tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, load_params, tracked
-from aerofdc.data.datamodule import datamodule_for
+from aerofdc.data.datamodule import SdiDataModule, datamodule_for
 from aerofdc.errors import ConfigError, InputError
 from aerofdc.io import sha256_file, write_text
 from aerofdc.nets.model import count_parameters
@@ -52,55 +52,76 @@ def trial_recipe(cfg: Config) -> str:
     return f"{tu.epochs} epochs on {tu.train_fraction:g} of the training windows"
 
 
-def retrained(cfg: Config, criterion: str, ratio: float, kind: str, rows: Path) -> dict[str, Any]:
-    """Fold 0's parent pruned by `criterion` at `ratio` and re-trained as a `trial` or `full`:
-    its parameters, validation accuracy and seconds (read back when its row file exists)."""
-    art = Artifacts.of(cfg)
-    method = art.require_picked_method()
-    parent = art.require_parent(method, 0)
-    tu, p = cfg.tune, cfg.prune
-    trial = kind == "trial"
-    epochs, fraction, seed = (
-        (tu.epochs, tu.train_fraction, tu.seed) if trial else (p.epochs, 1.0, cfg.train.seed)
-    )
-    shapes = {
-        "parent": sha256_file(parent),
-        "criterion": criterion,
-        "ratio": ratio,
-        "epochs": epochs,
-        "train_fraction": fraction,
-        "seed": seed,
-        "prune": {"lr": p.lr, "min_channels": p.min_channels, "taylor_batches": p.taylor_batches},
-        "train": tracked(cfg.train),
-    }
-    digest = hashlib.sha256(json.dumps(shapes, sort_keys=True).encode()).hexdigest()[:16]
-    row_file = rows / f"{digest}.json"
-    if row_file.is_file():
-        return json.loads(row_file.read_text())
-    datamodule = datamodule_for(cfg, method, 0, score_test=False, train_fraction=fraction)
-    started = time.perf_counter()
-    net, history = prune_and_finetune(cfg, criterion, ratio, parent, datamodule, epochs, seed)
-    row = {
-        "parameters": count_parameters(net),
-        "val_acc": history[-1]["val_acc"],
-        "seconds": time.perf_counter() - started,
-        "curve": [h["val_acc"] for h in history],
-    }
-    log.info(
-        f"{criterion} ratio {ratio:g} {kind}: {row['parameters']:,} parameters, "
-        f"val acc {row['val_acc']:.3f} ({row['seconds']:.0f} s)"
-    )
-    write_text(row_file, json.dumps(row, indent=2))
-    return row
+class Retrainer:
+    """Fold 0's parent of the picked method, pruned and re-trained: the parent found and hashed
+    once, a datamodule per share of the training windows built on first need (as a study's
+    trials share theirs), each re-training a row file under `rows`."""
+
+    def __init__(self, cfg: Config, rows: Path):
+        art = Artifacts.of(cfg)
+        self.cfg, self.rows = cfg, rows
+        self.method = art.require_picked_method()
+        self.parent = art.require_parent(self.method, 0)
+        self.parent_sha = sha256_file(self.parent)
+        self.datamodules: dict[float, SdiDataModule] = {}
+
+    def __call__(self, criterion: str, ratio: float, kind: str) -> dict[str, Any]:
+        """Pruned by `criterion` at `ratio` and re-trained as a `trial` or `full`: its
+        parameters, validation accuracy and seconds (read back when its row file exists)."""
+        cfg, tu, p = self.cfg, self.cfg.tune, self.cfg.prune
+        epochs, fraction, seed = (
+            (tu.epochs, tu.train_fraction, tu.seed)
+            if kind == "trial"
+            else (p.epochs, 1.0, cfg.train.seed)
+        )
+        shapes = {
+            "parent": self.parent_sha,
+            "criterion": criterion,
+            "ratio": ratio,
+            "epochs": epochs,
+            "train_fraction": fraction,
+            "seed": seed,
+            "prune": {
+                "lr": p.lr,
+                "min_channels": p.min_channels,
+                "taylor_batches": p.taylor_batches,
+            },
+            "train": tracked(cfg.train),
+        }
+        digest = hashlib.sha256(json.dumps(shapes, sort_keys=True).encode()).hexdigest()[:16]
+        row_file = self.rows / f"{digest}.json"
+        if row_file.is_file():
+            return json.loads(row_file.read_text())
+        if fraction not in self.datamodules:
+            self.datamodules[fraction] = datamodule_for(
+                cfg, self.method, 0, score_test=False, train_fraction=fraction
+            )
+        started = time.perf_counter()
+        net, history = prune_and_finetune(
+            cfg, criterion, ratio, self.parent, self.datamodules[fraction], epochs, seed
+        )
+        row = {
+            "parameters": count_parameters(net),
+            "val_acc": history[-1]["val_acc"],
+            "seconds": time.perf_counter() - started,
+            "curve": [h["val_acc"] for h in history],
+        }
+        log.info(
+            f"{criterion} ratio {ratio:g} {kind}: {row['parameters']:,} parameters, "
+            f"val acc {row['val_acc']:.3f} ({row['seconds']:.0f} s)"
+        )
+        write_text(row_file, json.dumps(row, indent=2))
+        return row
 
 
 def measure(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
     """One row per criterion x ratio (report.fidelity.POINT_COLUMNS)."""
+    retrained = Retrainer(cfg, rows)
     points = []
     for criterion in cfg.prune.criteria:
         for ratio in ratios:
-            trial = retrained(cfg, criterion, ratio, "trial", rows)
-            full = retrained(cfg, criterion, ratio, "full", rows)
+            trial = retrained(criterion, ratio, "trial")
+            full = retrained(criterion, ratio, "full")
             points.append(
                 (
                     criterion,
