@@ -92,12 +92,9 @@ bench: install ## print simulation, stacking, gather, training and pruned-latenc
 bench-gpu: install ## the GPU check: paper net at fp32/bf16 x channels_last, images/s, paper epoch time
 	$(RUN) python benchmarks/bench_train.py --gpu $(BENCH_ARGS)
 
-# the store: tracking.uri of params.yaml, MLFLOW_TRACKING_URI winning, as for a stage's runs
 UI_PORT ?= 5000
 ui: install ## serve the MLflow UI of the tracking URI on 127.0.0.1:5000 (the runs: the link it prints)
-	@uri=$$($(RUN) python -m aerofdc.tracking --uri) && \
-	echo "aerofdc's runs in $$uri: http://127.0.0.1:$(UI_PORT)/#/experiments/1/runs?workflowType=machine_learning" && \
-	exec $(RUN) mlflow ui --backend-store-uri "$$uri" --host 127.0.0.1 --port $(UI_PORT)
+	@exec $(RUN) aerofdc ui --port $(UI_PORT)
 
 clean: ## remove pipeline outputs (data/, reports/ figures are rebuilt by make run)
 	rm -rf data outputs multirun

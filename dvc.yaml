@@ -307,6 +307,8 @@ stages:
         - prune.epochs
         - prune.lr
         - prune.min_channels
+        - prune.distill_weight
+        - prune.distill_temperature
         - tune.trials
         - tune.startup_trials
         - tune.epochs
@@ -364,6 +366,7 @@ stages:
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/evaluation_figures.py
       - src/aerofdc/report/figure.py
+      - src/aerofdc/report/pareto.py
       - src/aerofdc/report/pruning.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/evaluate.py
@@ -397,6 +400,8 @@ stages:
           cache: false
       - reports/feature_maps.png:
           cache: false
+      - reports/prune/pareto.png:
+          cache: false
     metrics:
       - reports/metrics.json:
           cache: false
@@ -407,6 +412,12 @@ stages:
           template: confusion
           x: actual
           y: predicted
+      # every criterion's Pareto front of its Optuna trials: accuracy against parameters
+      - reports/prune/pareto.csv:
+          cache: false
+          template: scatter
+          x: parameters
+          y: val_acc
   gradcam:
     cmd: python pipelines/gradcam.py --params params.yaml
     deps:

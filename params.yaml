@@ -1,3 +1,4 @@
+profile: cpu
 aircraft:
   'Y':
     description: large 4-engine high-wing cargo airplane
@@ -97,23 +98,6 @@ flights:
     turbulence:
       severity: 4
       wind_20ft_mps: 15
-augment:
-  methods:
-  - all_repeat
-  - all_flip
-  image_size: 32
-prune:
-  criteria:
-  - random
-  - l1
-  - l2
-  - taylor
-  ratio: null
-  taylor_batches: 10
-  epochs: 15
-  lr: 0.006
-  min_channels: 4
-profile: cpu
 paths:
   data: data
   models: models
@@ -122,7 +106,7 @@ simulate:
   seed: 0
   workers: 2
   control_hz: 30
-  settle_s: 20
+  settle_s: 20.0
   envelope:
     min_agl_m: 3.0
     alpha_max_deg: 18.0
@@ -131,12 +115,17 @@ simulate:
     speed_min_mps: 35.0
 inject:
   seed: 1
-  block_s: 60
-  min_duration_s: 10
+  block_s: 60.0
+  min_duration_s: 10.0
 sdi:
   stride_s: 8.0
   min_fault_s: 2.0
-  segment_s: 300
+  segment_s: 300.0
+augment:
+  methods:
+  - all_repeat
+  - all_flip
+  image_size: 32
 model:
   arch: vgg16_bn
   width: 0.125
@@ -173,15 +162,28 @@ cv:
   fold: null
   seed: 0
   val_fraction: 0.1
+prune:
+  criteria:
+  - random
+  - l1
+  - l2
+  - taylor
+  ratio: null
+  taylor_batches: 10
+  epochs: 15
+  lr: 0.006
+  min_channels: 4
+  distill_weight: 0.9
+  distill_temperature: 4.0
 tune:
   trials: 8
   startup_trials: 4
-  epochs: 2
+  epochs: 4
   train_fraction: 0.25
-  ratio_min: 0.89
-  ratio_max: 0.95
+  ratio_min: 0.5
+  ratio_max: 0.97
   param_budget_fraction: 0.01033
-  objective: accuracy
+  objective: pareto
   storage: sqlite:///optuna.db
   seed: 0
   worker: 0

@@ -12,7 +12,7 @@ import yaml
 
 from aerofdc.config import compose, validate
 from aerofdc.errors import ConfigError
-from aerofdc.report.ablation import report
+from aerofdc.report.ablation import ablation_setting, report
 from aerofdc.stages import ablate
 from aerofdc.studies.ablation import GRID, load_grid, table1_minutes
 from aerofdc.studies.ablation import main as ablation_main
@@ -58,7 +58,7 @@ def test_a_setting_trains_both_splitters_once_under_its_parent(cfg, tmp_path, mo
 
 
 def test_the_report_names_each_rows_factor_against_the_base(tmp_path):
-    base = ablate.setting(validate(compose("smoke")))
+    base = ablation_setting(validate(compose("smoke")))
     rows = tmp_path / "rows"
     rows.mkdir()
     other = json.loads(json.dumps(base))

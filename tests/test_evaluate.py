@@ -197,3 +197,40 @@ def test_registering_the_same_net_again_reuses_its_version(evaluated, tmp_path):
     assert versions == ["1", "1"] and other == "2"
     assert len(client.search_model_versions("name = 'fdc'")) == 2
     assert str(client.get_model_version_by_alias("fdc", "best").version) == "2"
+
+
+def test_the_pareto_report_lists_each_criterions_front_by_size_and_draws_it(tmp_path):
+    from aerofdc.report.figure import save_figure
+    from aerofdc.report.pareto import FRONT_COLUMNS, pareto_figure, pareto_table
+
+    def summary(front, chosen):
+        return {
+            "param_budget": 2_000,
+            "folds": [{"fold": 0, "parameters": 1_900, "val_acc": 0.86}],
+            "front": [
+                {
+                    "trial": i,
+                    "ratio": 1 - n / 1e4,
+                    "parameters": n,
+                    "macs": 10 * n,
+                    "val_acc": a,
+                    "same_net_as": None,
+                    "within_budget": n <= 2_000,
+                    "chosen": i == chosen,
+                }
+                for i, (n, a) in enumerate(front)
+            ],
+        }
+
+    summaries = {
+        "l1": summary([(5_000, 0.7), (1_900, 0.5)], chosen=1),
+        "taylor": summary([(1_900, 0.55), (800, 0.3), (9_000, 0.8)], chosen=0),
+        "random": {"param_budget": 2_000, "folds": [], "front": []},  # a fixed ratio: no study
+    }
+    table = pareto_table(summaries)
+    assert list(table.columns) == list(FRONT_COLUMNS)
+    assert list(table.criterion) == ["l1", "l1", "taylor", "taylor", "taylor"]
+    assert list(table.parameters[table.criterion == "taylor"]) == [800, 1_900, 9_000]
+    assert table.chosen.sum() == 2
+    save_figure(pareto_figure(table, summaries), tmp_path / "pareto.png")
+    assert (tmp_path / "pareto.png").stat().st_size > 10_000

@@ -85,6 +85,7 @@ def test_two_experiments_are_compared_by_metrics_and_plots(project):
     for plot in (
         "reports/curves/all_repeat_fold0.csv",
         "reports/prune/l1_tuning.csv",
+        "reports/prune/pareto.csv",
         "reports/predictions/unpruned.csv",
         "reports/predictions/l1.csv",
         "reports/ablation.csv",

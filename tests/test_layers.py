@@ -86,35 +86,22 @@ def test_no_import_cycle():
         visit(module, [])
 
 
-def _prints(tree: ast.AST, inside: tuple[str, ...] = ()) -> list[int]:
-    """Lines of `print(...)` calls that are progress: outside a command's `main()` and not an
-    error's line on stderr (`file=sys.stderr`)."""
-    found = []
-    for node in ast.iter_child_nodes(tree):
-        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-            found += _prints(node, (*inside, node.name))
-            continue
-        if (
-            isinstance(node, ast.Call)
+def test_only_cli_prints():
+    """Modules log (aerofdc.progress shows it, `progress.command` a `python -m` command's lines
+    and its one-line error); the `aerofdc` command's output is cli.py's, the one module that
+    prints."""
+    found = {
+        _name(p): [
+            node.lineno
+            for node in ast.walk(ast.parse(p.read_text()))
+            if isinstance(node, ast.Call)
             and isinstance(node.func, ast.Name)
             and node.func.id == "print"
-            and "main" not in inside
-            and not any(k.arg == "file" and "stderr" in ast.unparse(k.value) for k in node.keywords)
-        ):
-            found.append(node.lineno)
-        found += _prints(node, inside)
-    return found
-
-
-def test_progress_goes_through_logging():
-    """Modules log (aerofdc.progress shows it); print is for a command's output: cli.py, the
-    `main()` of a `python -m` module, and one-line errors on stderr."""
-    found = {
-        _name(p): lines
+        ]
         for p in sorted(PACKAGE.rglob("*.py"))
-        if p.name != "cli.py" and (lines := _prints(ast.parse(p.read_text())))
+        if p.name != "cli.py"
     }
-    assert not found, f"print outside a command's output (module: lines): {found}"
+    assert not {m: lines for m, lines in found.items() if lines}, found
 
 
 def test_a_python_m_module_logs_under_the_package():

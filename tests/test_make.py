@@ -212,14 +212,10 @@ def test_params_writes_the_cpu_composition(tmp_path):
     assert target.read_text() == params_yaml("cpu")
 
 
-def test_ui_serves_the_uri_the_tracking_module_prints():
+def test_ui_serves_what_aerofdc_ui_resolves():
     (command,) = dry("ui")
-    resolve, _, serve = command.partition(" && echo ")
-    assert resolve == f"uri=$({RUN} python -m aerofdc.tracking --uri)"
-    assert serve.endswith(
-        f'exec {RUN} mlflow ui --backend-store-uri "$uri" --host 127.0.0.1 --port 5000'
-    )
-    assert "sqlite:///mlflow.db" not in MAKEFILE  # the default lives in conf/, once
+    assert command == f"exec {RUN} aerofdc ui --port 5000"
+    assert "sqlite:///mlflow.db" not in MAKEFILE  # the default lives in the schema, once
     check_commands_exist([command])
 
 
@@ -231,24 +227,26 @@ def no_tracking_env(monkeypatch, tmp_path) -> Path:
     return tmp_path
 
 
+def served(params: Path) -> str:
+    return tracking.tracking_uri(tracking.configured_tracking(params).uri)
+
+
 def test_the_tracking_uri_is_params_tracking_uri_unless_the_environment_names_one(
-    no_tracking_env, monkeypatch, capsys
+    no_tracking_env, monkeypatch
 ):
     params = no_tracking_env / "params.yaml"
     default = "  uri: sqlite:///mlflow.db\n"
     assert default in params_yaml("cpu")
     params.write_text(params_yaml("cpu").replace(default, "  uri: sqlite:///elsewhere.db\n"))
-    assert tracking.main(["--uri", "--params", str(params)]) == 0
-    assert capsys.readouterr().out == f"sqlite:///{no_tracking_env.resolve()}/elsewhere.db\n"
+    assert served(params) == f"sqlite:///{no_tracking_env.resolve()}/elsewhere.db"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", "postgresql://db.example/mlflow")
-    assert tracking.main(["--uri", "--params", str(params)]) == 0
-    assert capsys.readouterr().out == "postgresql://db.example/mlflow\n"
+    assert served(params) == "postgresql://db.example/mlflow"
 
 
-def test_the_tracking_uri_without_a_params_file_is_one_line(no_tracking_env, capsys):
-    assert tracking.main(["--uri", "--params", "missing.yaml"]) == 2
-    err = capsys.readouterr().err
-    assert err == "tracking: error: missing.yaml: no such params file (run `make params`)\n"
+def test_without_a_params_file_the_tracking_uri_is_the_schemas_default(no_tracking_env):
+    assert (
+        served(no_tracking_env / "none.yaml") == f"sqlite:///{no_tracking_env.resolve()}/mlflow.db"
+    )
 
 
 @contextlib.contextmanager

@@ -193,3 +193,33 @@ def test_a_model_files_bytes_depend_on_the_net_and_its_metadata_only(tmp_path):
     save_model_file(tmp_path / "a.pt", model, meta)
     save_model_file(tmp_path / "another" / "fold0.pt", model, meta)
     assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "another" / "fold0.pt").read_bytes()
+
+
+def test_distillation_adds_the_teachers_softened_answers_to_the_loss():
+    from aerofdc.config import Train
+    from aerofdc.pruning.retrain import DistilledModule
+
+    torch.manual_seed(0)
+    net, teacher = nn.Linear(6, 10), nn.Sequential(nn.Linear(6, 10), nn.BatchNorm1d(10))
+    images, labels = torch.randn(8, 6), torch.randint(0, 10, (8,))
+    module = DistilledModule(net, Train(), teacher, weight=0.75, t=4.0)
+    logits = net(images)
+    loss = module.training_loss(images, logits, labels)
+    ce = nn.functional.cross_entropy(logits, labels)
+    p_teacher = torch.softmax(teacher.eval()(images) / 4, 1)
+    kl = (p_teacher * (p_teacher.log() - torch.log_softmax(logits / 4, 1))).sum(1).mean()
+    assert loss.item() == pytest.approx((0.25 * ce + 0.75 * 16 * kl).item(), rel=1e-5)
+    # each image's answer is computed once, and a batch mixing known and new images gets both
+    mixed = torch.cat([images[:3], torch.randn(2, 6)])
+    expected = teacher(mixed)
+    assert len(module.taught) == 8 and torch.allclose(module.teacher_logits(mixed), expected)
+    assert len(module.taught) == 10
+    loss.backward()
+    assert net.weight.grad is not None and all(p.grad is None for p in teacher.parameters())
+    assert not teacher.training  # BatchNorm's running statistics, never the batch's
+    module.train()
+    module.on_train_epoch_start()
+    assert not teacher.training
+    # at weight 0 it is plain cross-entropy
+    plain = DistilledModule(net, Train(), teacher, weight=0.0, t=4.0)
+    assert plain.training_loss(images, logits, labels).item() == pytest.approx(ce.item())

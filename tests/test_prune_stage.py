@@ -11,7 +11,7 @@ from conftest import copy_run, mlflow_runs, run_pipeline_script
 
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.pruning.study import sampler_seed
+from aerofdc.pruning.study import on_front, same_net, sampler_seed
 
 
 def _stage(work, stage, *overrides):
@@ -22,11 +22,12 @@ def _stage(work, stage, *overrides):
 
 @pytest.fixture(scope="module")
 def pruned(smoke_trained, tmp_path_factory):
-    """The fine-tuned smoke run, pruned by taylor (tuned) and l1 (fixed ratio)."""
+    """The fine-tuned smoke run, pruned by taylor (a Pareto study, the default), l1 (a fixed
+    ratio) and random (an accuracy-only study)."""
     work = copy_run(smoke_trained, tmp_path_factory.mktemp("prune"))
     _stage(work, "prune", "prune=taylor")
     _stage(work, "prune", "prune=l1", "prune.ratio=0.5")
-    _stage(work, "prune", "prune=random", "tune.objective=pareto")
+    _stage(work, "prune", "prune=random", "tune.objective=accuracy")
     return work
 
 
@@ -107,11 +108,54 @@ def test_trials_and_folds_are_nested_mlflow_runs(pruned):
     assert children and all(r.data.tags.get("mlflow.parentRunId") for r in children)
 
 
-def test_pareto_mode_records_latency_and_picks_from_the_front(pruned):
+def test_a_pareto_study_takes_the_most_accurate_net_inside_the_budget_from_its_front(pruned):
+    trials = pd.read_csv(pruned / "reports" / "prune" / "taylor_tuning.csv")
+    assert (trials.macs > 0).all() and (trials.parameters > 0).all()
+    (chosen,) = trials[trials.chosen].itertuples()
+    inside = trials[trials.within_budget]
+    assert chosen.on_front and chosen.within_budget and chosen.val_acc == inside.val_acc.max()
+    summary = json.loads((pruned / "models" / "pruned" / "taylor" / "summary.json").read_text())
+    assert [t["trial"] for t in summary["front"]] == list(trials.trial[trials.on_front])
+    assert summary["ratio"] == pytest.approx(chosen.ratio, abs=1e-5)
+    storage = f"sqlite:///{pruned / 'optuna.db'}"
+    directions = {
+        s.study_name.split("-")[1]: len(s.directions)
+        for s in optuna.get_all_study_summaries(storage)
+    }
+    assert directions == {"taylor": 2, "random": 1}  # random: tune.objective=accuracy
+    assert (pruned / "reports" / "prune" / "taylor_tuning.png").stat().st_size > 10_000
+
+
+def test_a_fresh_study_first_tries_the_largest_net_inside_the_budget(pruned):
+    from aerofdc.config import load_params
+    from aerofdc.pruning.prune import importance_for, prune
+    from aerofdc.pruning.study import budget_ratio
+
+    cfg = load_params(pruned / "params.yaml", [])
+    parent = next((pruned / "models" / "finetune").glob("*/fold0/model.pt"))
+    size = count_parameters(load_model_file(parent)[0])
+
+    def pruned_size(ratio):
+        net = load_model_file(parent)[0]
+        prune(net, importance_for("l1"), ratio, torch.zeros(1, 1, 32, 32), cfg.prune.min_channels)
+        return count_parameters(net)
+
+    # the smoke range [0.90, 0.96] fits its 2 % budget throughout: its lower end is the edge
+    trials = pd.read_csv(pruned / "reports" / "prune" / "taylor_tuning.csv")
+    assert trials.ratio[trials.trial == 0].item() == pytest.approx(cfg.tune.ratio_min, abs=1e-6)
+    # a budget the range's lower end just misses: the edge lies above it and fits
+    low, high = cfg.tune.ratio_min, cfg.tune.ratio_max
+    budget = pruned_size(low) - 1
+    assert pruned_size(high) <= budget
+    edge = budget_ratio(cfg, parent, budget)
+    assert low < edge <= high and pruned_size(edge) <= budget
+    assert budget_ratio(cfg, parent, 10) == cfg.tune.ratio_max < 1  # nothing fits
+    assert size > budget
+
+
+def test_an_accuracy_study_chooses_inside_the_budget(pruned):
     trials = pd.read_csv(pruned / "reports" / "prune" / "random_tuning.csv")
-    assert "latency_ms" in trials and (trials.latency_ms > 0).all()
     assert trials.chosen.sum() == 1 and trials.within_budget[trials.chosen].all()
-    assert (pruned / "reports" / "prune" / "random_tuning.png").stat().st_size > 10_000
 
 
 def test_more_trials_resume_the_same_study_from_its_storage(pruned):
@@ -132,3 +176,31 @@ def test_each_worker_draws_from_a_seed_of_its_own():
     others = {sampler_seed(0, w, n) for w in range(4) for n in range(4)} - {0}
     assert len(others) == 15  # other workers, and reruns that extend a study, never share one
     assert sampler_seed(0, 1, 0) == sampler_seed(0, 1, 0)  # and each is reproducible
+
+
+def test_the_front_keeps_the_trials_no_other_trial_beats_on_both_objectives():
+    trials = pd.DataFrame(
+        {
+            "val_acc": [0.90, 0.80, 0.85, 0.70, 0.85],
+            "parameters": [1000, 100, 500, 400, 600],
+        }
+    )
+    # 0.70 @ 400 loses to 0.80 @ 100 (smaller and better); 0.85 @ 600 to 0.85 @ 500 (as good,
+    # smaller)
+    assert list(on_front(trials)) == [True, True, True, False, False]
+
+
+def test_a_trial_with_an_earlier_trials_widths_reuses_its_score():
+    study = optuna.create_study(directions=["maximize", "minimize"])
+    for number, (widths, acc) in enumerate([("[4, 4]", 0.5), ("[8, 8]", 0.7)]):
+        study.add_trial(
+            optuna.trial.create_trial(
+                values=[acc, 10 * (number + 1)],
+                params={"kept": 0.1 * (number + 1)},
+                distributions={"kept": optuna.distributions.FloatDistribution(0.01, 0.5)},
+                user_attrs={"widths": widths},
+            )
+        )
+    same = same_net(study, "[8, 8]")
+    assert same is not None and same.values[0] == 0.7
+    assert same_net(study, "[6, 6]") is None

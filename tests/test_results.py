@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from aerofdc.artifacts import REPORTS
 from aerofdc.report import results
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,6 +41,8 @@ def test_the_stage_named_for_each_report_file_writes_it():
     for name, stage in results.SOURCES.items():
         if stage == "ablate":  # make ablate's driver, no DVC stage: dvc.yaml plots its file
             assert f"reports/{name}" in plots
+        elif stage == "fidelity":  # make fidelity's study, no DVC stage: its files' home
+            assert name in REPORTS["fidelity"].values()
         else:
             assert f"reports/{name}" in _outs(dvc["stages"][stage]), (name, stage)
 
@@ -177,3 +180,20 @@ def test_without_a_spread_of_the_reports_profile_the_block_says_it_is_not_measur
     text = page.read_text()
     assert "Spread over seeds: not yet measured (`make spread`)" in text
     assert "over training seeds" not in text
+
+
+def test_a_spread_whose_seeds_exclude_the_run_shown_is_not_shown():
+    import pandas as pd
+
+    sp = pd.DataFrame(
+        [
+            ["table5", "l1", "parameters", "train", 8_014.0, 11_563.0],
+            ["table5", "l1", "accuracy_pct", "train", 82.4, 85.8],
+            ["table4", "All_Repeat", "test_accuracy_pct", "train", 83.3, 89.8],
+        ],
+        columns=["table", "item", "quantity", "kind", "min", "max"],
+    )
+    inside = {("l1", "parameters"): 11_563.0, ("l1", "accuracy_pct"): 85.8}
+    assert results._of_this_run(sp, "table5", inside) is sp
+    kept = results._of_this_run(sp, "table5", {**inside, ("l1", "parameters"): 21_554.0})
+    assert kept is not None and list(kept.table) == ["table4"]

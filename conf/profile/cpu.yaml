@@ -15,9 +15,10 @@
 # - two of the seven methods, All_Repeat and All_Flip (conf/augment/repeat_flip.yaml: at 32x32
 #   there is one copy across, so the LR_Flip methods equal their unflipped twins; row
 #   method=all_repeat against the base's All_Tile), on fold 0 only of the five;
-# - tuning and pruning as the paper's, with 8 Optuna trials per criterion on a quarter of the
-#   training windows, and a longer, faster re-training (prune: below; chosen with
-#   benchmarks/prune_recipe.py, one setting at a time, l1 at ratio 0.9).
+# - tuning and pruning as the paper's, with 8 Optuna trials per criterion (4 epochs on a quarter
+#   of the training windows: make fidelity chose it) searching the size-accuracy front, and a
+#   longer, faster re-training (prune: below; chosen with benchmarks/prune_recipe.py, one
+#   setting at a time, l1 at ratio 0.9).
 defaults:
   - override /augment: repeat_flip
 profile: cpu
@@ -48,15 +49,17 @@ cv:
 prune:               # chosen on fold 0's validation part (benchmarks/prune_recipe.py)
   epochs: 15          # 5 epochs fall far short; 25 still gain, at 5/3 of the time
   lr: 6.0e-3          # 3x train.lr: better than 2e-3 at 15 epochs
-  # min_channels: 4 (conf/config.yaml): Torch-Pruning's plain uniform ratio would leave the
+  distill_weight: 0.9       # distilling the parent helped every criterion at ratio 0.9 (each
+  distill_temperature: 4.0  # --criterion of benchmarks/prune_recipe.py --also
+  # prune.distill_weight=0); 10 distilled epochs fell short of 15 undistilled
+  # min_channels: 4 (the schema's default): Torch-Pruning's plain uniform ratio would leave the
   # 16-channel convs of this 1/8-width net 1 channel each
 tune:
   trials: 8           # per criterion (paper profile: 20)
   startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
-  train_fraction: 0.25  # 2 epochs on a quarter of the windows (seconds a trial); how well such
-  # trials rank the ratios is not yet measured (docs/results.md, Pruning)
-  ratio_min: 0.89     # the paper's 1.033 % budget is met from ratio 0.90 on at this width
-  ratio_max: 0.95
+  epochs: 4           # on a quarter of the windows: trials of 2 epochs ranked the ratios
+  train_fraction: 0.25  # worse (make fidelity FIDELITY=tune.epochs=2). The Pareto search
+  # spans ratio 0.5-0.97 (the schema's); the budget of 1.033 % is met from ratio 0.90 on
 evaluate:
   latency_runs: 30
 generalize:

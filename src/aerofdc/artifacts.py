@@ -56,6 +56,9 @@ REPORTS["evaluate"] = {
     "per_class": "per_class.csv",
     "metrics": "metrics.json",
     "feature_maps": "feature_maps.png",
+    # every criterion's Pareto front of its Optuna trials (aerofdc.report.pareto)
+    "pareto": "prune/pareto.csv",
+    "pareto_figure": "prune/pareto.png",
 }
 REPORTS["gradcam"] = {
     "scores": "gradcam_scores.csv",
@@ -78,7 +81,7 @@ class Artifacts:
 
     @classmethod
     def default(cls) -> Artifacts:
-        """What `make run` writes, seen from the repository root (conf/config.yaml's `paths`)."""
+        """What `make run` writes, seen from the repository root (the schema's `paths`)."""
         return cls(Path("data"), Path("models"), Path("reports"))
 
     # data stages: simulate -> inject -> stack -> augment, folds
@@ -224,6 +227,13 @@ class Artifacts:
         if not path.is_file():
             raise InputError(f"{path}: missing; run prune for {criterion} first")
         return path
+
+    def read_pruned_summary(self, criterion: str) -> dict[str, Any]:
+        """prune's summary.json of `criterion` (pruned_summary), read."""
+        path = self.pruned_summary(criterion)
+        if not path.is_file():
+            raise InputError(f"{path}: missing; run prune for {criterion} first")
+        return json.loads(path.read_text())
 
     def require_picked_method(self) -> str:
         """The augmentation method compare picked for pruning."""

@@ -4,6 +4,7 @@
                    [--k K --n N]
     aerofdc simulate-log --flight B1_cruise --out LOG.csv [--labels LABELS.csv] [--seed 1]
     aerofdc evaluate-log LOG LABELS [--model MODEL] [--out MEASURES.json]
+    aerofdc ui [--port 5000] [--params params.yaml]
 
 Bad input (a log, map, labels or model file) ends the command with one line naming the file,
 column and row, exit status 2, and no output file written.
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -169,6 +171,18 @@ def _log_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def ui(args: argparse.Namespace) -> None:
+    """Serve the MLflow UI of the store a stage run from here logs to (tracking.uri of
+    --params, MLFLOW_TRACKING_URI winning), with the link to aerofdc's runs."""
+    from aerofdc import tracking
+
+    uri = tracking.tracking_uri(tracking.configured_tracking(Path(args.params)).uri)
+    link = f"http://{args.host}:{args.port}/#/experiments/1/runs{tracking.UI_QUERY}"
+    print(f"aerofdc's runs in {uri}: {link}", flush=True)
+    serve = ["mlflow", "ui", "--backend-store-uri", uri, "--host", args.host, "--port", args.port]
+    os.execv(sys.executable, [sys.executable, "-m", *serve])
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="aerofdc", description=__doc__.splitlines()[0])
     sub = top.add_subparsers(dest="command", required=True)
@@ -201,6 +215,11 @@ def parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--out", help="write the measures as JSON")
     e.set_defaults(func=evaluate_log)
+    u = sub.add_parser("ui", help="serve the MLflow UI of the pipeline's runs")
+    u.add_argument("--port", default="5000")
+    u.add_argument("--host", default="127.0.0.1")
+    u.add_argument("--params", default="params.yaml", help="whose tracking.uri (params.yaml)")
+    u.set_defaults(func=ui)
     return top
 
 

@@ -1,15 +1,16 @@
-"""Configuration: compose conf/ with Hydra and type it against the schema below.
+"""Configuration: the schema below, and conf/ composed over it by Hydra.
 
-`conf/` is the single source of truth: every default is written there once (conf/config.yaml
-for the sections, conf/aircraft and conf/flights over the per-item defaults below), and the
-schema's sections hold types and ranges only (`setting`). DVC stages read `params.yaml`, its
-composition for the default profile (aerofdc.params, i.e. `make params`). `validate` checks
-what the schema alone can tell (unknown or missing keys, types, each field's range, settings
-that must agree); the names and limits that belong to
-one part of the code (JSBSim models, pilots, augmentation methods, splitters, archs,
-optimisers, criteria, the SDI window) are checked by the module that owns them, with `check`,
-when a stage that uses them starts, and all of them by `make params`. Either way a bad value
-raises `ConfigError` with one line naming the key.
+The schema's sections are the one place a setting is written: its type, default, range and
+meaning. conf/ holds what changes them: the profiles (conf/profile/), the groups (aircraft,
+flights, augmentation methods, pruning criteria) and Hydra's own settings (conf/config.yaml).
+Hydra finds the schema as `schema` (hydra_plugins/aerofdc_schema.py). DVC stages read
+`params.yaml`, the composition for the default profile (aerofdc.params, i.e. `make params`).
+`validate` checks what the schema alone can tell (unknown keys, types, each field's range,
+settings that must agree); the names and limits that belong to one part of the code (JSBSim
+models, pilots, augmentation methods, splitters, archs, optimisers, criteria, the SDI window)
+are checked by the module that owns them, with `check`, when a stage that uses them starts,
+and all of them by `make params`. Either way a bad value raises `ConfigError` with one line
+naming the key.
 
 This module imports no other part of aerofdc but its errors: every layer may import it.
 """
@@ -26,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from aerofdc.errors import ConfigError
@@ -134,209 +135,276 @@ def fraction(open_low: bool = False, open_high: bool = True, null: bool = False)
     return Range(0, 1, open_low, open_high, null)
 
 
-def setting(*, runtime: bool = False, check: Range | None = None) -> Any:
-    """A field of a section that conf/config.yaml states in full: no default here (the YAML's
-    is the one; a key missing there is an error naming it). `runtime`: it changes how fast or
-    where a stage runs, never what it computes (RUNTIME); `check`: the range its value must
-    lie in."""
+def setting(default: Any = MISSING, *, runtime: bool = False, check: Range | None = None) -> Any:
+    """A field of a section with its default (a list or a section is copied for each config),
+    `runtime`: it changes how fast or where a stage runs, never what it computes (RUNTIME);
+    `check`: the range its value must lie in."""
     metadata: dict[str, Any] = dict(RUNTIME) if runtime else {}
     if check is not None:
         metadata["check"] = check
-    return field(metadata=metadata)
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=metadata)
+    if isinstance(default, type):  # a section: its own defaults
+        return field(default_factory=default, metadata=metadata)
+    return field(default=default, metadata=metadata)
 
 
-# The sections conf/config.yaml states in full, with their defaults and what each setting
-# means: the fields below are types and ranges only.
+# The sections, each setting with its default and what it means: the one place both are written.
+# Hydra composes conf/ over them (registered as `schema`, the first entry of conf/config.yaml's
+# defaults list); the profiles and groups in conf/ hold only what they change.
 @dataclass
 class Envelope:
-    min_agl_m: float
-    alpha_max_deg: float
-    bank_max_deg: float
-    pitch_max_deg: float
-    speed_min_mps: float
+    """Leaving it ends the flight with a message (an aircraft may override a limit)."""
+
+    min_agl_m: float = 3.0
+    alpha_max_deg: float = 18.0
+    bank_max_deg: float = 60.0
+    pitch_max_deg: float = 30.0
+    speed_min_mps: float = 35.0
 
 
 @dataclass
 class Simulate:
-    seed: int
-    workers: int = setting(runtime=True, check=at_least(1))  # same data with 1 or 2 (a test)
-    control_hz: int = setting()
-    settle_s: float = setting(check=at_least(0))
-    envelope: Envelope = setting()
+    seed: int = 0
+    # parallel processes, one flight each; the same data with 1 or 2 (a test)
+    workers: int = setting(2, runtime=True, check=at_least(1))
+    control_hz: int = 30  # pilot update rate; must divide JSBSim's 120 Hz
+    # flown before recording starts, so initial transients are not recorded
+    settle_s: float = setting(20.0, check=at_least(0))
+    envelope: Envelope = setting(Envelope)
 
 
 @dataclass
 class Inject:
-    seed: int
-    block_s: float
-    min_duration_s: float
+    seed: int = 1
+    block_s: float = 60.0  # one fault per block of data (paper: every 60 s)
+    min_duration_s: float = 10.0  # shortest fault
 
 
 @dataclass
 class Sdi:
     # The window is the paper's fixed Delta T = 30 s (aerofdc.data.sdi.WINDOW_S): the SDI's 31
     # columns, the detector and every model file assume it, so it is not a setting.
-    stride_s: float = setting(check=above(0))
-    min_fault_s: float = setting()
-    segment_s: float = setting()
+    # between window ends; the paper profile's 0.54 s gives ~112k SDIs
+    stride_s: float = setting(5.0, check=above(0))
+    min_fault_s: float = 2.0  # label rule: a fault counts when present this long in the window
+    segment_s: float = 300.0  # flight blocks for leak-free folds
 
 
 @dataclass
 class Augment:
-    methods: list[str]  # names of aerofdc.data.augment.METHODS (conf/augment/)
-    image_size: int
+    methods: list[str] = MISSING  # names of aerofdc.data.augment.METHODS (group conf/augment/)
+    # VGG16's input; smaller sizes keep the paper's rule (whole copies, padding)
+    image_size: int = 224
 
 
 @dataclass
 class Model:
-    arch: str
-    width: float = setting(check=fraction(open_low=True, open_high=False))
-    dropout: float = setting(check=fraction())
-    weights: str = setting()
-    mean: float = setting()
-    std: float = setting(check=above(0))
+    # vgg16 (the paper's) | vgg16_bn (torchvision's layout with a BatchNorm2d after every conv)
+    arch: str = "vgg16"
+    # channel multiplier; 1.0 is the paper's VGG16 (134,300,362 parameters)
+    width: float = setting(1.0, check=fraction(open_low=True, open_high=False))
+    dropout: float = setting(0.5, check=fraction())  # of both hidden Linears (torchvision's)
+    weights: str = "imagenet"  # imagenet | random | auto (ImageNet if the file can be had)
+    mean: float = 0.449  # input normalisation: ImageNet's RGB mean and std averaged (grey level)
+    std: float = setting(0.226, check=above(0))
 
 
 @dataclass
 class Train:
-    optimizer: str
-    lr: float = setting(check=above(0))
-    momentum: float = setting()
-    weight_decay: float = setting(check=at_least(0))
-    scheduler: str = setting()
-    warmup_fraction: float = setting(check=fraction())
-    label_smoothing: float = setting(check=fraction())
-    batch_size: int = setting(check=at_least(1))
-    epochs: int = setting(check=at_least(1))
-    limit_batches: int | None = setting(check=at_least(1, null=True))
-    seed: int = setting()
-    strategy: str = setting()
-    devices: Any = setting()  # a number or "auto" (OmegaConf 2.3 types no int | str)
-    num_nodes: int = setting()
-    precision: str = setting()
-    channels_last: bool = setting()
+    """The paper's recipe (Section 4.2)."""
+
+    optimizer: str = "sgd"  # sgd | adam
+    lr: float = setting(1.0e-4, check=above(0))  # constant
+    momentum: float = 0.9
+    weight_decay: float = setting(0.0, check=at_least(0))  # SGD: L2; Adam: decoupled (AdamW)
+    # none (constant lr) | onecycle | cosine (linear warm-up, then cosine), per step
+    scheduler: str = "none"
+    # share of the steps the lr rises over (onecycle, cosine)
+    warmup_fraction: float = setting(0.0, check=fraction())
+    label_smoothing: float = setting(0.0, check=fraction())
+    batch_size: int = setting(100, check=at_least(1))
+    # no early stopping; the last epoch's net is the one kept
+    epochs: int = setting(50, check=at_least(1))
+    # training batches per epoch; null: all (the paper's). A cap changes what is learned: for
+    # tests of the full-width paths on a CPU (test_paper_profile)
+    limit_batches: int | None = setting(None, check=at_least(1, null=True))
+    seed: int = 0
+    # auto | ddp (Lightning's DDP, one process per device; auto is ddp on more than one)
+    strategy: str = "auto"
+    # per node: a number, or auto (every GPU); finetune alone trains on more than one.
+    # Any: OmegaConf 2.3 types no int | str
+    devices: Any = 1
+    num_nodes: int = 1  # machines, each with `devices` processes (SLURM: docs/scaling.md)
+    # Lightning precision, or auto: bf16-mixed on a GPU with bf16 units, else fp32
+    precision: str = "32-true"
+    channels_last: bool = False
 
 
 @dataclass
 class Runtime:
-    accelerator: str
-    threads: int = setting(check=at_least(0))
-    eval_batch_size: int = setting(check=at_least(1))
+    """How fast and where the nets train and score, never what they learn: DVC, checkpoint
+    fingerprints and Optuna study names leave it out."""
+
+    accelerator: str = "auto"  # Lightning picks a GPU when there is one
+    threads: int = setting(0, check=at_least(0))  # torch CPU threads; 0 = one per core
+    eval_batch_size: int = setting(500, check=at_least(1))
 
 
 @dataclass
 class Cv:
-    splitter: str
-    n_folds: int = setting(check=at_least(2))
-    folds: list[int] = setting()
-    fold: int | None = setting()
-    seed: int = setting()
-    val_fraction: float = setting(check=fraction(open_low=True))
+    # random (the paper's: shuffled windows) | grouped (whole flight segments)
+    splitter: str = "random"
+    n_folds: int = setting(5, check=at_least(2))
+    # the folds finetune trains (a DVC matrix over augment.methods x cv.folds)
+    folds: list[int] = setting([0, 1, 2, 3, 4])
+    # set to train one fold only (DVC matrix entries; Hydra sweeps cv.fold=0,1)
+    fold: int | None = None
+    seed: int = 0
+    # of each fold's training part: the validation split for model selection
+    val_fraction: float = setting(0.1, check=fraction(open_low=True))
 
 
 @dataclass
 class Prune:
-    criteria: list[str]  # conf/prune/
-    ratio: float | None = setting(check=fraction(null=True))
-    taylor_batches: int = setting(check=at_least(1))
-    epochs: int = setting(check=at_least(1))
-    lr: float | None = setting(check=above(0, null=True))
-    min_channels: int = setting(check=at_least(1))
+    """Section 4.3: prune the fine-tuned net, then fine-tune it again."""
+
+    criteria: list[str] = MISSING  # group conf/prune/
+    # share of channels removed from every conv and hidden Linear; null: tuned
+    ratio: float | None = setting(None, check=fraction(null=True))
+    # training batches the Taylor scores (Eq. 17) average over
+    taylor_batches: int = setting(10, check=at_least(1))
+    # fine-tuning after pruning, on the same fold's training part
+    epochs: int = setting(10, check=at_least(1))
+    # lr of that fine-tuning and of the tuning trials; null: train.lr
+    lr: float | None = setting(None, check=above(0, null=True))
+    # every pruned layer keeps at least this many (binds only in narrow nets)
+    min_channels: int = setting(4, check=at_least(1))
+    # that fine-tuning learns from the unpruned parent too (knowledge distillation, Hinton et
+    # al. 2015): loss (1 - w) cross-entropy + w T^2 KL(parent || net) at temperature T; 0: off.
+    # Tuning trials train without it
+    distill_weight: float = setting(0.0, check=fraction(open_high=False))
+    distill_temperature: float = setting(4.0, check=above(0))
 
 
 @dataclass
 class Tune:
-    trials: int = setting(check=at_least(1))
-    startup_trials: int = setting(check=at_least(1))
-    epochs: int = setting(check=at_least(1))
-    train_fraction: float = setting(check=fraction(open_low=True, open_high=False))
-    ratio_min: float = setting()
-    ratio_max: float = setting()
-    param_budget_fraction: float = setting(check=fraction(open_low=True, open_high=False))
-    objective: str = setting()
-    storage: str = setting(runtime=True)
-    seed: int = setting()
-    worker: int = setting(runtime=True, check=at_least(0))
+    """Optuna: the pruning ratio, once per criterion, on fold 0's train/val split."""
+
+    trials: int = setting(20, check=at_least(1))
+    # random trials before TPE (Optuna's default); fewer than trials, or TPE never starts
+    startup_trials: int = setting(10, check=at_least(1))
+    # fine-tuning per trial before it is scored on validation data
+    epochs: int = setting(2, check=at_least(1))
+    # share of fold 0's training windows a trial fine-tunes on (seeded subset)
+    train_fraction: float = setting(1.0, check=fraction(open_low=True, open_high=False))
+    # the range of pruning ratios searched (the share kept, 1 - ratio, drawn log-uniformly)
+    ratio_min: float = 0.50
+    ratio_max: float = 0.97
+    # the paper's 1,387,333 of 134,300,362 parameters
+    param_budget_fraction: float = setting(0.01033, check=fraction(open_low=True, open_high=False))
+    # pareto: validation accuracy up and parameters down, the whole size-accuracy front searched;
+    # accuracy: validation accuracy alone, trials over the budget infeasible. Either way the net
+    # re-trained is the most accurate trial inside the budget
+    objective: str = "pareto"
+    # kept outside DVC's outputs; a PostgreSQL URL shares a study
+    storage: str = setting("sqlite:///optuna.db", runtime=True)
+    seed: int = 0
+    # 0: the stage (tunes, waits for the others, prunes); 1, 2, ...: extra workers, trials only
+    worker: int = setting(0, runtime=True, check=at_least(0))
 
 
 @dataclass
 class Evaluate:
-    latency_runs: int = setting(check=at_least(1))
-    latency_warmup: int = setting(check=at_least(0))
-    latency_sizes: list[int] = setting()
-    onnx: bool = setting()
-    threads: int = setting()
-    registered_model: str = setting()
-    alias: str = setting()
+    # batch-1 forward passes per measurement, after latency_warmup; median kept
+    latency_runs: int = setting(50, check=at_least(1))
+    latency_warmup: int = setting(10, check=at_least(0))
+    # latency also at these input sizes, besides the trained one
+    latency_sizes: list[int] = setting([224])
+    onnx: bool = True  # also the pruned net in onnxruntime (CPU)
+    threads: int = 0  # torch CPU threads for latency; 0 = one per core (stated in the report)
+    registered_model: str = "aerofdc-vgg16-fdc"  # MLflow registry name of the best pruned net
+    alias: str = "best"
 
 
 @dataclass
 class Gradcam:
-    layers: list[int]
-    method: str
-    windows_per_class: int = setting(check=at_least(1))
-    target: str = setting()
-    seed: int = setting()
+    """Grad-CAM of the best pruned net and its unpruned parent (paper Section 5)."""
+
+    # 1-based conv layers (their counterparts in the pruned net)
+    layers: list[int] = setting([1, 2, 6, 10, 13])
+    method: str = "gradcam"  # gradcam | gradcam++ (pytorch_grad_cam.GradCAMPlusPlus)
+    # fold-0 test windows explained and scored per fault class
+    windows_per_class: int = setting(20, check=at_least(1))
+    target: str = "label"  # the class explained: label (the true fault) | predicted
+    seed: int = 0
 
 
 @dataclass
 class Generalize:
-    models: list[str]
-    vgg16_epochs: int | None = setting(check=at_least(1, null=True))
-    shallow_epochs: int = setting(check=at_least(1))
-    shallow_lr: float = setting()
-    fresh_seed: int = setting()
-    clean_seed: int = setting()
-    flight_scale: float = setting(check=fraction(open_low=True, open_high=False))
+    """`make generalize`: random vs grouped vs leave-one-aircraft-out folds, baselines, fresh
+    flights."""
+
+    models: list[str] = setting(["vgg16", "shallow_cnn", "boosting"])
+    # the grouped and leave-one-aircraft-out VGG16 nets (null: train.epochs)
+    vgg16_epochs: int | None = setting(None, check=at_least(1, null=True))
+    # the prior art's shallow CNN on the raw 15x31 SDI (2x2 kernels, valid convs)
+    shallow_epochs: int = setting(30, check=at_least(1))
+    shallow_lr: float = 1.0e-3
+    # new turbulence, noise and faults for every flight (simulate.seed is the pipeline's)
+    fresh_seed: int = 1
+    clean_seed: int = 2  # every flight again without faults: false alarms per flight hour
+    # the fresh and fault-free flights fly this share of each flight's duration
+    flight_scale: float = setting(1.0, check=fraction(open_low=True, open_high=False))
 
 
 @dataclass
 class Ablate:
-    splitters: list[str]
-    rows: str = setting(runtime=True)
+    """`make ablate` (aerofdc.studies.ablation): one factor at a time on fold 0."""
+
+    # validation accuracy of fold 0 of each
+    splitters: list[str] = setting(["random", "grouped"])
+    # one JSON file per setting done; a rerun skips those
+    rows: str = setting("data/ablate/rows", runtime=True)
 
 
 @dataclass
 class Tracking:
-    uri: str
-    experiment: str
-    parent_run: str | None
-
-    @classmethod
-    def default(cls) -> Tracking:
-        """conf/config.yaml's tracking section: where runs go when no params.yaml says."""
-        conf = cast(DictConfig, OmegaConf.load(CONF_DIR / "config.yaml"))
-        return cls(**cast(dict[str, Any], OmegaConf.to_container(conf.tracking)))
+    uri: str = "sqlite:///mlflow.db"  # MLFLOW_TRACKING_URI in the environment overrides it
+    experiment: str = "aerofdc"
+    # an MLflow run id the stage's run (or a sweep's parent run) nests under; `make ablate`
+    # sets it
+    parent_run: str | None = None
 
 
 @dataclass
 class Paths:
-    data: str
-    models: str
-    reports: str
+    data: str = "data"
+    models: str = "models"
+    reports: str = "reports"
 
 
 @dataclass
 class Config:
-    profile: str
-    aircraft: dict[str, Aircraft]
-    flights: dict[str, Flight]
-    paths: Paths = setting(runtime=True)  # DVC tracks the files
-    simulate: Simulate = setting()
-    inject: Inject = setting()
-    sdi: Sdi = setting()
-    augment: Augment = setting()
-    model: Model = setting()
-    train: Train = setting()
-    runtime: Runtime = setting(runtime=True)  # how fast and where nets train, never what
-    cv: Cv = setting()
-    prune: Prune = setting()
-    tune: Tune = setting()
-    evaluate: Evaluate = setting()
-    gradcam: Gradcam = setting()
-    generalize: Generalize = setting()
-    ablate: Ablate = setting()
-    tracking: Tracking = setting(runtime=True)
+    profile: str = MISSING  # set by the profile file (conf/profile/)
+    aircraft: dict[str, Aircraft] = field(default_factory=dict)  # group conf/aircraft/
+    flights: dict[str, Flight] = field(default_factory=dict)  # group conf/flights/
+    paths: Paths = setting(Paths, runtime=True)  # DVC tracks the files
+    simulate: Simulate = setting(Simulate)
+    inject: Inject = setting(Inject)
+    sdi: Sdi = setting(Sdi)
+    augment: Augment = setting(Augment)
+    model: Model = setting(Model)
+    train: Train = setting(Train)
+    runtime: Runtime = setting(Runtime, runtime=True)  # how fast and where nets train, never what
+    cv: Cv = setting(Cv)
+    prune: Prune = setting(Prune)
+    tune: Tune = setting(Tune)
+    evaluate: Evaluate = setting(Evaluate)
+    gradcam: Gradcam = setting(Gradcam)
+    generalize: Generalize = setting(Generalize)
+    ablate: Ablate = setting(Ablate)
+    tracking: Tracking = setting(Tracking, runtime=True)
 
     def folds_to_run(self) -> list[int]:
         return self.cv.folds if self.cv.fold is None else [self.cv.fold]

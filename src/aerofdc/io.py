@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import shutil
 from collections.abc import Iterator
@@ -70,6 +71,12 @@ def write_table(df: pd.DataFrame, path: Path) -> None:
 
 def write_array(array: np.ndarray, path: Path) -> None:
     np.save(path, np.ascontiguousarray(array), allow_pickle=False)
+
+
+def digest(values: object, length: int) -> str:
+    """The first `length` hex digits of the SHA-256 of `values` as sorted JSON: the name of a
+    study, a cached row file or a setting, equal exactly when the values are."""
+    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:length]
 
 
 def sha256_file(path: str | Path) -> str:

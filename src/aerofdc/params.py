@@ -14,6 +14,7 @@ import sys
 
 from omegaconf import OmegaConf
 
+from aerofdc import progress
 from aerofdc.config import DEFAULT_PROFILE, PROFILES, Config, params_yaml, validate
 from aerofdc.data.augment import check_augment
 from aerofdc.data.folds import check_ablate_splitters, check_splitters
@@ -53,17 +54,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
     parser.add_argument("-o", "--output", help="file to write (default: stdout)")
     args = parser.parse_args(argv)
-    text = params_yaml(args.profile)
-    try:
-        check_all(validate(OmegaConf.create(text)))
-    except ConfigError as e:
-        print(f"error: conf/ (profile {args.profile}): {e}", file=sys.stderr)
-        return 2
-    if args.output:
-        write_text(args.output, text)
-    else:
-        sys.stdout.write(text)
-    return 0
+
+    def write() -> None:
+        text = params_yaml(args.profile)
+        try:
+            check_all(validate(OmegaConf.create(text)))
+        except ConfigError as e:
+            raise ConfigError(f"conf/ (profile {args.profile}): {e}") from None
+        if args.output:
+            write_text(args.output, text)
+        else:
+            sys.stdout.write(text)  # the command's output: the composition itself
+
+    return progress.command("params", write)
 
 
 if __name__ == "__main__":

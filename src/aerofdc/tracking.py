@@ -12,23 +12,23 @@ A relative SQLite store (`sqlite:///mlflow.db`, and Optuna's `sqlite:///optuna.d
 of the project, wherever a stage runs: `dvc exp run --temp` and `--queue` run the stages in a
 copy under .dvc/tmp/exps/, which DVC deletes afterwards, and pass the project's own root in
 DVC_ROOT (measured with DVC 3.67). `store_uri` is the one place such a URI is resolved, and
-`tracking_uri` the one place the environment's is chosen over the config's; `make ui` serves the
-store `python -m aerofdc.tracking --uri` prints.
+`tracking_uri` the one place the environment's is chosen over the config's; `aerofdc ui` (`make ui`)
+serves that store.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import logging
 import os
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import mlflow
+
+from aerofdc.config import Tracking, load_params
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -69,6 +69,12 @@ def store_uri(uri: str) -> str:
     if path == uri or not path or path.startswith(("/", ":memory:")):
         return uri
     return SQLITE + str(project_root().resolve() / path)
+
+
+def configured_tracking(params: Path = Path("params.yaml")) -> Tracking:
+    """The tracking section of `params` (the pipeline's params.yaml), or the schema's default
+    where there is no such file (a model used outside the project)."""
+    return load_params(params).tracking if params.is_file() else Tracking()
 
 
 def tracking_uri(configured: str) -> str:
@@ -152,28 +158,3 @@ def child_run(name: str, tags: dict[str, str]) -> Iterator[mlflow.ActiveRun]:
         run_name=name, nested=True, tags={"stage": stage, "git_commit": git_commit(), **tags}
     ) as run:
         yield run
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m aerofdc.tracking --uri [--params PARAMS.yaml]`: print the tracking URI a stage
-    run from here would log to (what `make ui` serves)."""
-    parser = argparse.ArgumentParser(
-        prog="python -m aerofdc.tracking", description="Print the MLflow tracking URI."
-    )
-    parser.add_argument("--uri", action="store_true", required=True, help="print the URI")
-    parser.add_argument("--params", default="params.yaml", help="the params file (params.yaml)")
-    args = parser.parse_args(argv)
-    from aerofdc.config import load_params
-    from aerofdc.errors import ConfigError
-
-    try:
-        configured = load_params(args.params).tracking.uri
-    except ConfigError as e:
-        print(f"tracking: error: {e}", file=sys.stderr)
-        return 2
-    print(tracking_uri(configured))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -53,12 +53,9 @@ def load_detector(model: str) -> tuple[nn.Module, ModelMeta]:
     if ":/" in model:
         import mlflow
 
-        from aerofdc.config import Tracking, load_params
-        from aerofdc.tracking import setup
+        from aerofdc.tracking import configured_tracking, setup
 
-        # the store the pipeline wrote: tracking.uri of ./params.yaml (else its default)
-        params = Path("params.yaml")
-        tracking = load_params(params).tracking if params.is_file() else Tracking.default()
+        tracking = configured_tracking()  # the store the pipeline wrote (./params.yaml's)
         setup(tracking.uri, tracking.experiment)
         try:
             wrapped = mlflow.pyfunc.load_model(model).unwrap_python_model()

@@ -72,16 +72,27 @@ def split_scores(labels: np.ndarray, predicted: np.ndarray, covered: np.ndarray)
     }
 
 
+def count_macs(net: nn.Module, size: int) -> int:
+    """Multiply-accumulates of one forward pass of a size x size image (Torch-Pruning's count),
+    in eval mode: a training-mode pass would move BatchNorm's running statistics."""
+    was_training = net.training
+    net.eval()
+    try:
+        macs, _ = tp.utils.count_ops_and_params(net, torch.zeros(1, 1, size, size))
+    finally:
+        net.train(was_training)
+    return int(macs)
+
+
 def footprint(net: nn.Module, path: Path, size: int) -> dict[str, float]:
     """Parameters, file size (bytes, MiB = 2^20 bytes, MB = 10^6 bytes) and MACs at `size`."""
-    macs, _ = tp.utils.count_ops_and_params(net, torch.zeros(1, 1, size, size))
     nbytes = path.stat().st_size
     return {
         "parameters": count_parameters(net),
         "bytes": nbytes,
         "size_mib": nbytes / 2**20,
         "size_mb": nbytes / 1e6,
-        "macs": int(macs),
+        "macs": count_macs(net, size),
     }
 
 

@@ -90,12 +90,23 @@ class FdcModule(L.LightningModule):
     def _metrics(self, split: str) -> MetricCollection:
         return cast(MetricCollection, self.metrics[f"{split}_split"])
 
+    def training_loss(
+        self, images: torch.Tensor, logits: torch.Tensor, labels: torch.Tensor
+    ) -> torch.Tensor:
+        """What training minimises: cross-entropy, label smoothing shaping it (val/test losses
+        stay plain cross-entropy)."""
+        return nn.functional.cross_entropy(
+            logits, labels, label_smoothing=self.recipe.label_smoothing
+        )
+
     def _score(self, split: str, batch: Batch) -> torch.Tensor:
         images, labels = batch
         logits = self(images)
-        # label smoothing shapes the training loss only; val/test losses stay plain cross-entropy
-        smoothing = self.recipe.label_smoothing if split == "train" else 0.0
-        loss = nn.functional.cross_entropy(logits, labels, label_smoothing=smoothing)
+        loss = (
+            self.training_loss(images, logits, labels)
+            if split == "train"
+            else nn.functional.cross_entropy(logits, labels)
+        )
         self._loss(split).update(loss.detach(), weight=len(labels))
         self._metrics(split).update(logits.detach(), labels)
         return loss

@@ -1,15 +1,19 @@
 """Optuna's search for a criterion's pruning ratio, on fold 0's train/validation split, in a study
 that several workers may share (a PostgreSQL `tune.storage`; `tune.worker` 0 is the prune
 stage, 1, 2, ... extra workers that only run trials). Each trial prunes the fine-tuned fold-0
-net at a drawn ratio and fine-tunes it (aerofdc.pruning.retrain); trials over the parameter
-budget are infeasible (TPE's constraints). A running trial keeps a heartbeat in the storage,
-and a worker that died has its trial failed once the heartbeat is stale."""
+net at a drawn ratio and fine-tunes it briefly (aerofdc.pruning.retrain). The share of channels
+kept, 1 - ratio, is drawn log-uniformly, so the nets' sizes (about its square) spread evenly on
+a log scale. `tune.objective: pareto` searches two objectives, validation accuracy up and
+parameters down, and the net inside the parameter budget comes from their front; `accuracy`
+searches validation accuracy alone, trials over the budget infeasible (TPE's constraints). A
+trial whose pruned net has the widths of an earlier one (the same net: pruning is deterministic
+for a seed) takes that trial's scores instead of training it again. A running trial keeps a
+heartbeat in the storage, and a worker that died has its trial failed once the heartbeat is
+stale."""
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import json
 import logging
 import random
 import time
@@ -21,6 +25,7 @@ import mlflow
 import numpy as np
 import optuna
 import pandas as pd
+import torch
 from optuna.trial import TrialState
 
 from aerofdc import tracking
@@ -28,10 +33,12 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, tracked
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.errors import InputError
-from aerofdc.io import sha256_file
-from aerofdc.nets.latency import latency_ms
-from aerofdc.nets.model import count_parameters
-from aerofdc.pruning.retrain import prune_and_finetune
+from aerofdc.io import digest, sha256_file
+from aerofdc.nets.evaluate import count_macs
+from aerofdc.nets.model import count_parameters, widths_of
+from aerofdc.nets.modelfile import load_model_file
+from aerofdc.pruning.prune import importance_for, prune
+from aerofdc.pruning.retrain import finetune_pruned, pruned_parent
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +49,20 @@ COUNTED = (TrialState.COMPLETE, TrialState.RUNNING)
 HEARTBEAT_S = 30
 GRACE_S = 90
 POLL_S = 2.0  # how often worker 0 looks whether the other workers' trials have finished
+
+
+# reports/prune/<criterion>_tuning.csv: a row per finished trial
+TUNING_COLUMNS = (
+    "trial",
+    "ratio",
+    "parameters",
+    "macs",
+    "val_acc",
+    "same_net_as",
+    "within_budget",
+    "on_front",
+    "chosen",
+)
 
 
 class StudyFull(Exception):
@@ -60,8 +81,28 @@ def study_name(cfg: Config, criterion: str, parent: Path) -> str:
         "train": tracked(cfg.train),
         "parent": sha256_file(parent),
     }
-    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
-    return f"prune-{criterion}-{digest}"
+    return f"prune-{criterion}-{digest(settings, 12)}"
+
+
+def budget_ratio(cfg: Config, parent: Path, budget: int) -> float:
+    """The smallest ratio of the searched range whose pruned net fits `budget` parameters: a
+    bisection on the pruned size, no training. A uniform ratio gives every criterion the same
+    widths, so l1 (no data needed) stands in for all. tune.ratio_max when nothing fits."""
+    size, tu = cfg.augment.image_size, cfg.tune
+
+    def fits(ratio: float) -> bool:
+        net, _ = load_model_file(parent)
+        example = torch.zeros(1, 1, size, size)
+        prune(net, importance_for("l1"), ratio, example, cfg.prune.min_channels)
+        return count_parameters(net) <= budget
+
+    low, high = tu.ratio_min, tu.ratio_max
+    if fits(low) or not fits(high):
+        return low if fits(low) else high
+    while high - low > 1e-4:
+        middle = (low + high) / 2
+        low, high = (low, middle) if fits(middle) else (middle, high)
+    return high
 
 
 def sampler_seed(seed: int, worker: int, started: int) -> int:
@@ -96,6 +137,12 @@ def _storage(url: str) -> optuna.storages.RDBStorage:
 def _counted(study: optuna.Study, below: int | None = None) -> int:
     trials = study.get_trials(deepcopy=False, states=COUNTED)
     return len([t for t in trials if below is None or t.number < below])
+
+
+def same_net(study: optuna.Study, widths: str) -> optuna.trial.FrozenTrial | None:
+    """A finished trial of `study` whose pruned net had these widths, if any."""
+    finished = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    return next((t for t in finished if t.user_attrs.get("widths") == widths), None)
 
 
 def _fail_stale(study: optuna.Study) -> None:
@@ -148,13 +195,20 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
         study_name=name, storage=storage, load_if_exists=True, directions=directions
     )
     _fail_stale(study)
-    # n_startup_trials: Optuna's default (10 random trials) would leave a shorter study all random
+    # n_startup_trials: Optuna's default (10 random trials) would leave a shorter study all random.
+    # A Pareto study has no constraint: its front spans every size, the budget's net is read off it.
     sampler = optuna.samplers.TPESampler(
         seed=sampler_seed(tu.seed, tu.worker, len(study.trials)),
         n_startup_trials=tu.startup_trials,
-        constraints_func=lambda trial: [trial.user_attrs["parameters"] - budget],
+        constraints_func=None
+        if pareto
+        else (lambda trial: [trial.user_attrs["parameters"] - budget]),
     )
     study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+    if tu.worker == 0 and not study.trials:
+        # accuracy grows with size, so the largest net inside the budget is the likeliest best
+        # one there: a fresh study tries it first, whatever the sampler draws
+        study.enqueue_trial({"kept": 1 - budget_ratio(cfg, parent, budget)})
     ran: list[int] = []
 
     def objective(trial: optuna.Trial) -> float | tuple[float, float]:
@@ -164,28 +218,35 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
         if _counted(study, below=trial.number) >= tu.trials:
             study.stop()
             raise StudyFull(f"the study already has {tu.trials} trials")
-        ratio = trial.suggest_float("ratio", tu.ratio_min, tu.ratio_max)
+        ratio = 1 - trial.suggest_float("kept", 1 - tu.ratio_max, 1 - tu.ratio_min, log=True)
+        net = pruned_parent(cfg, criterion, ratio, parent, datamodule, tu.seed)
+        widths = str(widths_of(net))
+        parameters = count_parameters(net)
+        for key, value in {"ratio": ratio, "widths": widths, "parameters": parameters}.items():
+            trial.set_user_attr(key, value)
+        trial.set_user_attr("macs", count_macs(net, cfg.augment.image_size))
+        same = same_net(study, widths)
         with tracking.child_run(
             f"tune {criterion} trial {trial.number}",
             {"criterion": criterion, "trial": str(trial.number), "method": method},
         ):
-            net, history = prune_and_finetune(
-                cfg, criterion, ratio, parent, datamodule, tu.epochs, tu.seed
-            )
-            parameters = count_parameters(net)
-            trial.set_user_attr("parameters", parameters)
-            val_acc = history[-1]["val_acc"]
-            metrics = {"val_acc": val_acc, "parameters": parameters}
-            if pareto:
-                metrics["latency_ms"] = latency_ms(net, cfg.augment.image_size)
+            if same is None:
+                val_acc = finetune_pruned(cfg, net, datamodule, tu.epochs)[-1]["val_acc"]
+            else:
+                val_acc = same.values[0]
+                trial.set_user_attr("same_net_as", same.number)
+                mlflow.set_tag("same_net_as", str(same.number))
             mlflow.log_params({"ratio": ratio})
-            mlflow.log_metrics(metrics)
+            mlflow.log_metrics(
+                {"val_acc": val_acc, "parameters": parameters, "macs": trial.user_attrs["macs"]}
+            )
         log.info(
-            f"{criterion} trial {trial.number}: ratio {ratio:.3f}, "
-            f"{parameters:,} parameters, val acc {val_acc:.3f}"
+            f"{criterion} trial {trial.number}: ratio {ratio:.3f}, {parameters:,} parameters, "
+            f"val acc {val_acc:.3f}"
+            + ("" if same is None else f" (the net of trial {same.number}: not trained again)")
         )
         ran.append(trial.number)
-        return (val_acc, metrics["latency_ms"]) if pareto else val_acc
+        return (val_acc, parameters) if pareto else val_acc
 
     # MaxTrialsCallback stops before a trial that would overfill the study; StudyFull catches the
     # one left that two workers finishing together can still start (it fails with no parameters).
@@ -210,31 +271,46 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
     return study
 
 
+def on_front(table: pd.DataFrame) -> pd.Series:
+    """Whether each trial (columns val_acc, parameters) is on the Pareto front: no other trial is
+    at least as accurate and at most as large, and better in one of the two."""
+    acc, size = table.val_acc.to_numpy(), table.parameters.to_numpy()
+    dominated = [
+        bool(((acc >= a) & (size <= n) & ((acc > a) | (size < n))).any())
+        for a, n in zip(acc, size, strict=True)
+    ]
+    return ~pd.Series(dominated, index=table.index)
+
+
 def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[float, pd.DataFrame]:
-    """The Optuna-tuned ratio for `criterion` (fold 0's train/val split) and the trials table."""
-    pareto = cfg.tune.objective == "pareto"
+    """The Optuna-tuned ratio for `criterion` (fold 0's train/val split): the most accurate trial
+    inside the parameter budget (then the smaller), which is on the front; and the trials table."""
     study = tune_study(cfg, criterion, method, budget)
     complete = study.get_trials(states=(TrialState.COMPLETE,))
     table = pd.DataFrame(
         [
             {
                 "trial": t.number,
-                "ratio": t.params["ratio"],
+                "ratio": t.user_attrs["ratio"],
                 "parameters": t.user_attrs["parameters"],
+                "macs": t.user_attrs["macs"],
                 "val_acc": t.values[0],
-                **({"latency_ms": t.values[1]} if pareto else {}),
-                "within_budget": t.user_attrs["parameters"] <= budget,
+                "same_net_as": t.user_attrs.get("same_net_as", pd.NA),
             }
             for t in complete
-        ]
+        ],
+        columns=TUNING_COLUMNS[:-3],
     )
-    candidates = study.best_trials if pareto else complete
-    feasible = [t for t in candidates if t.user_attrs["parameters"] <= budget]
-    if not feasible:
+    table["within_budget"] = table.parameters <= budget
+    table["on_front"] = on_front(table)
+    feasible = table[table.within_budget].sort_values(
+        ["val_acc", "parameters"], ascending=[False, True]
+    )
+    if feasible.empty:
         raise InputError(
             f"tune: no {criterion} trial within the budget of {budget:,} parameters; "
             f"raise tune.ratio_max (now {cfg.tune.ratio_max})"
         )
-    best = max(feasible, key=lambda t: (t.values[0], -t.user_attrs["parameters"]))
-    table["chosen"] = table.trial == best.number
-    return float(best.params["ratio"]), table
+    best = feasible.iloc[0]
+    table["chosen"] = table.trial == best.trial
+    return float(best.ratio), table

@@ -10,8 +10,28 @@ from typing import Any
 import pandas as pd
 
 from aerofdc import tracking
+from aerofdc.config import Config, tracked
 from aerofdc.errors import InputError
-from aerofdc.io import write_text
+from aerofdc.io import digest, write_text
+
+
+def ablation_setting(cfg: Config) -> dict[str, Any]:
+    """What shapes a setting's training (its row digest and MLflow params)."""
+    # the folder the SDIs come from (an image-size folder shares the base's)
+    return {
+        "data": (Path(cfg.paths.data) / "sdi").resolve().parent.name,
+        "method": cfg.augment.methods[0],
+        "image_size": cfg.augment.image_size,
+        "model": tracked(cfg.model),
+        "train": tracked(cfg.train),
+        "splitters": list(cfg.ablate.splitters),
+    }
+
+
+def setting_digest(values: dict[str, Any]) -> str:
+    """A setting's row file name: a digest of `ablation_setting`'s values."""
+    return digest(values, 16)
+
 
 BASE = "base"  # the factor of the base's row
 

@@ -22,9 +22,9 @@ POINT_COLUMNS = (
 )
 
 
-def summary(points: pd.DataFrame, recipe: str) -> pd.DataFrame:
-    """One row per criterion: its Spearman rho over the ratios, how many, the trial recipe, and
-    what a trial and a full re-training cost (median seconds)."""
+def summary(points: pd.DataFrame, recipe: str, full_recipe: str = "") -> pd.DataFrame:
+    """One row per criterion: its Spearman rho over the ratios, how many, the trial and the full
+    re-training's recipes, and what each costs (median seconds)."""
     rows = []
     for criterion, part in points.groupby("criterion", sort=False):
         rho = spearmanr(part.trial_val_acc, part.full_val_acc).statistic
@@ -34,6 +34,7 @@ def summary(points: pd.DataFrame, recipe: str) -> pd.DataFrame:
                 "spearman_rho": float(rho),
                 "ratios": len(part),
                 "trial_recipe": recipe,
+                "full_recipe": full_recipe,
                 "trial_seconds": float(part.trial_seconds.median()),
                 "full_seconds": float(part.full_seconds.median()),
             }

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import re
 import sys
 from collections.abc import Callable, Iterable
@@ -24,9 +25,12 @@ from typing import Any
 
 import pandas as pd
 
+from aerofdc import progress
 from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES
 from aerofdc.errors import InputError
 from aerofdc.io import write_text
+
+log = logging.getLogger("aerofdc.report.results")  # not __name__: as `python -m` it is __main__
 
 # Who writes each report file a block reads, and the command that runs it (dvc.yaml's outs;
 # tests/test_results.py checks the stages against it). prune/<criterion>_tuning.csv: prune@<c>.
@@ -46,8 +50,11 @@ SOURCES: dict[str, str] = {
     "generalization_detector.csv": "generalize",
     "generalization_clean.csv": "generalize",
     "ablation.csv": "ablate",
+    "prune/pareto.csv": "evaluate",
+    "prune/fidelity.csv": "fidelity",
 }
-COMMANDS = {"generalize": "make generalize", "ablate": "make ablate"}  # the rest: make run
+# the rest: make run
+COMMANDS = {"generalize": "make generalize", "ablate": "make ablate", "fidelity": "make fidelity"}
 
 # The paper's Table 4 (test accuracy [%], average and STD of its 5 folds) and Table 5 (Taylor
 # pruning of VGG16-FDC), as printed in shared/reference/paper.tex.
@@ -164,6 +171,23 @@ def _spread(r: Reports) -> pd.DataFrame | None:
     return df if set(df.profile) == {_reports_profile(r)} else None
 
 
+def _of_this_run(
+    sp: pd.DataFrame | None, table: str, shown: dict[tuple[str, str], float]
+) -> pd.DataFrame | None:
+    """`sp` without `table`'s rows when a number the table shows lies outside the range its
+    training seeds spanned: the first seed is the run shown, so that spread was measured on other
+    code or settings."""
+    if sp is None:
+        return None
+    rows = sp[(sp.table == table) & (sp.kind == "train")].set_index(["item", "quantity"])
+    for key, value in shown.items():
+        if key in rows.index and not (
+            rows.loc[key, "min"] - 0.01 <= value <= rows.loc[key, "max"] + 0.01
+        ):
+            return sp[sp.table != table]
+    return sp
+
+
 def _spread_kinds(sp: pd.DataFrame, table: str) -> list[str]:
     present = set(sp[sp.table == table].kind)
     return [k for k in SPREAD_KINDS if k in present]
@@ -196,13 +220,20 @@ def _spread_cells(sp: pd.DataFrame | None, table: str, item: str, quantity: str)
     return [_spread_cell(sp, table, item, quantity, k) for k in _spread_kinds(sp, table)]
 
 
-def spread_note(r: Reports, table: str) -> str:
-    """One line: which seeds the spread columns are over, or that no spread was measured."""
-    sp = _spread(r)
+def spread_note(r: Reports, table: str, sp: pd.DataFrame | None = None) -> str:
+    """One line: which seeds the spread columns are over, or that no spread was measured (for
+    the run shown: `sp`, when given, is the spread `_of_this_run`)."""
+    measured = _spread(r)  # of the reports' profile
+    sp = measured if sp is None else sp
     if sp is None or not _spread_kinds(sp, table):
+        stale = measured is not None and table in set(measured.table)
         return (
-            "Spread over seeds: not yet measured (`make spread`); every number here is of one "
+            "Spread over seeds: not yet measured for this run (`make spread`; `reports/"
+            "spread.csv` spans other code or settings here); every number here is of one "
             "training seed and one simulation seed (one set of flights and faults)."
+            if stale
+            else "Spread over seeds: not yet measured (`make spread`); every number here is of "
+            "one training seed and one simulation seed (one set of flights and faults)."
         )
     part = sp[sp.table == table]
     seeds = []
@@ -296,7 +327,11 @@ def table5(r: Reports) -> list[str]:
     metrics = r.json("metrics.json")
     best = r.json("best_model.json")
     majority = r.csv("augment_comparison.csv").majority_rate.iloc[0]
-    sp = _spread(r)
+    shown = {("unpruned", "accuracy_pct"): wide.before_accuracy_pct.iloc[0]}
+    for criterion, s in wide.iterrows():
+        shown[(str(criterion), "accuracy_pct")] = s.after_accuracy_pct
+        shown[(str(criterion), "parameters")] = s.after_parameters
+    sp = _of_this_run(_spread(r), "table5", shown)
     rows = []
     for criterion, s in wide.iterrows():
         mark = " (best by validation, registered)" if criterion == best["criterion"] else ""
@@ -361,7 +396,7 @@ def table5(r: Reports) -> list[str]:
             f"`{best['uri']}` (`{best['pruned']}`)."
         ),
         "",
-        spread_note(r, "table5"),
+        spread_note(r, "table5", sp),
         "",
         profile_caveat(r),
     ]
@@ -640,6 +675,7 @@ def tuning(r: Reports) -> list[str]:
                 _span(t.ratio, "{:.3f}"),
                 _span(100 * t.val_acc),
                 str(int(t.within_budget.astype(bool).sum())),
+                str(int(t.on_front.astype(bool).sum())) if "on_front" in t else "–",
                 (
                     f"{pick.ratio:.3f}: {pick.parameters:,.0f} parameters, "
                     f"{100 * pick.val_acc:.1f} %"
@@ -652,7 +688,9 @@ def tuning(r: Reports) -> list[str]:
         (
             "The pruning ratio's Optuna trials: each trial prunes fold 0's net, re-trains it "
             "briefly on part of the training windows and scores validation accuracy "
-            "(`reports/prune/<criterion>_tuning.csv`)."
+            "(`reports/prune/<criterion>_tuning.csv`); the trials no other beats on both "
+            "accuracy and size form the Pareto front (`reports/prune/pareto.csv`, "
+            "`pareto.png`), and the chosen net is the front's most accurate inside the budget."
         ),
         "",
         *_table(
@@ -662,12 +700,64 @@ def tuning(r: Reports) -> list[str]:
                 "ratios tried",
                 "trial val acc [%]",
                 "within budget",
+                "on the front",
                 "chosen",
             ],
             rows,
         ),
         "",
         profile_caveat(r),
+    ]
+
+
+def fidelity(r: Reports) -> list[str]:
+    """How well a tuning trial ranks the ratios: Spearman rho against full re-training."""
+    t = r.csv("prune/fidelity.csv")
+    rows = [
+        [
+            str(x.criterion),
+            f"{x.spearman_rho:.2f}",
+            str(x.ratios),
+            f"{x.trial_seconds:.1f}",
+            f"{x.full_seconds:.0f}",
+        ]
+        for x in t.itertuples()
+    ]
+    return [
+        (
+            f"Trials of {t.trial_recipe.iloc[0]} against full re-training "
+            f"({t.full_recipe.iloc[0]}), both on fold 0's validation part "
+            "(`reports/prune/fidelity.csv`, `make fidelity`):"
+        ),
+        "",
+        *_table(
+            ["criterion", "Spearman rho", "ratios", "s per trial", "s per full re-training"],
+            rows,
+        ),
+    ]
+
+
+def pareto(r: Reports) -> list[str]:
+    """Each criterion's Pareto front of its trials, the chosen net marked."""
+    t = r.csv("prune/pareto.csv")
+    rows = [
+        [
+            str(x.criterion),
+            f"{x.ratio:.3f}",
+            f"{x.parameters:,.0f}",
+            f"{x.macs / 1e6:.2f}",
+            f"{100 * x.val_acc:.1f}",
+            "chosen" if bool(x.chosen) else "",
+        ]
+        for x in t.itertuples()
+    ]
+    return [
+        (
+            "The trials no other trial beats on both validation accuracy (the trial recipe) and "
+            "size, per criterion (`reports/prune/pareto.csv`, `pareto.png`):"
+        ),
+        "",
+        *_table(["criterion", "ratio", "parameters", "MMACs", "trial val acc [%]", ""], rows),
     ]
 
 
@@ -844,6 +934,8 @@ BLOCKS: dict[str, Callable[[Reports], list[str]]] = {
         generalization,
         detector_flights,
         tuning,
+        fidelity,
+        pareto,
         per_class,
         ablation,
         targets,
@@ -901,27 +993,29 @@ def main(argv: list[str] | None = None) -> int:
         "--check", action="store_true", help="change nothing; exit 1 if a block is stale"
     )
     args = parser.parse_args(argv)
-    reports = Reports(args.reports)
+    return progress.command("results", lambda: rewrite(args.pages, args.reports, args.check))
+
+
+def rewrite(pages: list[Path], reports_dir: Path, check: bool) -> int:
+    """Render every page's result blocks from `reports_dir` and write those that changed (with
+    `check`, write nothing): 1 when `check` found a stale block, else 0."""
+    reports = Reports(reports_dir)
     cache: dict[str, str] = {}
     changed: dict[Path, tuple[str, list[str]]] = {}
-    try:
-        for page in args.pages or default_pages():
-            if not page.is_file():
-                raise InputError(f"{page}: no such page")
-            text, stale = render(page.read_text(), page, reports, cache)
-            if stale:
-                changed[page] = (text, stale)
-    except InputError as err:
-        print(f"results: error: {err}", file=sys.stderr)
-        return 2
+    for page in pages or default_pages():
+        if not page.is_file():
+            raise InputError(f"{page}: no such page")
+        text, stale = render(page.read_text(), page, reports, cache)
+        if stale:
+            changed[page] = (text, stale)
     for page, (text, stale) in changed.items():
         blocks = ", ".join(f"results:{name}" for name in stale)
-        if args.check:
-            print(f"results: {page}: stale block(s) {blocks}; run `make results`", file=sys.stderr)
+        if check:
+            log.warning("%s: stale block(s) %s; run `make results`", page, blocks)
         else:
             write_text(page, text)
-            print(f"results: {page}: rewrote {blocks}")
-    return 1 if args.check and changed else 0
+            log.info("%s: rewrote %s", page, blocks)
+    return 1 if check and changed else 0
 
 
 if __name__ == "__main__":

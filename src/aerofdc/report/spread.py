@@ -16,15 +16,19 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
 
+from aerofdc import progress
 from aerofdc.artifacts import REPORTS, Artifacts
 from aerofdc.errors import InputError
 from aerofdc.io import write_text
+
+log = logging.getLogger("aerofdc.report.spread")  # not __name__: as `python -m` it is __main__
 
 MANIFEST = "experiments.csv"
 MANIFEST_COLUMNS = ("kind", "seed", "name", "profile", "overrides", "stages", "baseline", "commit")
@@ -238,14 +242,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--reports", type=Path, default=Path("reports"))
     args = parser.parse_args(argv)
-    try:
+
+    def collect() -> None:
         df = write(args.reports)
-    except InputError as err:
-        print(f"spread: error: {err}", file=sys.stderr)
-        return 2
-    numbers = df.groupby(["table", "item", "quantity"]).ngroups
-    print(f"spread: {args.reports / REPORTS['spread']['table']}: {numbers} numbers, {len(df)} rows")
-    return 0
+        numbers = df.groupby(["table", "item", "quantity"]).ngroups
+        table = args.reports / REPORTS["spread"]["table"]
+        log.info("%s: %d numbers, %d rows", table, numbers, len(df))
+
+    return progress.command("spread", collect)
 
 
 if __name__ == "__main__":

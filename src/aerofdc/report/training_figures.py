@@ -53,34 +53,26 @@ def plot_method_curves(
 
 
 def plot_tuning(trials: pd.DataFrame, budget: int, title: str, path: str | os.PathLike) -> Path:
-    """Optuna trials: validation accuracy against the pruning ratio and the parameter count,
-    the budget as a line, the chosen trial marked (and latency, for a Pareto study)."""
-    pareto = "latency_ms" in trials
-    fig = Figure(figsize=(12 if pareto else 9, 3.8), layout="constrained")
+    """Optuna trials: validation accuracy against the pruning ratio and the parameter count, the
+    Pareto front as a line, the budget as a line, the chosen trial marked."""
+    fig = Figure(figsize=(9, 3.8), layout="constrained")
     if trials.empty:
         fig.text(0.5, 0.5, title, ha="center", va="center")
         save_figure(fig, Path(path))
         return Path(path)
-    axes = fig.subplots(1, 3 if pareto else 2)
+    axes = fig.subplots(1, 2)
     chosen = trials[trials.chosen]
-    axes[0].scatter(
-        trials.ratio, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray")
-    )
-    axes[0].scatter(
-        chosen.ratio, chosen.val_acc, s=120, facecolors="none", edgecolors="red", label="chosen"
-    )
-    axes[0].set(xlabel="pruning ratio", ylabel="validation accuracy")
-    axes[1].scatter(
-        trials.parameters, trials.val_acc, c=np.where(trials.within_budget, "tab:blue", "tab:gray")
-    )
-    axes[1].axvline(budget, color="red", ls="--", label=f"budget {budget:,}")
-    axes[1].set(xlabel="parameters", xscale="log")
-    if pareto:
-        axes[2].scatter(trials.latency_ms, trials.val_acc)
-        axes[2].scatter(
-            chosen.latency_ms, chosen.val_acc, s=120, facecolors="none", edgecolors="red"
+    colours = np.where(trials.within_budget, "tab:blue", "tab:gray")
+    for ax, x in zip(axes, ("ratio", "parameters"), strict=True):
+        ax.scatter(trials[x], trials.val_acc, c=colours)
+        ax.scatter(
+            chosen[x], chosen.val_acc, s=120, facecolors="none", edgecolors="red", label="chosen"
         )
-        axes[2].set(xlabel="latency [ms], batch 1", title="accuracy vs latency")
+    front = trials[trials.on_front.astype(bool)].sort_values("parameters")
+    axes[1].step(front.parameters, front.val_acc, where="post", color="tab:blue", alpha=0.5)
+    axes[1].axvline(budget, color="red", ls="--", label=f"budget {budget:,}")
+    axes[0].set(xlabel="pruning ratio", ylabel="validation accuracy (trial recipe)")
+    axes[1].set(xlabel="parameters", xscale="log", title="Pareto front (line)")
     for ax in axes:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:

@@ -8,7 +8,6 @@ not trained again. Run as `python pipelines/ablate.py [-m] key=value ...` (a Hyd
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import time
@@ -20,31 +19,15 @@ import mlflow
 import torch
 
 from aerofdc import tracking
-from aerofdc.config import Config, tracked
+from aerofdc.config import Config
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.folds import check_ablate_splitters
 from aerofdc.io import write_text
 from aerofdc.nets.model import count_parameters, init_weights, vgg16_fdc_of
 from aerofdc.nets.train import FdcModule, check_training, fit
+from aerofdc.report.ablation import ablation_setting, setting_digest
 
 log = logging.getLogger(__name__)
-
-
-def setting(cfg: Config) -> dict[str, Any]:
-    """What shapes a setting's training (its row digest and MLflow params)."""
-    # the folder the SDIs come from (an image-size folder shares the base's)
-    return {
-        "data": (Path(cfg.paths.data) / "sdi").resolve().parent.name,
-        "method": cfg.augment.methods[0],
-        "image_size": cfg.augment.image_size,
-        "model": tracked(cfg.model),
-        "train": tracked(cfg.train),
-        "splitters": list(cfg.ablate.splitters),
-    }
-
-
-def _digest(values: dict[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:16]
 
 
 class _Progress(L.Callback):
@@ -94,8 +77,8 @@ def run(cfg: Config) -> dict[str, Any]:
     check_ablate_splitters(cfg)
     if cfg.runtime.threads:
         torch.set_num_threads(cfg.runtime.threads)
-    values = setting(cfg)
-    row_file = Path(cfg.ablate.rows) / f"{_digest(values)}.json"
+    values = ablation_setting(cfg)
+    row_file = Path(cfg.ablate.rows) / f"{setting_digest(values)}.json"
     if row_file.is_file():
         log.info(f"{values['data']}: this setting is done ({row_file})")
         return json.loads(row_file.read_text())

@@ -33,6 +33,8 @@ from aerofdc.nets.table5 import best_criterion, table5, table5_metrics
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.registry import register
 from aerofdc.report.evaluation_figures import plot_confusion, plot_feature_maps
+from aerofdc.report.figure import save_figure
+from aerofdc.report.pareto import pareto_figure, pareto_table
 from aerofdc.report.pruning import table5_markdown
 
 log = logging.getLogger(__name__)
@@ -51,6 +53,7 @@ def run(cfg: Config) -> None:
     size = cfg.augment.image_size
     art.confusion_dir.mkdir(parents=True, exist_ok=True)
     rows, per_class, predictions = [], [], {}
+    summaries = {c: art.read_pruned_summary(c) for c in cfg.prune.criteria}
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     with tracking.stage_run(
         f"evaluate {method}", {"profile": cfg.profile, "method": method, "threads": threads}
@@ -74,8 +77,8 @@ def run(cfg: Config) -> None:
                 after, ameta = load_model_file(path)
                 arow, ascores, apairs = net_row(criterion, after, ameta, path, x, y, size)
                 blat, alat = latencies(cfg.evaluate, before, after, size)
-                summary = json.loads(art.pruned_summary(criterion).read_text())
-                val_acc = next(f["val_acc"] for f in summary["folds"] if f["fold"] == fold)
+                folds_of = summaries[criterion]["folds"]
+                val_acc = next(f["val_acc"] for f in folds_of if f["fold"] == fold)
                 common = {
                     "criterion": criterion,
                     "fold": fold,
@@ -121,6 +124,9 @@ def run(cfg: Config) -> None:
         folds.to_csv(art.report("evaluate", "folds"), index=False, float_format="%.6g")
         t5.to_csv(art.report("evaluate", "table5"), index=False, float_format="%.6g")
         write_text(art.report("evaluate", "markdown"), table5_markdown(t5, header))
+        front = pareto_table(summaries)
+        write_text(art.report("evaluate", "pareto"), front.to_csv(index=False, float_format="%.5f"))
+        save_figure(pareto_figure(front, summaries), art.report("evaluate", "pareto_figure"))
         per_class_table = pd.concat(per_class)
         per_class_table.to_csv(
             art.report("evaluate", "per_class"), index=False, float_format="%.4f"

@@ -31,7 +31,7 @@ from aerofdc.nets.modelfile import load_model_file, save_model_file
 from aerofdc.nets.train import check_train
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.pruning.retrain import prune_and_finetune
-from aerofdc.pruning.study import tune_ratio, tune_study
+from aerofdc.pruning.study import TUNING_COLUMNS, tune_ratio, tune_study
 from aerofdc.report.training_figures import plot_tuning
 
 log = logging.getLogger(__name__)
@@ -83,10 +83,10 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
         source = "optuna"
     else:
         ratio, source = cfg.prune.ratio, "config"
-        columns = ["trial", "ratio", "parameters", "val_acc", "within_budget", "chosen"]
-        pd.DataFrame(columns=columns).to_csv(csv, index=False)
+        trials = pd.DataFrame(columns=list(TUNING_COLUMNS))
+        trials.to_csv(csv, index=False)
         plot_tuning(
-            pd.DataFrame(columns=columns),
+            trials,
             budget,
             f"{criterion}: ratio {ratio} fixed by prune.ratio (no tuning)",
             png,
@@ -158,6 +158,10 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                     "param_budget": budget,
                     "splitter": cfg.cv.splitter,
                     "folds": folds,
+                    # the trials' Pareto front (fold 0 validation, the trial recipe)
+                    "front": json.loads(
+                        trials[trials.on_front.astype(bool)].to_json(orient="records")
+                    ),
                 },
                 indent=2,
             )

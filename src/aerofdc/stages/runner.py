@@ -38,19 +38,16 @@ def _guarded(name: str, fn: Callable[[Config], object], load: Callable[[], Confi
         with reads_recorded_for(name, cfg):
             fn(cfg)
     except (ConfigError, InputError) as e:
-        print(f"{name}: error: {e}", file=sys.stderr)
-        sys.exit(2)  # SystemExit passes through Hydra's own error report
+        sys.exit(progress.refuse(e))  # SystemExit passes through Hydra's own error report
 
 
-def _sweep_job(
-    name: str, fn: Callable[[Config], object], load: Callable[[], Config]
-) -> None | Failed:
+def _sweep_job(fn: Callable[[Config], object], load: Callable[[], Config]) -> None | Failed:
     """One multirun job: a failure is reported and returned, not raised, since Hydra's sweeper
     would end the sweep on an exception (or on SystemExit) before its end-of-sweep callbacks."""
     try:
         fn(load())
     except (ConfigError, InputError) as e:
-        print(f"{name}: error: {e}", file=sys.stderr)
+        progress.refuse(e)
         return Failed(str(e))
     except Exception as e:  # a bug, not a bad value: its traceback, and the sweep goes on
         traceback.print_exc()
@@ -74,7 +71,7 @@ def run_stage(name: str, fn: Callable[[Config], object]) -> None:
     def app(raw: DictConfig) -> None | Failed:
         if HydraConfig.get().mode == RunMode.MULTIRUN:
             job_dir = HydraConfig.get().runtime.output_dir  # its inputs linked there (SweepRun)
-            return _sweep_job(name, fn, lambda: validate(raw).under(job_dir))
+            return _sweep_job(fn, lambda: validate(raw).under(job_dir))
         _guarded(name, fn, lambda: validate(raw))
         return None
 

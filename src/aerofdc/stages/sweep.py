@@ -18,6 +18,7 @@ FAILED too, the failed members are listed, and the multirun exits with status 2.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from pathlib import Path
@@ -30,10 +31,12 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from aerofdc import tracking
+from aerofdc import progress, tracking
 from aerofdc.config import Tracking
 from aerofdc.stages.runner import Failed
 from aerofdc.stages.workspace import link_inputs
+
+log = logging.getLogger(__name__)
 
 SWEEP_RUN_ENV = "AEROFDC_SWEEP_RUN_ID"
 # where a run is stored or what it nests under, not what it varies: left out of run names
@@ -42,7 +45,7 @@ _WHERE = ("tracking.", "paths.", "hydra.")
 
 def _tracking(raw: DictConfig) -> tuple[str, str, str | None]:
     """uri, experiment and parent run of a composed config, before (or without) validation."""
-    default = Tracking.default()
+    default = Tracking()
     return (
         str(OmegaConf.select(raw, "tracking.uri", default=default.uri)),
         str(OmegaConf.select(raw, "tracking.experiment", default=default.experiment)),
@@ -130,7 +133,8 @@ class SweepRun(Callback):
         failed = [m for m in members if m.info.status == "FAILED"]
         client.set_terminated(run_id, "FAILED" if failed else "FINISHED")
         if failed:
-            print(f"sweep: {len(failed)} of {len(members)} members failed:", file=sys.stderr)
+            progress.show("sweep")
+            log.error("%d of %d members failed:", len(failed), len(members))
             for m in failed:
-                print(f"  {m.info.run_name}: {m.data.tags.get('error', '')}", file=sys.stderr)
+                log.error("  %s: %s", m.info.run_name, m.data.tags.get("error", ""))
             sys.exit(2)

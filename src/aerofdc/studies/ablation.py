@@ -34,9 +34,8 @@ import yaml
 
 from aerofdc import progress, tracking
 from aerofdc.config import CONF_DIR, load_params
-from aerofdc.errors import ConfigError, InputError
-from aerofdc.report.ablation import report
-from aerofdc.stages.ablate import setting
+from aerofdc.errors import ConfigError
+from aerofdc.report.ablation import ablation_setting, report
 
 log = logging.getLogger("aerofdc.studies.ablation")  # not __name__: as `python -m` it is __main__
 
@@ -172,7 +171,7 @@ def base_setting(grid: Grid, params: Path) -> dict[str, Any]:
         f"paths.data={ABLATE_DIR / grid.base_data}",
         f"augment.methods=[{grid.base_method}]",
     )
-    return setting(load_params(params, [data, method]))
+    return ablation_setting(load_params(params, [data, method]))
 
 
 def parent_run() -> str:
@@ -222,21 +221,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--out", default="reports", type=Path)
     args = parser.parse_args(argv)
-    try:
+
+    def ablate() -> None:
         if unknown := set(args.data) - grid.data_settings.keys():
             raise ConfigError(f"--data: {', '.join(sorted(unknown))}: not in {GRID}")
         if unknown := set(args.factors) - grid.training_factors.keys():
             raise ConfigError(f"--factors: {', '.join(sorted(unknown))}: not in {GRID}")
-        progress.show("ablate")
         if not args.report_only:
             train_all(grid, args.params, args.data, args.factors, args.sizes, args.sizes_on)
         rows = Path(load_params(args.params).ablate.rows)
         table = report(base_setting(grid, args.params), rows, args.out)
-    except (ConfigError, InputError) as err:
-        print(f"ablate: error: {err}", file=sys.stderr)
-        return 2
-    print(table.drop(columns="setting").to_string(index=False))
-    return 0
+        for line in table.drop(columns="setting").to_string(index=False).splitlines():
+            log.info("%s", line)
+
+    return progress.command("ablate", ablate)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ the trials. Needs `make run` first (params.yaml, data/, models/finetune).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import logging
 import sys
@@ -33,8 +32,8 @@ from aerofdc import progress, tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, load_params, tracked
 from aerofdc.data.datamodule import SdiDataModule, datamodule_for
-from aerofdc.errors import ConfigError, InputError
-from aerofdc.io import sha256_file, write_text
+from aerofdc.errors import ConfigError
+from aerofdc.io import digest, sha256_file, write_text
 from aerofdc.nets.model import count_parameters
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.pruning.retrain import prune_and_finetune
@@ -50,6 +49,16 @@ ROWS = Path("data") / "fidelity"
 def trial_recipe(cfg: Config) -> str:
     tu = cfg.tune
     return f"{tu.epochs} epochs on {tu.train_fraction:g} of the training windows"
+
+
+def full_recipe(cfg: Config) -> str:
+    p = cfg.prune
+    distilled = (
+        f", distilling the parent (weight {p.distill_weight:g}, T {p.distill_temperature:g})"
+        if p.distill_weight > 0
+        else ", not distilled"
+    )
+    return f"{p.epochs} epochs on all the training windows{distilled}"
 
 
 class Retrainer:
@@ -85,11 +94,16 @@ class Retrainer:
                 "lr": p.lr,
                 "min_channels": p.min_channels,
                 "taylor_batches": p.taylor_batches,
+                # a full re-training distils when asked; off, the rows kept before it still hold
+                **(
+                    {"distill": [p.distill_weight, p.distill_temperature]}
+                    if kind == "full" and p.distill_weight > 0
+                    else {}
+                ),
             },
             "train": tracked(cfg.train),
         }
-        digest = hashlib.sha256(json.dumps(shapes, sort_keys=True).encode()).hexdigest()[:16]
-        row_file = self.rows / f"{digest}.json"
+        row_file = self.rows / f"{digest(shapes, 16)}.json"
         if row_file.is_file():
             return json.loads(row_file.read_text())
         if fraction not in self.datamodules:
@@ -141,9 +155,10 @@ def run(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
     art = Artifacts.of(cfg)
     recipe = trial_recipe(cfg)
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
-    with tracking.stage_run("fidelity", {"trial_recipe": recipe, "ratios": ratios}):
+    params = {"trial_recipe": recipe, "full_recipe": full_recipe(cfg), "ratios": ratios}
+    with tracking.stage_run("fidelity", params):
         points = measure(cfg, ratios, rows)
-        rho = summary(points, recipe)
+        rho = summary(points, recipe, full_recipe(cfg))
         write_text(
             art.report("fidelity", "points"), points.to_csv(index=False, float_format="%.4f")
         )
@@ -162,18 +177,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ratios", type=float, nargs="+", default=list(RATIOS))
     parser.add_argument("--rows", type=Path, default=ROWS, help="where each re-training is kept")
     args = parser.parse_args(argv)
-    try:
+
+    def study() -> None:
         if len(args.ratios) < 2 or not all(0 < r < 1 for r in args.ratios):
             raise ConfigError(f"--ratios: at least 2 in (0, 1), got {args.ratios}")
         cfg = load_params(args.params, args.overrides)
         check_pruning(cfg)
-        progress.show("fidelity")
         rho = run(cfg, sorted(args.ratios), args.rows)
-    except (ConfigError, InputError) as err:
-        print(f"fidelity: error: {err}", file=sys.stderr)
-        return 2
-    print(rho.to_string(index=False))
-    return 0
+        for line in rho.to_string(index=False).splitlines():
+            log.info("%s", line)
+
+    return progress.command("fidelity", study)
 
 
 if __name__ == "__main__":

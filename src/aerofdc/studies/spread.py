@@ -277,14 +277,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stages", nargs="+", default=list(DEFAULT_STAGES))
     parser.add_argument("--root", type=Path, default=Path("."), help="the project (a git repo)")
     args = parser.parse_args(argv)
-    progress.show("spread")
-    try:
+
+    def spread() -> None:
         out = run(args.root.resolve(), args.profile, args.seeds, args.kinds, args.stages)
-    except (ConfigError, InputError) as err:
-        print(f"spread: error: {err}", file=sys.stderr)
-        return 2
-    print(f"spread: {out / MANIFEST}: written; `python -m aerofdc.report.spread` summarises it")
-    return 0
+        log.info("%s: written; `python -m aerofdc.report.spread` summarises it", out / MANIFEST)
+
+    return progress.command("spread", spread)
 
 
 if __name__ == "__main__":
