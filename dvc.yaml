@@ -282,6 +282,7 @@ stages:
         - src/aerofdc/nets/train.py
         - src/aerofdc/progress.py
         - src/aerofdc/pruning/__init__.py
+        - src/aerofdc/pruning/front.py
         - src/aerofdc/pruning/prune.py
         - src/aerofdc/pruning/retrain.py
         - src/aerofdc/pruning/study.py
@@ -309,6 +310,7 @@ stages:
         - prune.min_channels
         - prune.distill_weight
         - prune.distill_temperature
+        - prune.near_points
         - tune.trials
         - tune.startup_trials
         - tune.epochs

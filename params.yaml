@@ -175,6 +175,7 @@ prune:
   min_channels: 4
   distill_weight: 0.9
   distill_temperature: 4.0
+  near_points: 1.0
 tune:
   trials: 8
   startup_trials: 4
@@ -196,6 +197,7 @@ evaluate:
   threads: 0
   registered_model: aerofdc-vgg16-fdc
   alias: best
+  register: near
 gradcam:
   layers:
   - 1

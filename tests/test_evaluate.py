@@ -12,12 +12,13 @@ import pytest
 import torch
 
 from aerofdc.nets.evaluate import scores
-from aerofdc.nets.table5 import best_criterion, table5
+from aerofdc.nets.table5 import best_net, table5
 from aerofdc.report.pruning import table5_markdown
 
 
-def rows(criterion, before_acc, after_acc):
-    common = {"criterion": criterion, "size_mib": 0, "size_mb": 0}
+def rows(criterion, before_acc, after_acc, pruned="budget"):
+    net = criterion if pruned == "budget" else f"{criterion}_{pruned}"
+    common = {"criterion": criterion, "pruned": pruned, "size_mib": 0, "size_mb": 0}
     out = []
     for fold in (0, 1):
         out.append(
@@ -25,6 +26,7 @@ def rows(criterion, before_acc, after_acc):
                 **common,
                 "fold": fold,
                 "stage": "before",
+                "net": "unpruned",
                 "parameters": 1000,
                 "size_mib": 4.0,
                 "size_mb": 4.2,
@@ -37,6 +39,7 @@ def rows(criterion, before_acc, after_acc):
                 **common,
                 "fold": fold,
                 "stage": "after",
+                "net": net,
                 "parameters": 10,
                 "size_mib": 0.05,
                 "size_mb": 0.052,
@@ -71,7 +74,18 @@ def test_table5_gives_relative_changes_and_accuracy_in_points():
     ] == pytest.approx(88)
     assert by.loc["accuracy_pct", "change"] == pytest.approx(3.0)  # points, as the paper's 1.53%
     text = table5_markdown(t, "header")
-    assert "## taylor" in text and "+3.00 points" in text and "-99.00 %" in text
+    assert "## taylor: budget net" in text and "+3.00 points" in text and "-99.00 %" in text
+
+
+def test_table5_has_a_block_per_pruned_net_of_a_criterion():
+    both = pd.DataFrame(
+        rows("l1", [0.90, 0.80], [0.80, 0.70]) + rows("l1", [0.90, 0.80], [0.84, 0.80], "near")
+    )
+    t = table5(both)
+    change = t[t.quantity == "accuracy_pct"].set_index("net").change
+    assert change.to_dict() == pytest.approx({"l1": -10.0, "l1_near": -3.0})
+    text = table5_markdown(t, "header")
+    assert text.index("## l1: budget net") < text.index("## l1: near net")
 
 
 def test_scores_per_class_and_confusion():
@@ -98,13 +112,16 @@ def test_macro_f1_is_the_mean_over_present_classes_as_in_training():
     assert f1 == pytest.approx(float(training))
 
 
-def pruned_rows(nets: dict[str, list[tuple[float, float, float]]]) -> pd.DataFrame:
+def pruned_rows(
+    nets: dict[str, list[tuple[float, float, float]]], pruned="budget", parameters=None
+) -> pd.DataFrame:
     """pruning_folds.csv rows as evaluate writes them: per criterion, one (val_acc, test
     accuracy, latency_ms) per fold, each beside its unpruned parent's row."""
     rows = []
     for criterion, folds in nets.items():
         for fold, (val_acc, accuracy, latency) in enumerate(folds):
-            common = {"criterion": criterion, "fold": fold}
+            size = (parameters or {}).get(criterion, 10)
+            common = {"criterion": criterion, "pruned": pruned, "fold": fold, "parameters": size}
             rows.append({**common, "stage": "before", "accuracy": 0.99, "latency_ms": 1.0})
             rows.append(
                 {
@@ -124,7 +141,7 @@ def test_evaluate_picks_by_mean_validation_accuracy_never_test_accuracy():
         "l1": [(0.80, 0.70, 3.0), (0.70, 0.70, 3.0)],  # mean val 0.75: the pick
         "l2": [(0.90, 0.70, 2.0), (0.50, 0.70, 2.0)],  # the best fold 0, mean val 0.70
     }
-    assert best_criterion(pruned_rows(nets)) == "l1"
+    assert best_net(pruned_rows(nets), "near") == ("l1", "budget")  # no near net: budget's
 
 
 def test_evaluate_breaks_a_validation_tie_by_mean_latency():
@@ -133,9 +150,22 @@ def test_evaluate_breaks_a_validation_tie_by_mean_latency():
         "taylor": [(0.75, 0.8, 1.0), (0.75, 0.8, 4.0)],  # the same val, mean latency 2.5
         "l2": [(0.75, 0.9, 9.0), (0.75, 0.9, 9.0)],
     }
-    assert best_criterion(pruned_rows(nets)) == "taylor"
+    assert best_net(pruned_rows(nets), "budget") == ("taylor", "budget")
     reordered = {k: nets[k] for k in ("l2", "l1")}
-    assert best_criterion(pruned_rows(reordered)) == "l1"  # whatever the order
+    assert best_net(pruned_rows(reordered), "budget") == ("l1", "budget")  # whatever the order
+
+
+def test_of_the_near_nets_the_smallest_is_registered_then_the_more_accurate():
+    budget = pruned_rows({"l1": [(0.95, 0.9, 1.0)], "l2": [(0.60, 0.9, 1.0)]})
+    sizes = {"random": 500, "l1": 300, "taylor": 300}
+    near = pruned_rows(
+        {c: [(acc, 0.5, 1.0)] for c, acc in (("random", 0.99), ("l1", 0.90), ("taylor", 0.91))},
+        "near",
+        sizes,
+    )
+    both = pd.concat([budget, near])
+    assert best_net(both, "near") == ("taylor", "near")
+    assert best_net(both, "budget") == ("l1", "budget")
 
 
 def test_table5_has_a_block_per_criterion(evaluated):

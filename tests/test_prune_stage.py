@@ -11,7 +11,8 @@ from conftest import copy_run, mlflow_runs, run_pipeline_script
 
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.pruning.study import on_front, same_net, sampler_seed
+from aerofdc.pruning.front import on_front, smallest_passing
+from aerofdc.pruning.study import same_net, sampler_seed
 
 
 def _stage(work, stage, *overrides):
@@ -22,10 +23,11 @@ def _stage(work, stage, *overrides):
 
 @pytest.fixture(scope="module")
 def pruned(smoke_trained, tmp_path_factory):
-    """The fine-tuned smoke run, pruned by taylor (a Pareto study, the default), l1 (a fixed
-    ratio) and random (an accuracy-only study)."""
+    """The fine-tuned smoke run, pruned by taylor (a Pareto study, the default, with a near net
+    that any front net passes: the front's smallest), l1 (a fixed ratio) and random (an
+    accuracy-only study)."""
     work = copy_run(smoke_trained, tmp_path_factory.mktemp("prune"))
-    _stage(work, "prune", "prune=taylor")
+    _stage(work, "prune", "prune=taylor", "prune.near_points=100")
     _stage(work, "prune", "prune=l1", "prune.ratio=0.5")
     _stage(work, "prune", "prune=random", "tune.objective=accuracy")
     return work
@@ -87,6 +89,44 @@ def test_optuna_study_is_kept_and_a_rerun_adds_no_trials(pruned):
     assert again.n_trials == 2
 
 
+def test_the_near_net_is_read_off_the_front_and_saved_for_every_fold(pruned):
+    folder = pruned / "models" / "pruned" / "taylor"
+    summary = json.loads((folder / "summary.json").read_text())
+    trials = pd.read_csv(pruned / "reports" / "prune" / "taylor_tuning.csv")
+    front = trials[trials.on_front].sort_values("parameters")
+    near = summary["near"]
+    # every front net passes prune.near_points=100: the smallest is the near net, and the
+    # bisection re-trained the budget net and the front nets it needed, no other
+    assert near["ratio"] == pytest.approx(front.ratio.iloc[0], abs=1e-5)
+    tried = {round(t["ratio"], 5) for t in near["tried"]}
+    assert tried <= {round(r, 5) for r in front.ratio} and round(summary["ratio"], 5) in tried
+    assert [f["fold"] for f in near["folds"]] == [0, 1]
+    for fold in (0, 1):
+        model, meta = load_model_file(folder / f"near_fold{fold}.pt")
+        assert meta.ratio == pytest.approx(near["ratio"]) and meta.fold == fold
+        assert count_parameters(model) == near["folds"][fold]["parameters"]
+        assert (folder / f"near_fold{fold}_history.csv").is_file()
+    fold0 = next(t for t in near["tried"] if t["ratio"] == near["ratio"])
+    assert near["folds"][0]["val_acc"] == fold0["val_acc"]  # the search's net, not trained again
+    assert (
+        json.loads((pruned / "models" / "pruned" / "l1" / "summary.json").read_text())["near"]
+        is None
+    )
+
+
+def test_evaluate_puts_both_nets_in_table5_and_registers_the_near_one(pruned):
+    _stage(pruned, "evaluate", "prune.criteria=[taylor,l1,random]")
+    t = pd.read_csv(pruned / "reports" / "pruning.csv")
+    assert list(dict.fromkeys(t.net)) == ["taylor", "taylor_near", "l1", "random"]
+    assert set(t[t.net == "taylor_near"].pruned) == {"near"}
+    best = json.loads((pruned / "reports" / "best_model.json").read_text())
+    assert (best["criterion"], best["net"]) == ("taylor", "near")
+    assert best["pruned"].endswith("taylor/near_fold0.pt")
+    metrics = json.loads((pruned / "reports" / "metrics.json").read_text())
+    assert metrics["best_net"] == "near" and "taylor_near" in metrics
+    assert "## taylor: near net" in (pruned / "reports" / "pruning.md").read_text()
+
+
 def test_a_fixed_ratio_skips_tuning(pruned):
     summary = json.loads((pruned / "models" / "pruned" / "l1" / "summary.json").read_text())
     assert summary["ratio"] == 0.5 and summary["ratio_source"] == "config"
@@ -96,16 +136,23 @@ def test_a_fixed_ratio_skips_tuning(pruned):
 def test_trials_and_folds_are_nested_mlflow_runs(pruned):
     runs = mlflow_runs(pruned, "tags.stage = 'prune'")
     names = {r.data.tags.get("mlflow.runName") for r in runs}
-    assert {
-        "prune taylor",
-        "tune taylor trial 0",
-        "tune taylor trial 1",
+    assert {"prune taylor", "tune taylor trial 0", "tune taylor trial 1"} <= names
+    # a run per re-trained net: "prune taylor fold 0 ratio 0.912"
+    assert {" ".join(n.split()[:4]) for n in names if " ratio " in n} == {
         "prune taylor fold 0",
         "prune taylor fold 1",
         "prune l1 fold 0",
-    } <= names
-    children = [r for r in runs if r.data.tags.get("mlflow.runName") == "prune taylor fold 0"]
+        "prune l1 fold 1",
+        "prune random fold 0",
+        "prune random fold 1",
+    }
+    children = [
+        r for r in runs if r.data.tags.get("mlflow.runName", "").startswith("prune taylor fold 0")
+    ]
     assert children and all(r.data.tags.get("mlflow.parentRunId") for r in children)
+    assert all(
+        float(r.data.tags["ratio"]) > 0 and "last_val_acc" in r.data.metrics for r in children
+    )
 
 
 def test_a_pareto_study_takes_the_most_accurate_net_inside_the_budget_from_its_front(pruned):
@@ -188,6 +235,34 @@ def test_the_front_keeps_the_trials_no_other_trial_beats_on_both_objectives():
     # 0.70 @ 400 loses to 0.80 @ 100 (smaller and better); 0.85 @ 600 to 0.85 @ 500 (as good,
     # smaller)
     assert list(on_front(trials)) == [True, True, True, False, False]
+    repeated = trials.assign(same_net_as=[pd.NA, pd.NA, pd.NA, pd.NA, pd.NA])
+    repeated.loc[5] = {"val_acc": 0.80, "parameters": 100, "same_net_as": 1}  # trial 1's net
+    assert list(on_front(repeated)) == [True, True, True, False, False, False]
+
+
+@pytest.mark.parametrize(
+    ("threshold", "known", "near", "tried"),
+    [
+        (0.85, {}, 0.8, [0.8, 0.93, 0.9]),  # bisection: the middle first, then below it
+        (0.85, {0.9: False}, 0.8, [0.5, 0.8]),  # the budget net's answer, in hand: not asked
+        (0.83, {0.9: True}, 0.9, [0.95, 0.93]),  # budget net passes: only smaller nets are asked
+        (0.99, {}, None, [0.8, 0.5, 0.3, 0.2]),  # none: the largest net fails too
+    ],
+)
+def test_the_near_net_is_the_smallest_front_net_that_passes_by_bisection(
+    threshold, known, near, tried
+):
+    # the front smallest first (high ratio = small net); accuracy rises with size
+    ratios = [0.95, 0.93, 0.9, 0.8, 0.7, 0.5, 0.3, 0.2]
+    accuracy = dict(zip(ratios, [0.80, 0.82, 0.84, 0.86, 0.90, 0.96, 0.97, 0.98], strict=True))
+    asked = []
+
+    def passes(ratio):
+        asked.append(ratio)
+        return accuracy[ratio] >= threshold
+
+    assert smallest_passing(ratios, passes, known) == near
+    assert asked == tried
 
 
 def test_a_trial_with_an_earlier_trials_widths_reuses_its_score():

@@ -36,6 +36,8 @@ prune:
   # measured at ratio 0.5 on two machines' nets (tests/test_quality.py): 1e-3 left l1 and l2
   # answering one class on one of them; 3e-3 kept 0.48-0.91 of every parent there
   lr: 3.0e-3
+  # the near net's search re-trains front nets in full: off here, on in tests/test_prune_stage.py
+  near_points: null
 tune:
   trials: 2
   startup_trials: 1   # then one TPE trial, so the smoke run exercises TPE

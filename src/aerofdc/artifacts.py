@@ -142,8 +142,10 @@ class Artifacts:
     def pruned(self, criterion: str) -> Path:
         return self.models / "pruned" / criterion
 
-    def pruned_model(self, criterion: str, fold: int) -> Path:
-        return self.pruned(criterion) / f"fold{fold}.pt"
+    def pruned_model(self, criterion: str, fold: int, net: str = "budget") -> Path:
+        """A pruned, re-trained model file: the `budget` net (fold<k>.pt) or the `near` one
+        (near_fold<k>.pt) of `criterion` x `fold` (config.PRUNED_NETS)."""
+        return self.pruned(criterion) / f"{'' if net == 'budget' else net + '_'}fold{fold}.pt"
 
     def tuning(self, criterion: str, suffix: str) -> Path:
         """prune's Optuna trials of a criterion (`.csv`) and their figure (`.png`)."""
@@ -221,9 +223,9 @@ class Artifacts:
                 )
         return best
 
-    def require_pruned(self, criterion: str, fold: int) -> Path:
-        """The pruned, re-trained model file of `criterion` x `fold`."""
-        path = self.pruned_model(criterion, fold)
+    def require_pruned(self, criterion: str, fold: int, net: str = "budget") -> Path:
+        """The pruned, re-trained model file of `criterion` x `fold` (pruned_model)."""
+        path = self.pruned_model(criterion, fold, net)
         if not path.is_file():
             raise InputError(f"{path}: missing; run prune for {criterion} first")
         return path

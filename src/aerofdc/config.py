@@ -36,6 +36,10 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
 TUNE_OBJECTIVES = ("accuracy", "pareto")
+# the two pruned nets per criterion the prune stage keeps (issue "Table 5 as a study"): budget,
+# the most accurate inside the paper's parameter budget; near, the smallest near the parent's
+# accuracy (prune.near_points)
+PRUNED_NETS = ("budget", "near")
 
 # Field metadata of a runtime-only setting: it changes how fast or where a stage runs, never
 # what it computes, so it is kept out of DVC's params (tests/test_dvc_params.py), checkpoint
@@ -285,6 +289,10 @@ class Prune:
     # Tuning trials train without it
     distill_weight: float = setting(0.0, check=fraction(open_high=False))
     distill_temperature: float = setting(4.0, check=above(0))
+    # the `near` net: the smallest net of the tuning's Pareto front whose re-training on fold 0
+    # comes within this many points of the parent's validation accuracy (a bisection along the
+    # front, re-training each net it tries); null: only the `budget` net
+    near_points: float | None = setting(1.0, check=above(0, null=True))
 
 
 @dataclass
@@ -325,6 +333,9 @@ class Evaluate:
     threads: int = 0  # torch CPU threads for latency; 0 = one per core (stated in the report)
     registered_model: str = "aerofdc-vgg16-fdc"  # MLflow registry name of the best pruned net
     alias: str = "best"
+    # which of the best criterion's pruned nets (PRUNED_NETS) is registered, explained and used
+    # by `detect`: near (the smallest near the parent's accuracy; budget where prune kept none)
+    register: str = "near"
 
 
 @dataclass
@@ -549,6 +560,11 @@ def _validate_training(cfg: Config) -> None:
         tu.objective in TUNE_OBJECTIVES,
         "tune.objective",
         f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}",
+    )
+    check(
+        cfg.evaluate.register in PRUNED_NETS,
+        "evaluate.register",
+        f"unknown {cfg.evaluate.register!r}; known: {', '.join(PRUNED_NETS)}",
     )
     ge = cfg.generalize
     check(

@@ -7,18 +7,25 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import itertools
+import logging
 import warnings
 from pathlib import Path
 
 import lightning as L
+import mlflow
 import torch
 from torch import nn
 
+from aerofdc import tracking
+from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, Train
-from aerofdc.data.datamodule import SdiDataModule
+from aerofdc.data.datamodule import SdiDataModule, datamodule_for
+from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file
 from aerofdc.nets.train import FdcModule, fit
 from aerofdc.pruning.prune import importance_for, prune
+
+log = logging.getLogger(__name__)
 
 
 class DistilledModule(FdcModule):
@@ -128,3 +135,53 @@ def prune_and_finetune(
     net = pruned_parent(cfg, criterion, ratio, parent, datamodule, seed)
     teacher = load_model_file(parent)[0] if cfg.prune.distill_weight > 0 else None
     return net, finetune_pruned(cfg, net, datamodule, epochs, teacher)
+
+
+class RetrainedNets:
+    """A criterion's pruned and re-trained nets, each (fold, ratio) trained once, in an MLflow
+    run of its own: the prune stage's search for its `near` net re-trains front nets on fold 0,
+    and keeps the ones it then saves."""
+
+    def __init__(self, cfg: Config, criterion: str, method: str):
+        self.cfg, self.criterion, self.method = cfg, criterion, method
+        self.nets: dict[tuple[int, float], tuple[nn.Module, list[dict[str, float]]]] = {}
+
+    def __call__(self, fold: int, ratio: float) -> tuple[nn.Module, list[dict[str, float]]]:
+        """`fold`'s parent pruned at `ratio` and re-trained (prune_and_finetune), and its
+        history."""
+        if (fold, ratio) in self.nets:
+            return self.nets[fold, ratio]
+        cfg, criterion, method = self.cfg, self.criterion, self.method
+        parent = Artifacts.of(cfg).require_parent(method, fold)
+        tags = {
+            "criterion": criterion,
+            "fold": str(fold),
+            "method": method,
+            "ratio": f"{ratio:.5f}",
+        }
+        with tracking.child_run(f"prune {criterion} fold {fold} ratio {ratio:.3f}", tags):
+            datamodule = datamodule_for(cfg, method, fold)
+            seed = cfg.train.seed + fold
+            net, history = prune_and_finetune(
+                cfg, criterion, ratio, parent, datamodule, cfg.prune.epochs, seed
+            )
+            for row in history:
+                metrics = {k: v for k, v in row.items() if k != "epoch"}
+                mlflow.log_metrics(metrics, step=int(row["epoch"]))
+            parameters = count_parameters(net)
+            mlflow.log_metrics({"parameters": parameters, "last_val_acc": history[-1]["val_acc"]})
+        log.info(
+            f"{criterion} fold {fold} ratio {ratio:.3f}: {parameters:,} parameters, "
+            f"val acc {history[-1]['val_acc']:.3f}, test acc {history[-1]['test_acc']:.3f}"
+        )
+        self.nets[fold, ratio] = net, history
+        return net, history
+
+    def scores(self, fold: int) -> list[dict[str, float]]:
+        """Every net re-trained on `fold` so far, smallest ratio first: ratio, parameters and
+        validation accuracy."""
+        return [
+            {"ratio": r, "parameters": count_parameters(net), "val_acc": history[-1]["val_acc"]}
+            for (f, r), (net, history) in sorted(self.nets.items())
+            if f == fold
+        ]

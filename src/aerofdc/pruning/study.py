@@ -37,6 +37,7 @@ from aerofdc.io import digest, sha256_file
 from aerofdc.nets.evaluate import count_macs
 from aerofdc.nets.model import count_parameters, widths_of
 from aerofdc.nets.modelfile import load_model_file
+from aerofdc.pruning.front import on_front
 from aerofdc.pruning.prune import importance_for, prune
 from aerofdc.pruning.retrain import finetune_pruned, pruned_parent
 
@@ -97,8 +98,10 @@ def budget_ratio(cfg: Config, parent: Path, budget: int) -> float:
         return count_parameters(net) <= budget
 
     low, high = tu.ratio_min, tu.ratio_max
-    if fits(low) or not fits(high):
-        return low if fits(low) else high
+    if fits(low):
+        return low
+    if not fits(high):
+        return high
     while high - low > 1e-4:
         middle = (low + high) / 2
         low, high = (low, middle) if fits(middle) else (middle, high)
@@ -271,17 +274,6 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
     return study
 
 
-def on_front(table: pd.DataFrame) -> pd.Series:
-    """Whether each trial (columns val_acc, parameters) is on the Pareto front: no other trial is
-    at least as accurate and at most as large, and better in one of the two."""
-    acc, size = table.val_acc.to_numpy(), table.parameters.to_numpy()
-    dominated = [
-        bool(((acc >= a) & (size <= n) & ((acc > a) | (size < n))).any())
-        for a, n in zip(acc, size, strict=True)
-    ]
-    return ~pd.Series(dominated, index=table.index)
-
-
 def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[float, pd.DataFrame]:
     """The Optuna-tuned ratio for `criterion` (fold 0's train/val split): the most accurate trial
     inside the parameter budget (then the smaller), which is on the front; and the trials table."""
@@ -303,7 +295,7 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
     )
     table["within_budget"] = table.parameters <= budget
     table["on_front"] = on_front(table)
-    feasible = table[table.within_budget].sort_values(
+    feasible = table[table.within_budget & table.same_net_as.isna()].sort_values(
         ["val_acc", "parameters"], ascending=[False, True]
     )
     if feasible.empty:

@@ -1,6 +1,7 @@
 """reports/prune/pareto.csv and pareto.png: each criterion's Pareto front of its Optuna trials
 (validation accuracy of the trial recipe against parameters), with the net the prune stage took
-inside the budget and what that net reached once fully re-trained."""
+inside the budget and what that net reached once fully re-trained, and the nets its search for
+the near net re-trained (crosses; the near net ringed, the accuracy it had to reach dotted)."""
 
 from __future__ import annotations
 
@@ -47,6 +48,28 @@ def pareto_figure(front: pd.DataFrame, summaries: dict[str, dict[str, Any]]) -> 
             color=colour,
             label=f"{criterion}: front, and its budget net re-trained (star)",
         )
+        near = summaries[criterion].get("near") or {}
+        tried = near.get("tried", [])
+        if tried:  # the near net's search: front nets re-trained on fold 0; the near net ringed
+            ax.plot(
+                [t["parameters"] for t in tried],
+                [t["val_acc"] for t in tried],
+                "x",
+                color=colour,
+                ms=7,
+            )
+        for t in tried:
+            if t["ratio"] == near.get("ratio"):
+                ax.scatter(
+                    [t["parameters"]],
+                    [t["val_acc"]],
+                    s=160,
+                    facecolors="none",
+                    edgecolors=colour,
+                    lw=1.5,
+                )
+        if "val_acc_floor" in near:
+            ax.axhline(near["val_acc_floor"], color=colour, ls=":", lw=1)
     budgets = {s["param_budget"] for s in summaries.values()}
     for budget in budgets:
         ax.axvline(budget, color="red", ls="--", lw=1, label=f"budget {budget:,} parameters")
@@ -54,7 +77,7 @@ def pareto_figure(front: pd.DataFrame, summaries: dict[str, dict[str, Any]]) -> 
         xscale="log",
         xlabel="parameters",
         ylabel="fold-0 validation accuracy",
-        title="Optuna's Pareto front per criterion (trial recipe) and the chosen nets re-trained",
+        title="Optuna's Pareto front per criterion (trial recipe), its nets re-trained in full",
     )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")

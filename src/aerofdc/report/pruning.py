@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import pandas as pd
 
+# what each pruned net is (config.PRUNED_NETS), as Table 5's headings say it
+NET_TITLES = {
+    "budget": "the most accurate net inside the parameter budget",
+    "near": "the smallest net near the parent's validation accuracy (prune.near_points)",
+}
+
 
 def table5_markdown(table: pd.DataFrame, header: str) -> str:
     labels = {
@@ -14,8 +20,9 @@ def table5_markdown(table: pd.DataFrame, header: str) -> str:
         "accuracy_pct": "Accuracy (%)",
     }
     lines = ["# Pruning (cf. paper Table 5)", "", header, ""]
-    for criterion, part in table.groupby("criterion", sort=False):
-        lines += [f"## {criterion}", "", "| | Before | After | Change |", "|---|---|---|---|"]
+    for (criterion, pruned), part in table.groupby(["criterion", "pruned"], sort=False):
+        lines += [f"## {criterion}: {pruned} net", "", NET_TITLES[pruned] + ".", ""]
+        lines += ["| | Before | After | Change |", "|---|---|---|---|"]
         for _, r in part.iterrows():
             fmt = (
                 "{:,.0f}"

@@ -314,11 +314,13 @@ def table4(r: Reports) -> list[str]:
 
 
 def _pruning(r: Reports) -> pd.DataFrame:
-    """reports/pruning.csv as one row per criterion, a column per quantity and stage."""
+    """reports/pruning.csv as one row per pruned net (index: its name, the criterion or
+    <criterion>_near), a column per quantity and stage, and its criterion and kind."""
     df = r.csv("pruning.csv")
-    wide = df.pivot(index="criterion", columns="quantity", values=["before", "after", "change"])
+    wide = df.pivot(index="net", columns="quantity", values=["before", "after", "change"])
     wide.columns = [f"{stage}_{q}" for stage, q in wide.columns]
-    return wide.reindex(df.criterion.drop_duplicates())
+    kinds = df.drop_duplicates("net").set_index("net")[["criterion", "pruned"]]
+    return wide.join(kinds).reindex(df.net.drop_duplicates())
 
 
 def table5(r: Reports) -> list[str]:
@@ -328,25 +330,26 @@ def table5(r: Reports) -> list[str]:
     best = r.json("best_model.json")
     majority = r.csv("augment_comparison.csv").majority_rate.iloc[0]
     shown = {("unpruned", "accuracy_pct"): wide.before_accuracy_pct.iloc[0]}
-    for criterion, s in wide.iterrows():
-        shown[(str(criterion), "accuracy_pct")] = s.after_accuracy_pct
-        shown[(str(criterion), "parameters")] = s.after_parameters
+    for net, s in wide.iterrows():
+        shown[(str(net), "accuracy_pct")] = s.after_accuracy_pct
+        shown[(str(net), "parameters")] = s.after_parameters
     sp = _of_this_run(_spread(r), "table5", shown)
     rows = []
-    for criterion, s in wide.iterrows():
-        mark = " (best by validation, registered)" if criterion == best["criterion"] else ""
-        ratio = metrics.get(str(criterion), {}).get("ratio")
+    for net, s in wide.iterrows():
+        registered = (s.criterion, s.pruned) == (best["criterion"], best.get("net", "budget"))
+        mark = " (registered)" if registered else ""
+        ratio = metrics.get(str(net), {}).get("ratio")
         share = 100 * s.after_parameters / s.before_parameters
         rows.append(
             [
-                f"{criterion}{mark}",
+                f"{s.criterion}, {s.pruned}{mark}",
                 f"{ratio:.3f}" if ratio is not None else "–",
                 f"{s.before_parameters:,.0f} → {s.after_parameters:,.0f} ({share:.2f} %)",
                 f"{s.before_size_mib:.2f} → {s.after_size_mib:.2f}",
                 f"{s.before_latency_ms:.2f} → {s.after_latency_ms:.2f}",
                 f"{s.before_accuracy_pct:.2f} → {s.after_accuracy_pct:.2f}",
                 f"{_points(s.change_accuracy_pct)} points",
-                *_spread_cells(sp, "table5", str(criterion), "accuracy_pct"),
+                *_spread_cells(sp, "table5", str(net), "accuracy_pct"),
             ]
         )
     if sp is not None and _spread_kinds(sp, "table5"):
@@ -370,14 +373,16 @@ def table5(r: Reports) -> list[str]:
     measured = r.header("pruning.md", "Profile ").partition(", ")[2].rstrip(".")
     return [
         (
-            "Table 5 (pruning): each criterion's pruned and re-trained net against its unpruned "
-            "parent on the test part; the ratio is Optuna's, under the paper's parameter share "
-            "(`reports/pruning.csv`, `reports/metrics.json`)."
+            "Table 5 (pruning): each criterion's pruned and re-trained nets against their "
+            "unpruned parent on the test part, both read off Optuna's size-accuracy front: the "
+            "budget net, the most accurate inside the paper's parameter share, and the near "
+            "net, the smallest whose re-training comes within `prune.near_points` of the "
+            "parent's validation accuracy (`reports/pruning.csv`, `reports/metrics.json`)."
         ),
         "",
         *_table(
             [
-                "criterion",
+                "criterion, net",
                 "ratio",
                 "parameters (share kept)",
                 "size [MiB]",
@@ -662,10 +667,13 @@ def detector_flights(r: Reports) -> list[str]:
 
 def tuning(r: Reports) -> list[str]:
     """The Optuna trials of each criterion's pruning ratio (fold 0, validation accuracy)."""
-    criteria = list(_pruning(r).index)
+    criteria = list(_pruning(r).criterion.drop_duplicates())
+    folds = r.csv("pruning_folds.csv")
     rows = []
     for c in criteria:
         t = r.csv(f"prune/{c}_tuning.csv")
+        near = folds[(folds.criterion == c) & (folds.stage == "after")]
+        near = near[near.get("pruned", pd.Series("budget", near.index)) == "near"]
         chosen = t[t.chosen.astype(bool)]
         pick = chosen.iloc[0] if len(chosen) else None
         rows.append(
@@ -682,6 +690,12 @@ def tuning(r: Reports) -> list[str]:
                     if pick is not None
                     else "–"
                 ),
+                (
+                    f"{near.ratio.iloc[0]:.3f}: {near.parameters.iloc[0]:,.0f} parameters, "
+                    f"{100 * near.val_acc.iloc[0]:.1f} % re-trained"
+                    if len(near)
+                    else "none"
+                ),
             ]
         )
     return [
@@ -690,7 +704,10 @@ def tuning(r: Reports) -> list[str]:
             "briefly on part of the training windows and scores validation accuracy "
             "(`reports/prune/<criterion>_tuning.csv`); the trials no other beats on both "
             "accuracy and size form the Pareto front (`reports/prune/pareto.csv`, "
-            "`pareto.png`), and the chosen net is the front's most accurate inside the budget."
+            "`pareto.png`). The budget net is the front's most accurate inside the budget; the "
+            "near net is found by re-training front nets in full on fold 0, bisecting along "
+            "the front from the budget net, and is the smallest within `prune.near_points` of "
+            "the parent's validation accuracy."
         ),
         "",
         *_table(
@@ -701,7 +718,8 @@ def tuning(r: Reports) -> list[str]:
                 "trial val acc [%]",
                 "within budget",
                 "on the front",
-                "chosen",
+                "budget net (trial)",
+                "near net (fold-0 validation)",
             ],
             rows,
         ),

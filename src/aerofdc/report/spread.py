@@ -56,19 +56,21 @@ def table4_numbers(df: pd.DataFrame) -> Numbers:
 
 
 def table5_numbers(df: pd.DataFrame) -> Numbers:
-    """Table 5 (reports/pruning.csv): the unpruned parent's test accuracy, and per criterion
-    the pruned net's test accuracy, its change from the parent [points] and its parameters."""
-    by = {(str(s.criterion), str(s.quantity)): s for _, s in df.iterrows()}
-    criteria = list(dict.fromkeys(str(c) for c in df.criterion))
+    """Table 5 (reports/pruning.csv): the unpruned parent's test accuracy, and per pruned net
+    (its column `net`: the criterion, or <criterion>_near; the criterion in older files) its
+    test accuracy, its change from the parent [points] and its parameters."""
+    names = df.net if "net" in df else df.criterion
+    by = {(str(n), str(s.quantity)): s for n, (_, s) in zip(names, df.iterrows(), strict=True)}
+    nets = list(dict.fromkeys(str(n) for n in names))
     out: Numbers = []
-    if criteria:
-        out.append(("unpruned", "accuracy_pct", float(by[(criteria[0], "accuracy_pct")].before)))
-    for c in criteria:
-        acc = by[(c, "accuracy_pct")]
+    if nets:
+        out.append(("unpruned", "accuracy_pct", float(by[(nets[0], "accuracy_pct")].before)))
+    for n in nets:
+        acc = by[(n, "accuracy_pct")]
         out += [
-            (c, "accuracy_pct", float(acc.after)),
-            (c, "change_points", float(acc.change)),
-            (c, "parameters", float(by[(c, "parameters")].after)),
+            (n, "accuracy_pct", float(acc.after)),
+            (n, "change_points", float(acc.change)),
+            (n, "parameters", float(by[(n, "parameters")].after)),
         ]
     return out
 

@@ -1,5 +1,6 @@
-"""The evaluate stage: every fold's unpruned net and its pruned children on the fold's test
-part, Table 5, DVC metrics, MLflow (and the registry entry of the best pruned net).
+"""The evaluate stage: every fold's unpruned net and its pruned children (each criterion's budget
+net, and its near net where prune found one) on the fold's test part, Table 5, DVC metrics,
+MLflow (and the registry entry of the best pruned net of the kind `evaluate.register` names).
 
 Writes reports/pruning.csv and .md (Table 5 per criterion), reports/pruning_folds.csv (one row
 per net and fold), reports/per_class.csv, reports/metrics.json, reports/best_model.json (the
@@ -13,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import mlflow
 import numpy as np
@@ -21,7 +23,7 @@ import torch
 
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
-from aerofdc.config import Config
+from aerofdc.config import PRUNED_NETS, Config
 from aerofdc.data.datamodule import read_folds, read_store
 from aerofdc.data.folds import check_splitters, windows
 from aerofdc.errors import InputError
@@ -29,7 +31,7 @@ from aerofdc.io import atomic_dir, write_text
 from aerofdc.nets.evaluate import first_conv_maps, net_row
 from aerofdc.nets.latency import latencies
 from aerofdc.nets.modelfile import load_model_file
-from aerofdc.nets.table5 import best_criterion, table5, table5_metrics
+from aerofdc.nets.table5 import best_net, table5, table5_metrics
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.registry import register
 from aerofdc.report.evaluation_figures import plot_confusion, plot_feature_maps
@@ -72,40 +74,27 @@ def run(cfg: Config) -> None:
                     f"unpruned {method}, fold {fold} test part",
                     art.confusion("unpruned"),
                 )
-            for criterion in cfg.prune.criteria:
-                path = art.require_pruned(criterion, fold)
+            for criterion, kind in _pruned_nets(summaries):
+                name = criterion if kind == "budget" else f"{criterion}_{kind}"
+                path = art.require_pruned(criterion, fold, kind)
                 after, ameta = load_model_file(path)
-                arow, ascores, apairs = net_row(criterion, after, ameta, path, x, y, size)
+                arow, ascores, apairs = net_row(name, after, ameta, path, x, y, size)
                 blat, alat = latencies(cfg.evaluate, before, after, size)
-                folds_of = summaries[criterion]["folds"]
+                summary = summaries[criterion]
+                folds_of = summary["folds"] if kind == "budget" else summary["near"]["folds"]
                 val_acc = next(f["val_acc"] for f in folds_of if f["fold"] == fold)
-                common = {
-                    "criterion": criterion,
-                    "fold": fold,
-                    "threads": threads,
-                    "test_windows": len(test),
-                }
+                common = {"criterion": criterion, "pruned": kind, "fold": fold}
+                common |= {"threads": threads, "test_windows": len(test)}
                 rows.append({**common, "stage": "before", **brow, **blat})
-                rows.append(
-                    {
-                        **common,
-                        "stage": "after",
-                        **arow,
-                        **alat,
-                        "ratio": ameta.ratio,
-                        "val_acc": val_acc,
-                    }
-                )
-                per_class.append(ascores["per_class"].assign(net=criterion, fold=fold))
+                after_row = {"stage": "after", **arow, **alat, "ratio": ameta.ratio}
+                rows.append({**common, **after_row, "val_acc": val_acc})
+                per_class.append(ascores["per_class"].assign(net=name, fold=fold))
                 if fold == cfg.folds_to_run()[0]:
-                    predictions[criterion] = apairs
-                    plot_confusion(
-                        ascores["confusion"],
-                        f"{criterion}-pruned {method}, fold {fold} test part",
-                        art.confusion(criterion),
-                    )
+                    predictions[name] = apairs
+                    title = f"{name}-pruned {method}, fold {fold} test part"
+                    plot_confusion(ascores["confusion"], title, art.confusion(name))
                 log.info(
-                    f"fold {fold} {criterion}: accuracy {brow['accuracy']:.3f} -> "
+                    f"fold {fold} {name}: accuracy {brow['accuracy']:.3f} -> "
                     f"{arow['accuracy']:.3f}, "
                     f"{brow['parameters']:,} -> {arow['parameters']:,} parameters, "
                     f"{blat['latency_ms']:.2f} -> {alat['latency_ms']:.2f} ms ({threads} threads)"
@@ -134,15 +123,15 @@ def run(cfg: Config) -> None:
         with atomic_dir(art.predictions_dir) as tmp:
             for net, pairs in predictions.items():
                 pairs.to_csv(tmp / art.predictions(net).name, index=False)
-        best = best_criterion(folds)
-        metrics = table5_metrics(folds, best)
+        best, kind = best_net(folds, cfg.evaluate.register)
+        metrics = table5_metrics(folds, best, kind)
         write_text(art.report("evaluate", "metrics"), json.dumps(metrics, indent=2) + "\n")
         mlflow.log_metrics(tracking.metric_values(metrics))
         for net, values in metrics.items():
             if isinstance(values, dict):  # a run per net: the UI's runs table lines them up
                 with tracking.child_run(f"evaluate {net}", {"net": net, "method": method}):
                     mlflow.log_metrics(tracking.metric_values(values))
-        best_file = art.require_pruned(best, cfg.folds_to_run()[0])
+        best_file = art.require_pruned(best, cfg.folds_to_run()[0], kind)
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
         _, best_meta = load_model_file(best_file)
         if best_meta.parent is None:  # prune's files name their parent
@@ -155,6 +144,7 @@ def run(cfg: Config) -> None:
             json.dumps(
                 {
                     "criterion": best,
+                    "net": kind,
                     "pruned": str(best_file),
                     "parent": best_meta.parent,
                     "registered_model": cfg.evaluate.registered_model,
@@ -173,10 +163,16 @@ def run(cfg: Config) -> None:
         mlflow.log_artifacts(str(art.confusion_dir), "confusion")
     log.info("\n%s", table5_markdown(t5, header))
     log.info(
-        f"best pruned net: {best} (registered as "
+        f"best pruned net: {best}'s {kind} net (registered as "
         f"{cfg.evaluate.registered_model}@{cfg.evaluate.alias}, "
         f"version {version})"
     )
+
+
+def _pruned_nets(summaries: dict[str, dict[str, Any]]) -> list[tuple[str, str]]:
+    """(criterion, kind) of every pruned net prune kept: each criterion's budget net, and its near
+    net where it found one."""
+    return [(c, k) for c, s in summaries.items() for k in PRUNED_NETS if k == "budget" or s["near"]]
 
 
 def _feature_maps(pruned: Path, parent: Path, sdi: np.ndarray, art: Artifacts) -> None:

@@ -1,8 +1,12 @@
 """The prune stage for one criterion: tune the ratio with Optuna on fold 0, then prune every
 fold's fine-tuned net and fine-tune it again (the paper's three stages: pre-train, prune,
-fine-tune), cross-validated like Table 4.
+fine-tune), cross-validated like Table 4. Two nets are read off the trials' size-accuracy front:
+the budget net, the most accurate inside the paper's parameter budget, and the near net, the
+smallest whose full re-training on fold 0 comes within `prune.near_points` of the parent's
+validation accuracy (found by bisection along the front, re-training each net it tries once).
 
-Writes models/pruned/<criterion>/ (fold<k>.pt model files, fold<k>_history.csv, summary.json)
+Writes models/pruned/<criterion>/ (the budget net's fold<k>.pt model files and
+fold<k>_history.csv, the near net's near_fold<k>.pt and near_fold<k>_history.csv, summary.json)
 and reports/prune/<criterion>_tuning.csv and .png (every Optuna trial).
 
 Several workers may share one study (a PostgreSQL `tune.storage`): the stage is worker 0, and
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import json
 import logging
+from pathlib import Path
 from typing import Any
 
 import mlflow
@@ -22,15 +27,15 @@ import pandas as pd
 from aerofdc import tracking
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config
-from aerofdc.data.datamodule import datamodule_for
 from aerofdc.data.folds import check_splitters
 from aerofdc.io import atomic_dir, write_text
 from aerofdc.logs.detect import choose_rule, validation_spans
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file, save_model_file
 from aerofdc.nets.train import check_train
+from aerofdc.pruning.front import smallest_passing
 from aerofdc.pruning.prune import check_pruning
-from aerofdc.pruning.retrain import prune_and_finetune
+from aerofdc.pruning.retrain import RetrainedNets
 from aerofdc.pruning.study import TUNING_COLUMNS, tune_ratio, tune_study
 from aerofdc.report.training_figures import plot_tuning
 
@@ -93,77 +98,94 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
         )
     mlflow.log_params({"ratio": ratio, "ratio_source": source, "param_budget": budget})
     log.info(f"{criterion}: ratio {ratio:.3f} ({source}); budget {budget:,} parameters")
-    folds: list[dict[str, Any]] = []
-    spans = validation_spans(Artifacts.of(cfg))  # the detector's rule is chosen on these
-    with atomic_dir(Artifacts.of(cfg).pruned(criterion)) as out:
-        for fold in cfg.folds_to_run():
-            parent = Artifacts.of(cfg).require_parent(method, fold)
-            with tracking.child_run(
-                f"prune {criterion} fold {fold}",
-                {
-                    "criterion": criterion,
-                    "fold": str(fold),
-                    "method": method,
-                    "splitter": cfg.cv.splitter,
-                },
-            ):
-                datamodule = datamodule_for(cfg, method, fold)
-                net, history = prune_and_finetune(
+    retrained = RetrainedNets(cfg, criterion, method)
+    near, points = None, cfg.prune.near_points
+    found: dict[str, Any] = {}
+    if source == "optuna" and points is not None:
+        near, found = _near_ratio(cfg, trials, ratio, retrained, points)
+    ratios = {"budget": ratio} | ({} if near is None else {"near": near})
+    spans = validation_spans(art)  # the detector's rule is chosen on these
+    with atomic_dir(art.pruned(criterion)) as out:
+        folds = {
+            net: [
+                _save(
                     cfg,
-                    criterion,
-                    ratio,
-                    parent,
-                    datamodule,
-                    cfg.prune.epochs,
-                    cfg.train.seed + fold,
+                    retrained,
+                    fold,
+                    r,
+                    out / art.pruned_model(criterion, fold, net).name,
+                    spans,
                 )
-                _, meta = load_model_file(parent)
-                meta = meta.replace(criterion=criterion, ratio=ratio, parent=str(parent))
-                rule, rules = choose_rule(net.eval(), meta, spans, cfg.sdi.min_fault_s)
-                rules.to_csv(out / f"fold{fold}_persistence.csv", index=False, float_format="%.4f")
-                save_model_file(
-                    out / f"fold{fold}.pt", net, meta.replace(persistence=rule.to_dict())
-                )
-                pd.DataFrame(history).to_csv(out / f"fold{fold}_history.csv", index=False)
-                for row in history:
-                    mlflow.log_metrics(
-                        {k: v for k, v in row.items() if k != "epoch"}, step=int(row["epoch"])
-                    )
-                last = history[-1]
-                summary: dict[str, Any] = {
-                    "fold": fold,
-                    "parameters": count_parameters(net),
-                    "persistence": rule.to_dict(),
-                    "val_acc": last["val_acc"],
-                    "test_acc": last["test_acc"],
-                    "test_f1": last["test_f1"],
-                }
-                mlflow.log_metrics(
-                    {"parameters": summary["parameters"], "last_val_acc": summary["val_acc"]}
-                )
-                folds.append(summary)
-                log.info(
-                    f"{criterion} fold {fold}: {summary['parameters']:,} parameters, "
-                    f"val acc {summary['val_acc']:.3f}, test acc {summary['test_acc']:.3f}; "
-                    f"detector rule {rule.k} of {rule.n} windows at P(fault) >= {rule.threshold:g}"
-                )
-        write_text(
-            out / "summary.json",
-            json.dumps(
-                {
-                    "criterion": criterion,
-                    "method": method,
-                    "ratio": ratio,
-                    "ratio_source": source,
-                    "param_budget": budget,
-                    "splitter": cfg.cv.splitter,
-                    "folds": folds,
-                    # the trials' Pareto front (fold 0 validation, the trial recipe)
-                    "front": json.loads(
-                        trials[trials.on_front.astype(bool)].to_json(orient="records")
-                    ),
-                },
-                indent=2,
-            )
-            + "\n",
-        )
+                for fold in cfg.folds_to_run()
+            ]
+            for net, r in ratios.items()
+        }
+        summary = {
+            "criterion": criterion,
+            "method": method,
+            "ratio": ratio,
+            "ratio_source": source,
+            "param_budget": budget,
+            "splitter": cfg.cv.splitter,
+            "folds": folds["budget"],
+            # the smallest front net near the parent (prune.near_points), null if none
+            "near": {**found, "folds": folds.get("near", [])} if found else None,
+            # the trials' Pareto front (fold 0 validation, the trial recipe)
+            "front": json.loads(trials[trials.on_front.astype(bool)].to_json(orient="records")),
+        }
+        write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+
+
+def _near_ratio(
+    cfg: Config, trials: pd.DataFrame, budget_ratio: float, retrained: RetrainedNets, points: float
+) -> tuple[float | None, dict[str, Any]]:
+    """The ratio of the smallest front net whose fold-0 re-training comes within
+    `points` (prune.near_points) of the parent's validation accuracy (None: no front net does), the
+    budget net tried first; and what the search found (summary.json's `near`)."""
+    art = Artifacts.of(cfg)
+    finetuned = art.require(art.fold_file(retrained.method, 0, "summary"), "finetune")
+    floor = json.loads(finetuned.read_text())["val_acc"] - points / 100
+    ratios = [
+        float(r) for r in trials[trials.on_front.astype(bool)].sort_values("parameters").ratio
+    ]
+
+    def passes(ratio: float) -> bool:
+        return retrained(0, ratio)[1][-1]["val_acc"] >= floor
+
+    near = smallest_passing(ratios, passes, {budget_ratio: passes(budget_ratio)})
+    tried = retrained.scores(0)
+    log.info(
+        f"{retrained.criterion}: near net "
+        + ("none" if near is None else f"at ratio {near:.3f}")
+        + f" (fold-0 validation >= {floor:.4f}; {len(tried)} of {len(ratios)} front nets tried)"
+    )
+    return near, {"ratio": near, "val_acc_floor": floor, "tried": tried}
+
+
+def _save(
+    cfg: Config, retrained: RetrainedNets, fold: int, ratio: float, path: Path, spans: Any
+) -> dict[str, Any]:
+    """The re-trained net of `fold` at `ratio` as a model file at `path`, with the detector's
+    rule chosen on `spans` (its history and the rule's candidates beside it, named after
+    path's stem); its summary row."""
+    net, history = retrained(fold, ratio)
+    parent = Artifacts.of(cfg).require_parent(retrained.method, fold)
+    _, meta = load_model_file(parent)
+    meta = meta.replace(criterion=retrained.criterion, ratio=ratio, parent=str(parent))
+    rule, rules = choose_rule(net.eval(), meta, spans, cfg.sdi.min_fault_s)
+    beside = path.with_name(f"{path.stem}_persistence.csv")
+    rules.to_csv(beside, index=False, float_format="%.4f")
+    save_model_file(path, net, meta.replace(persistence=rule.to_dict()))
+    pd.DataFrame(history).to_csv(path.with_name(f"{path.stem}_history.csv"), index=False)
+    log.info(
+        f"{retrained.criterion} fold {fold}: {path.name}, detector rule {rule.k} of {rule.n} "
+        f"windows at P(fault) >= {rule.threshold:g}"
+    )
+    last = history[-1]
+    return {
+        "fold": fold,
+        "ratio": ratio,
+        "parameters": count_parameters(net),
+        "persistence": rule.to_dict(),
+        **{k: last[k] for k in ("val_acc", "test_acc", "test_f1")},
+    }
