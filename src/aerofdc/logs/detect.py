@@ -146,12 +146,17 @@ def read_labels(path: Path) -> pd.DataFrame:
     (time_s, case, fault_id; as `aerofdc simulate-log` writes it); end_s is exclusive."""
     if not path.is_file():
         raise InputError(f"{path}: labels file not found")
-    labels = pd.read_csv(path)
+    try:
+        labels = pd.read_csv(path)
+    except (ValueError, pd.errors.ParserError) as err:  # empty, binary, ragged
+        raise InputError(f"{path}: cannot be read as csv: {str(err).splitlines()[0]}") from None
     for column in ("time_s", "case", "fault_id"):
         if column not in labels:
             raise InputError(
                 f"{path}: column {column} missing; a labels file has time_s, case, fault_id"
             )
+        if not pd.api.types.is_numeric_dtype(labels[column]) or labels[column].isna().any():
+            raise InputError(f"{path}: column {column}: every cell must be a number")
     t = labels.time_s.to_numpy(dtype=np.float64)
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     faulty = labels[labels.fault_id >= 0]

@@ -18,6 +18,7 @@ Every problem raises LogError with one message naming the file, the column and t
 
 from __future__ import annotations
 
+import csv
 import difflib
 import math
 from collections.abc import Iterable
@@ -116,6 +117,8 @@ def _read_table(path: Path) -> pd.DataFrame:
     if not path.is_file():
         raise LogError(f"{path}: flight log not found")
     suffix = path.suffix.lower()
+    if suffix == ".csv":
+        _check_header(path)
     try:
         if suffix == ".csv":
             return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
@@ -126,6 +129,18 @@ def _read_table(path: Path) -> pd.DataFrame:
             f"{path}: cannot be read as {suffix[1:]}: {str(err).splitlines()[0]}"
         ) from None
     raise LogError(f"{path}: unknown file type {suffix!r}; a flight log is .csv or .parquet")
+
+
+def _check_header(path: Path) -> None:
+    """LogError on a column name the CSV header repeats (pandas would rename the second one)."""
+    try:
+        with path.open(encoding="utf-8-sig", newline="") as f:
+            header = [name.strip() for name in next(csv.reader(f), [])]
+    except UnicodeDecodeError as err:  # a binary file
+        raise LogError(f"{path}: cannot be read as csv: {err}") from None
+    repeated = sorted({name for name in header if header.count(name) > 1})
+    if repeated:
+        raise LogError(f"{path}: the header names column {repeated[0]} more than once")
 
 
 def _numeric(path: Path, table: pd.DataFrame, column: str) -> np.ndarray:
