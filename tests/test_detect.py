@@ -414,3 +414,9 @@ def test_a_file_that_is_not_a_model_is_one_line_and_exit_2(capsys, good_log, tmp
     err = capsys.readouterr().err
     assert err.startswith(f"aerofdc detect: error: {bad}: ") and err.count("\n") == 1
     assert not good_log.with_name("flight.pred.csv").exists()
+
+
+def test_a_csv_with_a_byte_order_mark_reads_as_without(good_log, tmp_path):
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + good_log.read_bytes())
+    np.testing.assert_array_equal(read_log(bom).values, read_log(good_log).values)

@@ -13,11 +13,15 @@ column and row, exit status 2, and no output file written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
 import sys
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
+from typing import NoReturn
 
 import pandas as pd
 
@@ -32,10 +36,10 @@ def _read(args: argparse.Namespace) -> FlightLog:
 
 
 def _classify(args: argparse.Namespace) -> tuple[FlightLog, str, pd.DataFrame, float]:
+    log = _read(args)  # first: a bad log is refused before torch is imported (seconds)
     from aerofdc.logs.detect import classify_log, default_model, load_detector
     from aerofdc.logs.persistence import Rule
 
-    log = _read(args)
     model = args.model or default_model()
     net, meta = load_detector(model)
     if (args.k is None) != (args.n is None):
@@ -53,12 +57,34 @@ def _classify(args: argparse.Namespace) -> tuple[FlightLog, str, pd.DataFrame, f
     return log, model, windows, rate
 
 
+def _check_output(path: Path) -> None:
+    """InputError before any work when `path` cannot be written: a file where a folder must be."""
+    for folder in path.parents:
+        if folder.exists():
+            if not folder.is_dir():
+                raise InputError(f"{path}: cannot be written, {folder} is a file, not a folder")
+            return
+
+
+@contextlib.contextmanager
+def _written(path: Path) -> Iterator[Path]:
+    """atomic_file(path), a failed write (a full disk) an InputError naming `path`."""
+    try:
+        with atomic_file(path) as tmp:
+            yield tmp
+    except OSError as err:
+        raise InputError(f"{path}: cannot be written: {err.strerror or err}") from None
+
+
 def detect(args: argparse.Namespace) -> None:
+    out = (
+        Path(args.out) if args.out else Path(args.log).with_name(f"{Path(args.log).stem}.pred.csv")
+    )
+    _check_output(out)
+    log, model, windows, rate = _classify(args)
     from aerofdc.logs.detect import episodes
 
-    log, model, windows, rate = _classify(args)
-    out = Path(args.out) if args.out else log.path.with_name(f"{log.path.stem}.pred.csv")
-    with atomic_file(out) as tmp:
+    with _written(out) as tmp:
         windows.to_csv(tmp, index=False, float_format="%.5g")
     found = episodes(windows)
     skipped = f", windows with the {len(log.gaps)} gap(s) skipped" if log.gaps else ""
@@ -110,12 +136,14 @@ def simulate_log(args: argparse.Namespace) -> None:
 def evaluate_log(args: argparse.Namespace) -> None:
     from aerofdc.logs.detect import log_measures, read_labels
 
+    if args.out:
+        _check_output(Path(args.out))
     faults = read_labels(Path(args.labels))
     log, model, windows, rate = _classify(args)
     summary, per_fault = log_measures(windows, faults, min_fault_s=args.min_fault_s)
     summary = {"log": str(log.path), "model": model, "windows_per_s": rate, **summary}
     if args.out:
-        with atomic_file(Path(args.out)) as tmp:
+        with _written(Path(args.out)) as tmp:
             tmp.write_text(json.dumps(summary, indent=2) + "\n")
     print(
         f"evaluate-log: {log.path} with {model} ({summary['windows']} windows, {rate:,.0f} "
@@ -183,8 +211,15 @@ def ui(args: argparse.Namespace) -> None:
     os.execv(sys.executable, [sys.executable, "-m", *serve])
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line, as every other bad input (not usage, then error)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="aerofdc", description=__doc__.splitlines()[0])
+    top = _Parser(prog="aerofdc", description=__doc__.splitlines()[0])
     sub = top.add_subparsers(dest="command", required=True)
     d = sub.add_parser("detect", help="classify every 30 s window of a flight log, one per second")
     _log_options(d)
@@ -223,12 +258,22 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+def _quiet_libraries() -> None:
+    """Keep libraries' chatter (MLflow's database INFO lines; torch's, joblib's warnings) off
+    stderr, where the command's one line answers a bad input; PYTHONWARNINGS shows warnings."""
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")  # read when mlflow is imported
+    if not sys.warnoptions:
+        warnings.simplefilter("ignore")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    _quiet_libraries()
     try:
         args.func(args)
-    except (InputError, ConfigError) as err:
-        print(f"aerofdc {args.command}: error: {err}", file=sys.stderr)
+    except (InputError, ConfigError, OSError) as err:  # OSError: a full disk, no permission
+        first = str(err).splitlines()[0]  # Hydra's errors go on to list the search path
+        print(f"aerofdc {args.command}: error: {first}", file=sys.stderr)
         return 2
     return 0
 
