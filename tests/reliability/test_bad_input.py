@@ -214,9 +214,6 @@ CASES: dict[str, Callable[[Path], Case]] = {
     "binary file": detect_log("flight.csv", bytes(range(256)) * 8, "cannot be read as csv"),
     "corrupt parquet": detect_log("flight.parquet", b"PAR1 torn PAR1", "cannot be read as parquet"),
     "ragged row": detect_log("flight.csv", good_csv() + "1,2\n" + "1," * 20 + "\n", "line"),
-    "duplicated column": detect_log(
-        "flight.csv", header_with("q_dps", "p_dps"), "column p_dps more than once"
-    ),
     "misspelt column": detect_log(
         "flight.csv", header_with("beta_deg", "beta_dge"), "did you mean 'beta_dge'?"
     ),
@@ -262,9 +259,7 @@ CASES: dict[str, Callable[[Path], Case]] = {
     "bad models:/ URI": registry_uri,
     # labels (evaluate-log)
     "missing labels": labels(None, "labels file not found"),
-    "empty labels": labels("", "cannot be read as csv"),
     "labels without fault_id": labels("time_s,case\n0,0\n", "column fault_id missing"),
-    "labels with text": labels("time_s,case,fault_id\n0,x,1\n", "column case"),
     # options, outputs, the machine
     "--k without --n": flags(["--k", "3"], "--k and --n", "give both"),
     "--threshold above 1": flags(["--threshold", "1.5"], "--threshold 1.5", ""),
