@@ -70,7 +70,10 @@ def test_two_workers_share_one_study_on_postgres(smoke_trained, postgres, tmp_pa
     tune.trials trials, none twice, and the stage prunes at the study's best ratio."""
     work = copy_run(smoke_trained, tmp_path_factory.mktemp("workers"))
     storage = postgres.create_database("optuna")
+    # the accuracy objective: one value per trial, the best one plain (the Pareto study's front
+    # is tests/test_prune_stage.py's)
     common = f"profile=smoke prune=taylor tune.storage={storage} tune.trials={TRIALS}".split()
+    common.append("tune.objective=accuracy")
     workers = {
         w: subprocess.Popen(
             [sys.executable, str(ROOT / "pipelines" / "prune.py"), *common, f"tune.worker={w}"]
@@ -95,7 +98,7 @@ def test_two_workers_share_one_study_on_postgres(smoke_trained, postgres, tmp_pa
     # a trial one worker started too many (both finishing at once) fails before drawing a ratio
     assert all(t.state == TrialState.COMPLETE for t in trials if t.params)
     assert len({t.number for t in trials}) == len(trials)
-    assert len({t.params["ratio"] for t in complete}) == TRIALS, "two trials drew one ratio"
+    assert len({t.user_attrs["ratio"] for t in complete}) == TRIALS, "two trials drew one ratio"
     by_worker = Counter(t.user_attrs["worker"] for t in complete)
     assert set(by_worker) == {0, 1}, f"one worker ran every trial: {by_worker}"
     for w in (0, 1):
@@ -108,7 +111,7 @@ def test_two_workers_share_one_study_on_postgres(smoke_trained, postgres, tmp_pa
     feasible = [t for t in complete if t.user_attrs["parameters"] <= pruned["param_budget"]]
     best = max(feasible, key=lambda t: (t.value, -t.user_attrs["parameters"]))
     assert best.value == max(t.value for t in feasible if t.value is not None)
-    assert pruned["ratio"] == best.params["ratio"] and pruned["ratio_source"] == "optuna"
+    assert pruned["ratio"] == best.user_attrs["ratio"] and pruned["ratio_source"] == "optuna"
     table = pd.read_csv(work / "reports/prune/taylor_tuning.csv")
     assert sorted(table.trial) == sorted(t.number for t in complete)
     assert table.trial[table.chosen].tolist() == [best.number]

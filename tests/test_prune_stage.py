@@ -127,11 +127,11 @@ def test_a_pareto_study_takes_the_most_accurate_net_inside_the_budget_from_its_f
 
 
 def test_a_fresh_study_first_tries_the_largest_net_inside_the_budget(pruned):
-    from aerofdc.config import load_params
+    from aerofdc.config import compose, validate
     from aerofdc.pruning.prune import importance_for, prune
     from aerofdc.pruning.study import budget_ratio
 
-    cfg = load_params(pruned / "params.yaml", [])
+    cfg = validate(compose("smoke", ["prune=taylor"]))  # the fixture's taylor run
     parent = next((pruned / "models" / "finetune").glob("*/fold0/model.pt"))
     size = count_parameters(load_model_file(parent)[0])
 
