@@ -77,9 +77,8 @@ def _written(path: Path) -> Iterator[Path]:
 
 
 def detect(args: argparse.Namespace) -> None:
-    out = (
-        Path(args.out) if args.out else Path(args.log).with_name(f"{Path(args.log).stem}.pred.csv")
-    )
+    log_path = Path(args.log)
+    out = Path(args.out) if args.out else log_path.with_name(f"{log_path.stem}.pred.csv")
     _check_output(out)
     log, model, windows, rate = _classify(args)
     from aerofdc.logs.detect import episodes
