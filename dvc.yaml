@@ -311,6 +311,8 @@ stages:
         - prune.distill_weight
         - prune.distill_temperature
         - prune.near_points
+        - prune.near_share
+        - prune.near_retrains
         - tune.trials
         - tune.startup_trials
         - tune.epochs

@@ -176,6 +176,8 @@ prune:
   distill_weight: 0.9
   distill_temperature: 4.0
   near_points: 1.0
+  near_share: 0.1
+  near_retrains: 1
 tune:
   trials: 8
   startup_trials: 4

@@ -24,8 +24,8 @@ def _stage(work, stage, *overrides):
 @pytest.fixture(scope="module")
 def pruned(smoke_trained, tmp_path_factory):
     """The fine-tuned smoke run, pruned by taylor (a Pareto study, the default, with a near net
-    that any front net passes: the front's smallest), l1 (a fixed ratio) and random (an
-    accuracy-only study)."""
+    that any net passes: the budget net), l1 (a fixed ratio) and random (an accuracy-only
+    study)."""
     work = copy_run(smoke_trained, tmp_path_factory.mktemp("prune"))
     _stage(work, "prune", "prune=taylor", "prune.near_points=100")
     _stage(work, "prune", "prune=l1", "prune.ratio=0.5")
@@ -89,17 +89,15 @@ def test_optuna_study_is_kept_and_a_rerun_adds_no_trials(pruned):
     assert again.n_trials == 2
 
 
-def test_the_near_net_is_read_off_the_front_and_saved_for_every_fold(pruned):
+def test_the_near_net_is_searched_and_saved_for_every_fold(pruned):
     folder = pruned / "models" / "pruned" / "taylor"
     summary = json.loads((folder / "summary.json").read_text())
-    trials = pd.read_csv(pruned / "reports" / "prune" / "taylor_tuning.csv")
-    front = trials[trials.on_front].sort_values("parameters")
     near = summary["near"]
-    # every front net passes prune.near_points=100: the smallest is the near net, and the
-    # bisection re-trained the budget net and the front nets it needed, no other
-    assert near["ratio"] == pytest.approx(front.ratio.iloc[0], abs=1e-5)
-    tried = {round(t["ratio"], 5) for t in near["tried"]}
-    assert tried <= {round(r, 5) for r in front.ratio} and round(summary["ratio"], 5) in tried
+    # the budget net passes prune.near_points=100: it is the near net, and the search trained
+    # no other
+    assert near["ratio"] == pytest.approx(summary["ratio"])
+    assert [t["ratio"] for t in near["tried"]] == pytest.approx([summary["ratio"]])
+    assert near["share"] == 0.10 and near["val_acc_floor"] < 0
     assert [f["fold"] for f in near["folds"]] == [0, 1]
     for fold in (0, 1):
         model, meta = load_model_file(folder / f"near_fold{fold}.pt")
@@ -176,7 +174,7 @@ def test_a_pareto_study_takes_the_most_accurate_net_inside_the_budget_from_its_f
 def test_a_fresh_study_first_tries_the_largest_net_inside_the_budget(pruned):
     from aerofdc.config import compose, validate
     from aerofdc.pruning.prune import importance_for, prune
-    from aerofdc.pruning.study import budget_ratio
+    from aerofdc.pruning.study import ratio_for_size
 
     cfg = validate(compose("smoke", ["prune=taylor"]))  # the fixture's taylor run
     parent = next((pruned / "models" / "finetune").glob("*/fold0/model.pt"))
@@ -194,9 +192,9 @@ def test_a_fresh_study_first_tries_the_largest_net_inside_the_budget(pruned):
     low, high = cfg.tune.ratio_min, cfg.tune.ratio_max
     budget = pruned_size(low) - 1
     assert pruned_size(high) <= budget
-    edge = budget_ratio(cfg, parent, budget)
+    edge = ratio_for_size(cfg, parent, budget)
     assert low < edge <= high and pruned_size(edge) <= budget
-    assert budget_ratio(cfg, parent, 10) == cfg.tune.ratio_max < 1  # nothing fits
+    assert ratio_for_size(cfg, parent, 10) == cfg.tune.ratio_max < 1  # nothing fits
     assert size > budget
 
 
@@ -241,28 +239,28 @@ def test_the_front_keeps_the_trials_no_other_trial_beats_on_both_objectives():
 
 
 @pytest.mark.parametrize(
-    ("threshold", "known", "near", "tried"),
+    ("threshold", "retrains", "near", "tried"),
     [
-        (0.85, {}, 0.8, [0.8, 0.93, 0.9]),  # bisection: the middle first, then below it
-        (0.85, {0.9: False}, 0.8, [0.5, 0.8]),  # the budget net's answer, in hand: not asked
-        (0.83, {0.9: True}, 0.9, [0.95, 0.93]),  # budget net passes: only smaller nets are asked
-        (0.99, {}, None, [0.8, 0.5, 0.3, 0.2]),  # none: the largest net fails too
+        (0.85, 3, 0.8, [0.9, 0.7, 0.8, 0.85]),  # budget fails, largest passes, then the middles
+        (0.85, 1, 0.7, [0.9, 0.7]),  # one re-training: only the largest net besides the budget's
+        (0.80, 3, 0.9, [0.9]),  # the budget net passes: nothing else is trained
+        (0.99, 3, None, [0.9, 0.7]),  # the largest net fails too: none
     ],
 )
-def test_the_near_net_is_the_smallest_front_net_that_passes_by_bisection(
-    threshold, known, near, tried
+def test_the_near_net_is_the_smallest_that_passes_by_bisection_on_the_ratio(
+    threshold, retrains, near, tried
 ):
-    # the front smallest first (high ratio = small net); accuracy rises with size
-    ratios = [0.95, 0.93, 0.9, 0.8, 0.7, 0.5, 0.3, 0.2]
-    accuracy = dict(zip(ratios, [0.80, 0.82, 0.84, 0.86, 0.90, 0.96, 0.97, 0.98], strict=True))
+    def accuracy(ratio):  # falls as the ratio rises (the net shrinks)
+        return 0.95 - 1.0 * (ratio - 0.7) if ratio <= 0.8 else 0.85 - 0.5 * (ratio - 0.8)
+
     asked = []
 
     def passes(ratio):
-        asked.append(ratio)
-        return accuracy[ratio] >= threshold
+        asked.append(round(ratio, 5))
+        return accuracy(ratio) >= threshold - 1e-9
 
-    assert smallest_passing(ratios, passes, known) == near
-    assert asked == tried
+    assert smallest_passing(0.9, 0.7, passes, retrains) == pytest.approx(near)
+    assert asked == pytest.approx(tried)
 
 
 def test_a_trial_with_an_earlier_trials_widths_reuses_its_score():

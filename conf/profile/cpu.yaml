@@ -52,6 +52,8 @@ prune:               # chosen on fold 0's validation part (benchmarks/prune_reci
   distill_weight: 0.9       # distilling the parent helped every criterion at ratio 0.9 (each
   distill_temperature: 4.0  # --criterion of benchmarks/prune_recipe.py --also
   # prune.distill_weight=0); 10 distilled epochs fell short of 15 undistilled
+  near_retrains: 1     # the near net's search checks only the net at near_share (10 %) of the
+  # parent's parameters: each re-training costs about 2 minutes of make run's 30 (schema: 3)
   # min_channels: 4 (the schema's default): Torch-Pruning's plain uniform ratio would leave the
   # 16-channel convs of this 1/8-width net 1 channel each
 tune:

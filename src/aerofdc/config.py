@@ -289,10 +289,13 @@ class Prune:
     # Tuning trials train without it
     distill_weight: float = setting(0.0, check=fraction(open_high=False))
     distill_temperature: float = setting(4.0, check=above(0))
-    # the `near` net: the smallest net of the tuning's Pareto front whose re-training on fold 0
-    # comes within this many points of the parent's validation accuracy (a bisection along the
-    # front, re-training each net it tries); null: only the `budget` net
+    # the `near` net: the smallest net whose re-training on fold 0 comes within this many points
+    # of the parent's validation accuracy, searched by bisection on the ratio between the budget
+    # net (the smallest tried) and the net holding near_share of the parent's parameters (the
+    # largest), re-training at most near_retrains nets besides the budget net; null: budget only
     near_points: float | None = setting(1.0, check=above(0, null=True))
+    near_share: float = setting(0.10, check=fraction(open_low=True, open_high=False))
+    near_retrains: int = setting(3, check=at_least(1))
 
 
 @dataclass
@@ -560,6 +563,12 @@ def _validate_training(cfg: Config) -> None:
         tu.objective in TUNE_OBJECTIVES,
         "tune.objective",
         f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}",
+    )
+    check(
+        cfg.prune.near_share > tu.param_budget_fraction,
+        "prune.near_share",
+        f"{cfg.prune.near_share} is not above tune.param_budget_fraction "
+        f"({tu.param_budget_fraction}): the near net's search would hold no net",
     )
     check(
         cfg.evaluate.register in PRUNED_NETS,

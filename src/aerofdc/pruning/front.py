@@ -1,6 +1,6 @@
-"""The size-accuracy front of a criterion's tuning trials, and the nets the prune stage reads off
-it: `budget`, the most accurate trial inside the parameter budget, and `near`, the smallest net
-of the front whose full re-training comes near the parent's accuracy."""
+"""The size-accuracy front of a criterion's tuning trials, and the search along it for the
+prune stage's `near` net, the smallest whose full re-training comes near the parent's accuracy
+(the `budget` net, the most accurate trial inside the parameter budget, is the study's)."""
 
 from __future__ import annotations
 
@@ -23,17 +23,20 @@ def on_front(table: pd.DataFrame) -> pd.Series:
 
 
 def smallest_passing(
-    ratios: list[float], passes: Callable[[float], bool], known: dict[float, bool]
+    smallest: float, largest: float, passes: Callable[[float], bool], retrains: int
 ) -> float | None:
-    """The first of `ratios` (the front's nets, smallest first) that `passes`, by bisection:
-    along the front a larger net is the more accurate, so one failing net rules out every
-    smaller one. `known` holds answers already in hand (the budget net's), tried no further;
-    None when the largest net fails too."""
-    low, high = -1, len(ratios)  # ratios[low] fails, ratios[high] passes (ends: sentinels)
-    for i, ratio in enumerate(ratios):
-        if ratio in known:
-            low, high = (low, min(high, i)) if known[ratio] else (max(low, i), high)
-    while high - low > 1:
-        middle = (low + high) // 2
-        low, high = (low, middle) if passes(ratios[middle]) else (middle, high)
-    return ratios[high] if high < len(ratios) else None
+    """The highest pruning ratio (the smallest net) in [largest, smallest] found to pass, by
+    bisection on the ratio: a smaller net is the less accurate (the trials' front, and the
+    fidelity study's full re-trainings, rank the ratios so), so a failing ratio rules out every
+    higher one. `smallest` (the budget net's ratio) is asked first and, if it fails, `largest`,
+    then up to `retrains` - 1 ratios between the passing and failing ends; None when `largest`
+    fails too."""
+    if passes(smallest):
+        return smallest
+    if not passes(largest):
+        return None
+    passing, failing = largest, smallest
+    for _ in range(retrains - 1):
+        middle = (passing + failing) / 2
+        passing, failing = (middle, failing) if passes(middle) else (passing, middle)
+    return passing

@@ -85,10 +85,11 @@ def study_name(cfg: Config, criterion: str, parent: Path) -> str:
     return f"prune-{criterion}-{digest(settings, 12)}"
 
 
-def budget_ratio(cfg: Config, parent: Path, budget: int) -> float:
-    """The smallest ratio of the searched range whose pruned net fits `budget` parameters: a
-    bisection on the pruned size, no training. A uniform ratio gives every criterion the same
-    widths, so l1 (no data needed) stands in for all. tune.ratio_max when nothing fits."""
+def ratio_for_size(cfg: Config, parent: Path, budget: int) -> float:
+    """The smallest ratio of the searched range whose pruned net fits `budget` parameters (the
+    paper's budget for a fresh study's first trial; the near net's largest size): a bisection
+    on the pruned size, no training. A uniform ratio gives every criterion the same widths, so
+    l1 (no data needed) stands in for all. tune.ratio_max when nothing fits."""
     size, tu = cfg.augment.image_size, cfg.tune
 
     def fits(ratio: float) -> bool:
@@ -211,7 +212,7 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
     if tu.worker == 0 and not study.trials:
         # accuracy grows with size, so the largest net inside the budget is the likeliest best
         # one there: a fresh study tries it first, whatever the sampler draws
-        study.enqueue_trial({"kept": 1 - budget_ratio(cfg, parent, budget)})
+        study.enqueue_trial({"kept": 1 - ratio_for_size(cfg, parent, budget)})
     ran: list[int] = []
 
     def objective(trial: optuna.Trial) -> float | tuple[float, float]:

@@ -705,9 +705,10 @@ def tuning(r: Reports) -> list[str]:
             "(`reports/prune/<criterion>_tuning.csv`); the trials no other beats on both "
             "accuracy and size form the Pareto front (`reports/prune/pareto.csv`, "
             "`pareto.png`). The budget net is the front's most accurate inside the budget; the "
-            "near net is found by re-training front nets in full on fold 0, bisecting along "
-            "the front from the budget net, and is the smallest within `prune.near_points` of "
-            "the parent's validation accuracy."
+            "near net is the smallest within `prune.near_points` of the parent's validation "
+            "accuracy and at most `prune.near_share` of its parameters, found by re-training "
+            "nets in full on fold 0, bisecting on the ratio from the budget net "
+            "(`prune.near_retrains` re-trainings at most)."
         ),
         "",
         *_table(

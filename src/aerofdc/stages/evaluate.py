@@ -171,8 +171,13 @@ def run(cfg: Config) -> None:
 
 def _pruned_nets(summaries: dict[str, dict[str, Any]]) -> list[tuple[str, str]]:
     """(criterion, kind) of every pruned net prune kept: each criterion's budget net, and its near
-    net where it found one."""
-    return [(c, k) for c, s in summaries.items() for k in PRUNED_NETS if k == "budget" or s["near"]]
+    net where its search found one (a search that found none leaves `near` without folds)."""
+    return [
+        (c, k)
+        for c, s in summaries.items()
+        for k in PRUNED_NETS
+        if k == "budget" or (s["near"] or {}).get("folds")
+    ]
 
 
 def _feature_maps(pruned: Path, parent: Path, sdi: np.ndarray, art: Artifacts) -> None:

@@ -3,7 +3,8 @@ fold's fine-tuned net and fine-tune it again (the paper's three stages: pre-trai
 fine-tune), cross-validated like Table 4. Two nets are read off the trials' size-accuracy front:
 the budget net, the most accurate inside the paper's parameter budget, and the near net, the
 smallest whose full re-training on fold 0 comes within `prune.near_points` of the parent's
-validation accuracy (found by bisection along the front, re-training each net it tries once).
+validation accuracy (a bisection on the ratio, between the budget net and the net holding
+`prune.near_share` of the parent's parameters, re-training each net it tries once).
 
 Writes models/pruned/<criterion>/ (the budget net's fold<k>.pt model files and
 fold<k>_history.csv, the near net's near_fold<k>.pt and near_fold<k>_history.csv, summary.json)
@@ -36,7 +37,7 @@ from aerofdc.nets.train import check_train
 from aerofdc.pruning.front import smallest_passing
 from aerofdc.pruning.prune import check_pruning
 from aerofdc.pruning.retrain import RetrainedNets
-from aerofdc.pruning.study import TUNING_COLUMNS, tune_ratio, tune_study
+from aerofdc.pruning.study import TUNING_COLUMNS, ratio_for_size, tune_ratio, tune_study
 from aerofdc.report.training_figures import plot_tuning
 
 log = logging.getLogger(__name__)
@@ -102,7 +103,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
     near, points = None, cfg.prune.near_points
     found: dict[str, Any] = {}
     if source == "optuna" and points is not None:
-        near, found = _near_ratio(cfg, trials, ratio, retrained, points)
+        near, found = _near_ratio(cfg, ratio, retrained, points)
     ratios = {"budget": ratio} | ({} if near is None else {"near": near})
     spans = validation_spans(art)  # the detector's rule is chosen on these
     with atomic_dir(art.pruned(criterion)) as out:
@@ -128,7 +129,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
             "param_budget": budget,
             "splitter": cfg.cv.splitter,
             "folds": folds["budget"],
-            # the smallest front net near the parent (prune.near_points), null if none
+            # the smallest net near the parent (prune.near_points), null if not searched
             "near": {**found, "folds": folds.get("near", [])} if found else None,
             # the trials' Pareto front (fold 0 validation, the trial recipe)
             "front": json.loads(trials[trials.on_front.astype(bool)].to_json(orient="records")),
@@ -137,29 +138,32 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
 
 
 def _near_ratio(
-    cfg: Config, trials: pd.DataFrame, budget_ratio: float, retrained: RetrainedNets, points: float
+    cfg: Config, budget_ratio: float, retrained: RetrainedNets, points: float
 ) -> tuple[float | None, dict[str, Any]]:
-    """The ratio of the smallest front net whose fold-0 re-training comes within
-    `points` (prune.near_points) of the parent's validation accuracy (None: no front net does), the
-    budget net tried first; and what the search found (summary.json's `near`)."""
+    """The ratio of the smallest net whose fold-0 re-training comes within `points`
+    (prune.near_points) of the parent's validation accuracy, no larger than prune.near_share of
+    the parent's parameters (None: that one falls short too); and what the search found
+    (summary.json's `near`)."""
     art = Artifacts.of(cfg)
     finetuned = art.require(art.fold_file(retrained.method, 0, "summary"), "finetune")
     floor = json.loads(finetuned.read_text())["val_acc"] - points / 100
-    ratios = [
-        float(r) for r in trials[trials.on_front.astype(bool)].sort_values("parameters").ratio
-    ]
+    parent = art.require_parent(retrained.method, 0)
+    unpruned, _ = load_model_file(parent)
+    share = cfg.prune.near_share
+    largest = ratio_for_size(cfg, parent, round(share * count_parameters(unpruned)))
 
     def passes(ratio: float) -> bool:
         return retrained(0, ratio)[1][-1]["val_acc"] >= floor
 
-    near = smallest_passing(ratios, passes, {budget_ratio: passes(budget_ratio)})
+    near = smallest_passing(budget_ratio, largest, passes, cfg.prune.near_retrains)
     tried = retrained.scores(0)
     log.info(
         f"{retrained.criterion}: near net "
         + ("none" if near is None else f"at ratio {near:.3f}")
-        + f" (fold-0 validation >= {floor:.4f}; {len(tried)} of {len(ratios)} front nets tried)"
+        + f" (fold-0 validation >= {floor:.4f}, at most {share:.0%} of the parent's parameters;"
+        f" {len(tried)} nets re-trained)"
     )
-    return near, {"ratio": near, "val_acc_floor": floor, "tried": tried}
+    return near, {"ratio": near, "val_acc_floor": floor, "share": share, "tried": tried}
 
 
 def _save(
