@@ -19,6 +19,7 @@ import pytest
 from postgres import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
+AEROFDC = Path(sys.executable).with_name("aerofdc")  # the console script pyproject installs
 # Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`, as is
 # one marked so that runs the pipeline itself (`make test-fast` leaves those out; `make test`
 # runs everything).

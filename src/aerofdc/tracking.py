@@ -29,6 +29,7 @@ from typing import Any
 import mlflow
 
 from aerofdc.config import Tracking, load_params
+from aerofdc.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -83,10 +84,44 @@ def tracking_uri(configured: str) -> str:
     return store_uri(os.environ.get("MLFLOW_TRACKING_URI") or configured)
 
 
+# A tracking server's first answer is awaited this long, with this many retries, backing off
+# 1 s, 2 s, ... (MLflow's own defaults, 120 s and 7 retries with a factor of 2, would keep a
+# stage waiting some 20 minutes on a server that accepts and never answers); later requests
+# (artifact uploads among them) keep MLflow's. The environment's MLFLOW_HTTP_REQUEST_* win.
+FIRST_CONTACT = {
+    "MLFLOW_HTTP_REQUEST_TIMEOUT": "5",
+    "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2",
+    "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
+}
+
+
+@contextlib.contextmanager
+def _first_contact(uri: str) -> Iterator[None]:
+    """Short HTTP limits (FIRST_CONTACT) while a server `uri` is first reached, and any failure to
+    reach the store as one ConfigError naming it."""
+    unset = [k for k in FIRST_CONTACT if k not in os.environ]
+    if uri.startswith(("http://", "https://")):
+        os.environ.update({k: FIRST_CONTACT[k] for k in unset})
+    try:
+        yield
+    except (mlflow.exceptions.MlflowException, OSError) as e:
+        reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ConfigError(f"tracking.uri {uri}: cannot reach the store: {reason}") from e
+    finally:
+        for k in unset:
+            os.environ.pop(k, None)
+
+
 def setup(uri: str, experiment: str) -> str:
     """Point MLflow at the store and the experiment (made if missing); its id."""
     uri = tracking_uri(uri)
     mlflow.set_tracking_uri(uri)
+    with _first_contact(uri):
+        return _experiment(uri, experiment)
+
+
+def _experiment(uri: str, experiment: str) -> str:
+    """The experiment's id, made if missing and marked as this project's kind."""
     # Alembic logs every schema migration of a fresh SQLite store at INFO: noise in stage logs.
     logging.getLogger("alembic").setLevel(logging.WARNING)
     if uri.startswith(SQLITE) and mlflow.get_experiment_by_name(experiment) is None:

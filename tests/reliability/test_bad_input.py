@@ -10,13 +10,13 @@ import pickle
 import resource
 import signal
 import subprocess
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 import torch
+from conftest import AEROFDC
 from test_detect import flight_table
 
 from aerofdc.logs.flightlog import LOG_COLUMNS, write_log
@@ -25,7 +25,6 @@ from aerofdc.nets.modelfile import ModelMeta, save_model_file
 
 pytestmark = pytest.mark.slow  # a process per case: seconds each, torch imports for model files
 
-AEROFDC = Path(sys.executable).with_name("aerofdc")  # the console script pyproject installs
 EARLIER = b"an earlier run's predictions\n"
 
 
