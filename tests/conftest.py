@@ -72,9 +72,14 @@ def stage_env() -> dict[str, str]:
 
 
 def run_pipeline_script(
-    stage: str, *overrides: str, cwd: Path, multirun: bool = False
+    stage: str,
+    *overrides: str,
+    cwd: Path,
+    multirun: bool = False,
+    env: dict[str, str] | None = None,
 ) -> subprocess.CompletedProcess:
-    """Run pipelines/<stage>.py as a Hydra app (profile smoke unless overridden) in `cwd`."""
+    """Run pipelines/<stage>.py as a Hydra app (profile smoke unless overridden) in `cwd`, with
+    `env` added to stage_env()."""
     args = [
         sys.executable,
         str(ROOT / "pipelines" / f"{stage}.py"),
@@ -84,7 +89,13 @@ def run_pipeline_script(
         *overrides,
     ]
     return subprocess.run(
-        args, cwd=cwd, capture_output=True, text=True, timeout=600, check=False, env=stage_env()
+        args,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        env={**stage_env(), **(env or {})},
     )
 
 

@@ -4,6 +4,7 @@ home of atomic writes (a temporary name beside the target, then a rename)."""
 from __future__ import annotations
 
 import contextlib
+import glob
 import hashlib
 import json
 import os
@@ -14,20 +15,46 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from aerofdc.killpoints import reached
+
 
 def _beside(path: Path) -> Path:
     # per process: two processes writing one target never share a temporary file
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
+def process_alive(pid: int) -> bool:
+    """Whether process `pid` runs on this machine (a temporary file or a run of a process on
+    another machine sharing the folder or the store cannot be told apart, so callers also
+    check the host where they can)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def _remove_killed(path: Path) -> None:
+    """Temporary files beside `path` whose process is gone (killed before its rename)."""
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        pid = tmp.name.removeprefix(f".{path.name}.").removesuffix(".tmp")
+        if pid.isdigit() and not process_alive(int(pid)):
+            tmp.unlink(missing_ok=True)
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside `path`; on success it replaces `path`, on error it goes."""
+    """Yield a temporary path beside `path`; on success it replaces `path`, on error it goes
+    (and a temporary file a killed process left beside `path` goes on the next write)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_killed(path)
     tmp = _beside(path)
     try:
         yield tmp
+        reached("atomic_write")
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -58,6 +85,7 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    reached("atomic_write")
     if path.exists():
         path.rename(old)
     tmp.rename(path)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import socket
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,6 +31,8 @@ import mlflow
 
 from aerofdc.config import Tracking, load_params
 from aerofdc.errors import ConfigError
+from aerofdc.io import process_alive
+from aerofdc.killpoints import reached
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -50,6 +53,13 @@ def git_commit() -> str:
 EXPERIMENT_KIND = "custom_model_development"
 UI_QUERY = "?workflowType=machine_learning"
 MEMBER_TAG = "sweep_member"  # on a sweep's member runs, which a stage logs into
+# on every run a stage opens: the machine and process, so that a rerun of the stage can tell a
+# run whose process was killed (fail_dead_runs) from one still running
+HOST_TAG, PID_TAG = "aerofdc.host", "aerofdc.pid"
+
+
+def _owner() -> dict[str, str]:
+    return {HOST_TAG: socket.gethostname(), PID_TAG: str(os.getpid())}
 _hosting: set[str] = set()  # member runs a stage run already logs into (a second one nests)
 
 
@@ -169,7 +179,8 @@ def stage_run(
     """The parent run of one stage invocation, `name` saying what it ran (`prune l2`), tagged
     with the stage (the name's first word) and the git commit. In a sweep member it is the
     member's run; `parent_run_id` nests it under another run (e.g. `make ablate`'s)."""
-    all_tags = {"stage": name.split()[0], "git_commit": git_commit(), **(tags or {})}
+    stage = name.split()[0]
+    all_tags = {"stage": stage, "git_commit": git_commit(), **_owner(), **(tags or {})}
     active = mlflow.active_run()
     member = active is not None and bool(active.data.tags.get(MEMBER_TAG))
     if active is not None and member and active.info.run_id not in _hosting:
@@ -178,11 +189,40 @@ def stage_run(
         mlflow.log_params(flatten(params))
         yield active
         return
+    fail_dead_runs(stage)
     with mlflow.start_run(
         run_name=name, tags=all_tags, parent_run_id=parent_run_id, nested=active is not None
     ) as run:
         mlflow.log_params(flatten(params))
+        reached("mlflow_run")
         yield run
+
+
+def fail_dead_runs(stage: str) -> list[str]:
+    """Mark FAILED the runs of `stage` (its parent and nested runs) still RUNNING although the
+    process that opened them on this machine is gone (it was killed); their ids. A run of
+    another machine, or of a live process, is left alone: on a shared server it may be
+    running."""
+    client = mlflow.MlflowClient()
+    experiments = [e.experiment_id for e in client.search_experiments()]
+    running = client.search_runs(
+        experiments,
+        f"attributes.status = 'RUNNING' and tags.stage = '{stage}' "
+        f"and tags.`{HOST_TAG}` = '{socket.gethostname()}'",
+        max_results=10_000,
+    )
+    dead = [
+        r.info.run_id
+        for r in running
+        if r.data.tags.get(PID_TAG, "").isdigit() and not process_alive(int(r.data.tags[PID_TAG]))
+    ]
+    for run_id in dead:
+        client.set_terminated(run_id, "FAILED")
+    if dead:
+        logging.getLogger(__name__).warning(
+            f"{stage}: {len(dead)} MLflow run(s) of a killed {stage} marked FAILED"
+        )
+    return dead
 
 
 @contextlib.contextmanager
@@ -190,6 +230,8 @@ def child_run(name: str, tags: dict[str, str]) -> Iterator[mlflow.ActiveRun]:
     parent = mlflow.active_run()
     stage = parent.data.tags.get("stage", "") if parent else ""
     with mlflow.start_run(
-        run_name=name, nested=True, tags={"stage": stage, "git_commit": git_commit(), **tags}
+        run_name=name,
+        nested=True,
+        tags={"stage": stage, "git_commit": git_commit(), **_owner(), **tags},
     ) as run:
         yield run

@@ -37,6 +37,7 @@ from aerofdc.data.faults import N_CLASSES
 from aerofdc.data.folds import check_splitters
 from aerofdc.errors import ConfigError
 from aerofdc.io import atomic_file
+from aerofdc.killpoints import reached
 from aerofdc.nets.model import check_model
 
 OPTIMIZERS = ("sgd", "adam")
@@ -122,6 +123,7 @@ class FdcModule(L.LightningModule):
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         loss = self._score("train", batch)
         self.log("loss", loss.detach(), prog_bar=True, on_step=True, on_epoch=False)
+        reached("mid_epoch")
         return loss
 
     def validation_step(self, batch: Batch, batch_idx: int, dataloader_idx: int = 0) -> None:

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import random
+import socket
 import time
 import warnings
 from collections import Counter
@@ -33,7 +35,8 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.config import Config, tracked
 from aerofdc.data.datamodule import datamodule_for
 from aerofdc.errors import InputError
-from aerofdc.io import digest, sha256_file
+from aerofdc.io import digest, process_alive, sha256_file
+from aerofdc.killpoints import reached
 from aerofdc.nets.evaluate import count_macs
 from aerofdc.nets.model import count_parameters, widths_of
 from aerofdc.nets.modelfile import load_model_file
@@ -150,6 +153,14 @@ def same_net(study: optuna.Study, widths: str) -> optuna.trial.FrozenTrial | Non
 
 
 def _fail_stale(study: optuna.Study) -> None:
+    """Fail the RUNNING trials whose worker is gone: a process of this machine that no longer
+    runs (killed: at once), or a heartbeat GRACE_S old (any machine)."""
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        host, pid = trial.user_attrs.get("host"), trial.user_attrs.get("pid")
+        if host == socket.gethostname() and isinstance(pid, int) and not process_alive(pid):
+            log.info(f"trial {trial.number}: its process {pid} was killed; marked failed")
+            with contextlib.suppress(ValueError, optuna.exceptions.UpdateFinishedTrialError):
+                study.tell(trial.number, state=TrialState.FAIL)
     with warnings.catch_warnings():  # so is fail_stale_trials
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         optuna.storages.fail_stale_trials(study)
@@ -217,6 +228,8 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
 
     def objective(trial: optuna.Trial) -> float | tuple[float, float]:
         trial.set_user_attr("worker", tu.worker)  # first: _wait_for_other_workers looks for it
+        trial.set_user_attr("host", socket.gethostname())  # _fail_stale tells a killed one
+        trial.set_user_attr("pid", os.getpid())
         # Trial numbers are drawn under a lock on the study, so the trials numbered below this one
         # are all visible here: if they already fill the study, this trial is one too many.
         if _counted(study, below=trial.number) >= tu.trials:
@@ -250,6 +263,7 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
             + ("" if same is None else f" (the net of trial {same.number}: not trained again)")
         )
         ran.append(trial.number)
+        reached("trial_end")  # scored, not yet recorded: a kill here leaves the trial RUNNING
         return (val_acc, parameters) if pareto else val_acc
 
     # MaxTrialsCallback stops before a trial that would overfill the study; StudyFull catches the
