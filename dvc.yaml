@@ -13,6 +13,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
@@ -48,6 +49,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
@@ -80,6 +82,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/figure.py
@@ -114,6 +117,7 @@ stages:
         - src/aerofdc/data/signals.py
         - src/aerofdc/errors.py
         - src/aerofdc/io.py
+        - src/aerofdc/killpoints.py
         - src/aerofdc/progress.py
         - src/aerofdc/report/__init__.py
         - src/aerofdc/report/figure.py
@@ -144,6 +148,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/progress.py
       - src/aerofdc/stages/__init__.py
       - src/aerofdc/stages/folds.py
@@ -177,6 +182,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/nets/__init__.py
       - src/aerofdc/nets/checkpoint.py
       - src/aerofdc/nets/model.py
@@ -221,6 +227,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py
       - src/aerofdc/report/compare.py
@@ -270,6 +277,7 @@ stages:
         - src/aerofdc/data/signals.py
         - src/aerofdc/errors.py
         - src/aerofdc/io.py
+        - src/aerofdc/killpoints.py
         - src/aerofdc/logs/__init__.py
         - src/aerofdc/logs/detect.py
         - src/aerofdc/logs/flightlog.py
@@ -357,6 +365,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/nets/__init__.py
       - src/aerofdc/nets/evaluate.py
       - src/aerofdc/nets/latency.py
@@ -441,6 +450,7 @@ stages:
       - src/aerofdc/explain/gradcam.py
       - src/aerofdc/explain/relevance.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/nets/__init__.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
@@ -490,6 +500,7 @@ stages:
       - src/aerofdc/data/signals.py
       - src/aerofdc/errors.py
       - src/aerofdc/io.py
+      - src/aerofdc/killpoints.py
       - src/aerofdc/logs/__init__.py
       - src/aerofdc/logs/detect.py
       - src/aerofdc/logs/flightlog.py
