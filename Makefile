@@ -84,10 +84,11 @@ test-fast: install ## the tests that run no pipeline stage (not marked slow): th
 
 # BENCH_ARGS=--quick: each benchmark at its smallest size, a check that it runs
 BENCH_ARGS ?=
-bench: install ## print simulation, stacking, gather, training and pruned-latency numbers on this machine
+bench: install ## print simulation, stacking, gather, training, pruned-latency and detect-at-length numbers on this machine
 	$(RUN) python benchmarks/bench_data.py $(BENCH_ARGS)
 	$(RUN) python benchmarks/bench_train.py $(BENCH_ARGS)
 	$(RUN) python benchmarks/bench_prune.py $(BENCH_ARGS)
+	$(RUN) python benchmarks/bench_detect.py $(BENCH_ARGS)
 
 bench-gpu: install ## the GPU check: paper net at fp32/bf16 x channels_last, images/s, paper epoch time
 	$(RUN) python benchmarks/bench_train.py --gpu $(BENCH_ARGS)

@@ -1,5 +1,5 @@
 """Each benchmark script at its smallest size (`--quick`): it exits 0 and prints the numbers its
-docstring promises. `make bench` runs the first three; prune_recipe.py runs here on a tiny
+docstring promises. `make bench` runs all but prune_recipe.py; prune_recipe.py runs here on a tiny
 synthetic project (an SDI store, folds, an index map, a picked method and a fine-tuned smoke
 net), since on the real one it needs `make run` first."""
 
@@ -81,6 +81,18 @@ def test_bench_prune_prints_each_criterions_size_and_latency() -> None:
             out,
             re.M,
         ), out
+
+
+def test_bench_detect_prints_each_logs_rate_and_peak_memory() -> None:
+    out = bench("bench_detect.py", "--quick")
+    for hours, rows in (("0.05", "18,000"), ("0.1", "36,000")):
+        assert re.search(
+            rf"^ +{hours} h +{rows} rows +{NUMBER} MB: +{NUMBER} windows, +{NUMBER} windows/s, "
+            rf"+{NUMBER} s wall, peak +{NUMBER} MiB$",
+            out,
+            re.M,
+        ), out
+    assert re.search(r"^  peak memory per further log hour: [+-]\d", out, re.M), out
 
 
 def tiny_project(root: Path) -> str:

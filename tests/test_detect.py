@@ -16,8 +16,16 @@ from aerofdc.cli import main
 from aerofdc.data import signals
 from aerofdc.data.faults import N_CLASSES
 from aerofdc.data.sdi import label_windows, normalise_rows, sample_windows
-from aerofdc.logs.detect import alarm_measures, episodes, log_measures, log_windows
-from aerofdc.logs.flightlog import LOG_COLUMNS, read_log, write_log
+from aerofdc.errors import InputError
+from aerofdc.logs.detect import (
+    alarm_measures,
+    classify_log,
+    episodes,
+    log_measures,
+    log_windows,
+    piece_windows,
+)
+from aerofdc.logs.flightlog import LOG_COLUMNS, open_log, read_log, write_log
 from aerofdc.logs.persistence import Rule, Span, choose, declare, runs
 from aerofdc.nets.modelfile import ModelMeta
 
@@ -420,3 +428,41 @@ def test_a_csv_with_a_byte_order_mark_reads_as_without(good_log, tmp_path):
     bom = tmp_path / "bom.csv"
     bom.write_bytes(b"\xef\xbb\xbf" + good_log.read_bytes())
     np.testing.assert_array_equal(read_log(bom).values, read_log(good_log).values)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_a_log_read_in_pieces_gives_the_windows_and_answers_of_the_whole(tmp_path, suffix):
+    from aerofdc.nets.model import build_vgg16_fdc
+
+    table = flight_table(seconds=300, seed=3)
+    table = table[(table.time_s < 150) | (table.time_s > 153)].reset_index(drop=True)  # a gap
+    path = write_log(table, tmp_path / f"flight{suffix}")
+    whole = read_log(path, allow_gaps=True)
+    # 137-row pieces: window ends, gaps and the carried-over samples fall across piece edges
+    opened = open_log(path, allow_gaps=True, chunk_rows=137)
+    pieces = list(opened.pieces())
+    assert len(pieces) == -(-len(table) // 137) and opened.rows == len(table)
+    assert opened.gaps == whole.gaps
+    np.testing.assert_array_equal(np.concatenate([p.time_s for p in pieces]), whole.time_s)
+    t_end, sdi = log_windows(whole)
+    streamed = list(piece_windows(opened.pieces(), opened.gaps))
+    np.testing.assert_array_equal(np.concatenate([t for t, _ in streamed]), t_end)
+    np.testing.assert_allclose(np.concatenate([s for _, s in streamed]), sdi, atol=1e-12)
+    torch.manual_seed(0)
+    net, meta = build_vgg16_fdc(width=0.0625).eval(), ModelMeta("all_tile", 32, 0.449, 0.226)
+    in_memory, _ = classify_log(whole, net, meta)
+    from_disk, _ = classify_log(opened, net, meta)
+    pd.testing.assert_frame_equal(in_memory, from_disk, atol=1e-6)
+
+
+def test_errors_in_a_later_piece_name_the_files_row(capsys, tmp_path):
+    table = flight_table(seconds=120).astype({"q_dps": object})
+    table.loc[1000, "q_dps"] = "abc"
+    path = write_log_raw(table, tmp_path / "late.csv")
+    with pytest.raises(InputError, match="column q_dps, row 1001: not a number: 'abc'"):
+        open_log(path, chunk_rows=137)
+    table = flight_table(seconds=120)
+    table.loc[137, "time_s"] = table.time_s[136]  # the first row of the second piece
+    path = write_log_raw(table, tmp_path / "edge.csv")
+    with pytest.raises(InputError, match=r"column time_s, row 138: time 13.6 s does not increase"):
+        open_log(path, chunk_rows=137)

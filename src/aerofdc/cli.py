@@ -28,15 +28,17 @@ import pandas as pd
 from aerofdc.data import signals
 from aerofdc.errors import ConfigError, InputError
 from aerofdc.io import atomic_file
-from aerofdc.logs.flightlog import MAX_GAP_S, FlightLog, read_log, write_log
+from aerofdc.logs.flightlog import MAX_GAP_S, LogFile, open_log, write_log
 
 
-def _read(args: argparse.Namespace) -> FlightLog:
-    return read_log(args.log, args.map, max_gap_s=args.max_gap_s, allow_gaps=args.allow_gaps)
+def _open(args: argparse.Namespace) -> LogFile:
+    return open_log(args.log, args.map, max_gap_s=args.max_gap_s, allow_gaps=args.allow_gaps)
 
 
-def _classify(args: argparse.Namespace) -> tuple[FlightLog, str, pd.DataFrame, float]:
-    log = _read(args)  # first: a bad log is refused before torch is imported (seconds)
+def _classify(args: argparse.Namespace) -> tuple[LogFile, str, pd.DataFrame, float]:
+    # first: a bad log is refused before torch is imported (seconds); then it is read again,
+    # a piece at a time, as it is classified
+    log = _open(args)
     from aerofdc.logs.detect import classify_log, default_model, load_detector
     from aerofdc.logs.persistence import Rule
 

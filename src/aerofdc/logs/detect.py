@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterable, Iterator
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
 from aerofdc.data.sdi import WINDOW_S, label_windows, normalise_rows, sample_windows, window_ends
 from aerofdc.errors import InputError
-from aerofdc.logs.flightlog import FlightLog
+from aerofdc.logs.flightlog import FlightLog, LogFile
 from aerofdc.logs.persistence import Rule, Span, choose, runs
 from aerofdc.nets.evaluate import predict, scores
 from aerofdc.nets.modelfile import ModelMeta, load_model_file
@@ -73,33 +74,67 @@ def load_detector(model: str) -> tuple[nn.Module, ModelMeta]:
         raise InputError(str(err)) from None
 
 
+def piece_windows(
+    pieces: Iterable[FlightLog],
+    gaps: list[tuple[float, float]],
+    window_s: float = WINDOW_S,
+    stride_s: float = STRIDE_S,
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(t_end [N], SDIs [N, 15, 31]) of the windows of a log given as consecutive pieces, a
+    piece's windows as soon as it is read (the samples the next window still needs are carried
+    over), except those containing one of the log's `gaps`. Window ends lie on one grid from
+    the log's first sample, as they would over the whole log."""
+    carry: FlightLog | None = None
+    t0, emitted = 0.0, 0
+    for piece in pieces:
+        if carry is None:
+            t, values, t0 = piece.time_s, piece.values, float(piece.time_s[0])
+        else:
+            t = np.concatenate([carry.time_s, piece.time_s])
+            values = np.concatenate([carry.values, piece.values])
+        t_end = window_ends(t0, t[-1], window_s, stride_s)[emitted:]
+        emitted += len(t_end)
+        keep = np.ones(len(t_end), dtype=bool)
+        for start, end in gaps:
+            keep &= ~((t_end - window_s < end) & (t_end > start))
+        if keep.any():
+            yield t_end[keep], normalise_rows(sample_windows(t, values, t_end[keep], window_s))
+        oldest = t0 + emitted * stride_s  # the next window's first column: t_end - window_s
+        first = max(0, int(np.searchsorted(t, oldest, side="right")) - 1)
+        carry = FlightLog(piece.path, t[first:], values[first:], [])
+
+
 def log_windows(
     log: FlightLog, window_s: float = WINDOW_S, stride_s: float = STRIDE_S
 ) -> tuple[np.ndarray, np.ndarray]:
     """(t_end [N], SDIs [N, 15, 31]) of every window, except those containing a reported gap."""
-    t_end = window_ends(log.time_s[0], log.time_s[-1], window_s, stride_s)
-    keep = np.ones(len(t_end), dtype=bool)
-    for start, end in log.gaps:
-        keep &= ~((t_end - window_s < end) & (t_end > start))
-    t_end = t_end[keep]
-    if len(t_end) == 0:
+    found = list(piece_windows([log], log.gaps, window_s, stride_s))
+    if not found:
         raise InputError(f"{log.path}: no {window_s:g} s window without a gap")
-    return t_end, normalise_rows(sample_windows(log.time_s, log.values, t_end, window_s))
+    return found[0]
 
 
 def classify_log(
-    log: FlightLog,
+    log: FlightLog | LogFile,
     net: nn.Module,
     meta: ModelMeta,
     rule: Rule | None = None,
 ) -> tuple[pd.DataFrame, float]:
     """One row per window (t_end_s; case: the window's answer and declared: the fault declared,
     both under the decision rule `rule`, by default the model's; p0..p9) and the windows per
-    second processed (stacking and classification together, on this machine)."""
+    second processed (reading a LogFile's pieces, stacking and classification together, on
+    this machine). A LogFile is read a piece at a time: memory does not grow with its length,
+    only the table returned does (a row per window, about 100 bytes)."""
     started = time.perf_counter()
-    t_end, sdi = log_windows(log)
+    pieces = log.pieces() if isinstance(log, LogFile) else [log]
+    ends, probs_parts = [], []
     with torch.inference_mode():
-        probs = predict(net, meta, sdi)
+        for t_end, sdi in piece_windows(pieces, log.gaps):
+            ends.append(t_end)
+            probs_parts.append(predict(net, meta, sdi))
+    if not ends:
+        raise InputError(f"{log.path}: no {WINDOW_S:g} s window without a gap")
+    t_end, probs = np.concatenate(ends), np.concatenate(probs_parts)
     rate = len(t_end) / (time.perf_counter() - started)
     rule = rule or Rule.of(meta)
     case = rule.answers(probs)

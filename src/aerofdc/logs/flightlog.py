@@ -21,12 +21,13 @@ from __future__ import annotations
 import csv
 import difflib
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import yaml
 
 from aerofdc.data import signals
@@ -36,6 +37,10 @@ from aerofdc.io import atomic_file, write_table
 
 LOG_COLUMNS: tuple[str, ...] = (signals.TIME_COLUMN, *signals.COLUMNS)
 MAX_GAP_S = 2.0
+# rows a log is read in at once (as text cells, some 60 bytes each: about 20 MB at 16 columns),
+# so that memory stays flat with the log's length; only read_log holds a whole log
+CHUNK_ROWS = 20_000
+PARQUET = (".parquet", ".pq")
 G0 = 9.80665  # m/s^2 per g
 # factor from a source unit to the log format's unit, keyed by the format's unit
 UNITS: dict[str, dict[str, float]] = {
@@ -113,34 +118,59 @@ def _suggest(name: str, known: Iterable[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _read_table(path: Path) -> pd.DataFrame:
+def _header(path: Path) -> list[str]:
+    """The file's column names; LogError on a file that is missing, of another type, unreadable,
+    or whose CSV header repeats a name (pandas would rename the second one)."""
     if not path.is_file():
         raise LogError(f"{path}: flight log not found")
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        _check_header(path)
-    try:
-        if suffix == ".csv":
-            return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-        if suffix in (".parquet", ".pq"):
-            return pd.read_parquet(path)
-    except (ValueError, OSError, pd.errors.ParserError) as err:
-        raise LogError(
-            f"{path}: cannot be read as {suffix[1:]}: {str(err).splitlines()[0]}"
-        ) from None
+        try:
+            with path.open(encoding="utf-8-sig", newline="") as f:
+                header = [name.strip() for name in next(csv.reader(f), [])]
+        except UnicodeDecodeError as err:  # a binary file
+            raise LogError(f"{path}: cannot be read as csv: {err}") from None
+        if not header:
+            raise LogError(f"{path}: cannot be read as csv: No columns to parse from file")
+        repeated = sorted({name for name in header if header.count(name) > 1})
+        if repeated:
+            raise LogError(f"{path}: the header names column {repeated[0]} more than once")
+        return header
+    if suffix in PARQUET:
+        try:
+            return list(pq.ParquetFile(path).schema_arrow.names)
+        except (ValueError, OSError) as err:  # pyarrow's ArrowInvalid is a ValueError
+            raise LogError(f"{path}: cannot be read as {suffix[1:]}: {_first_line(err)}") from None
     raise LogError(f"{path}: unknown file type {suffix!r}; a flight log is .csv or .parquet")
 
 
-def _check_header(path: Path) -> None:
-    """LogError on a column name the CSV header repeats (pandas would rename the second one)."""
+def _first_line(err: Exception) -> str:
+    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+
+
+def _tables(path: Path, columns: list[str], chunk_rows: int) -> Iterator[pd.DataFrame]:
+    """`columns` of the log in consecutive tables of at most `chunk_rows` rows (CSV cells as
+    text, so that a bad cell can be quoted as written), indexed by data row from 0."""
+    suffix, start = path.suffix.lower(), 0
     try:
-        with path.open(encoding="utf-8-sig", newline="") as f:
-            header = [name.strip() for name in next(csv.reader(f), [])]
-    except UnicodeDecodeError as err:  # a binary file
-        raise LogError(f"{path}: cannot be read as csv: {err}") from None
-    repeated = sorted({name for name in header if header.count(name) > 1})
-    if repeated:
-        raise LogError(f"{path}: the header names column {repeated[0]} more than once")
+        if suffix == ".csv":
+            tables: Iterable[pd.DataFrame] = pd.read_csv(
+                path,
+                dtype=str,
+                keep_default_na=False,
+                skipinitialspace=True,
+                usecols=columns,
+                chunksize=chunk_rows,
+                encoding="utf-8-sig",
+            )
+        else:
+            batches = pq.ParquetFile(path).iter_batches(batch_size=chunk_rows, columns=columns)
+            tables = (batch.to_pandas() for batch in batches)
+        for table in tables:
+            yield table.set_axis(pd.RangeIndex(start, start + len(table)))
+            start += len(table)
+    except (ValueError, OSError, pd.errors.ParserError) as err:
+        raise LogError(f"{path}: cannot be read as {suffix[1:]}: {_first_line(err)}") from None
 
 
 def _numeric(path: Path, table: pd.DataFrame, column: str) -> np.ndarray:
@@ -151,9 +181,127 @@ def _numeric(path: Path, table: pd.DataFrame, column: str) -> np.ndarray:
     is_nan_text = text.isin(["nan", "inf", "-inf", "+inf", "infinity", "-infinity"]).to_numpy()
     bad = np.flatnonzero(np.isnan(values) & ~is_nan_text)
     if len(bad):
-        r = int(bad[0])
-        raise LogError(f"{path}: column {column}, row {r + 1}: not a number: {raw.iloc[r]!r}")
+        r = int(table.index[bad[0]])
+        raise LogError(f"{path}: column {column}, row {r + 1}: not a number: {raw.iloc[bad[0]]!r}")
     return values
+
+
+def _measured(path: Path, table: pd.DataFrame, column: str, factor: float) -> np.ndarray:
+    """The column in the log format's unit; LogError at the first cell that is not a number,
+    NaN or inf."""
+    values = _numeric(path, table, column)
+    bad = np.flatnonzero(~np.isfinite(values))
+    if len(bad):
+        r = int(table.index[bad[0]])
+        raise LogError(
+            f"{path}: column {column}, row {r + 1}: {values[bad[0]]} (NaN or inf) is not a "
+            "measurement"
+        )
+    return values * factor
+
+
+@dataclass(frozen=True)
+class LogFile:
+    """A flight log on disk that passed every check (`open_log`), read again piece by piece
+    (`pieces`), so that memory does not grow with the log's length."""
+
+    path: Path
+    sources: dict[str, str]  # log-format column -> the file's column
+    factors: dict[str, float]  # log-format column -> unit factor (sign included)
+    gaps: list[tuple[float, float]]  # (start, end) of every gap longer than the allowed one
+    rows: int
+    chunk_rows: int = CHUNK_ROWS
+
+    def samples(self) -> Iterator[tuple[pd.Index, np.ndarray, np.ndarray]]:
+        """(data rows, time_s [T], values [T, 15] in signals order and units) of consecutive
+        pieces of at most chunk_rows rows, every cell checked."""
+        columns = list(dict.fromkeys(self.sources.values()))
+        for table in _tables(self.path, columns, self.chunk_rows):
+            if table.empty:  # a header only
+                continue
+            t, *values = (
+                _measured(self.path, table, self.sources[c], self.factors[c]) for c in LOG_COLUMNS
+            )
+            yield table.index, t, np.column_stack(values)
+
+    def pieces(self) -> Iterator[FlightLog]:
+        """The log as consecutive FlightLog pieces, each with the gaps that end in it."""
+        for _, t, values in self.samples():
+            gaps = [g for g in self.gaps if t[0] <= g[1] <= t[-1]]
+            yield FlightLog(self.path, t, values, gaps)
+
+    def read(self) -> FlightLog:
+        """The whole log in memory."""
+        pieces = list(self.pieces())
+        return FlightLog(
+            self.path,
+            np.concatenate([p.time_s for p in pieces]),
+            np.concatenate([p.values for p in pieces]),
+            list(self.gaps),
+        )
+
+
+def open_log(
+    path: str | Path,
+    map_path: str | Path | None = None,
+    *,
+    max_gap_s: float = MAX_GAP_S,
+    allow_gaps: bool = False,
+    window_s: float = WINDOW_S,
+    chunk_rows: int = CHUNK_ROWS,
+) -> LogFile:
+    """Check a flight log through, a piece of `chunk_rows` rows at a time, before any work is
+    done on it. With `allow_gaps`, gaps longer than `max_gap_s` are returned (windows containing
+    one are to be skipped) instead of raising."""
+    path = Path(path)
+    mapping = read_map(Path(map_path)) if map_path is not None else {}
+    header = _header(path)
+    sources = {c: mapping[c].source if c in mapping else c for c in LOG_COLUMNS}
+    missing = [c for c, s in sources.items() if s not in header]
+    if missing:
+        c = missing[0]
+        where = f" (mapped from {sources[c]!r})" if c in mapping else ""
+        raise LogError(
+            f"{path}: column {sources[c]}{where} missing{_suggest(sources[c], header)}; "
+            f"{len(missing)} of the {len(LOG_COLUMNS)} required columns missing: "
+            f"{', '.join(missing)}"
+        )
+    factors = {c: mapping[c].factor if c in mapping else 1.0 for c in LOG_COLUMNS}
+    file = LogFile(path, sources, factors, [], 0, chunk_rows)
+    time_name = sources[signals.TIME_COLUMN]
+    first = last = None
+    rows, long = 0, []  # long: (row of the later sample, step, time before it)
+    for index, t, _ in file.samples():
+        steps = np.diff(t if last is None else np.concatenate([[last], t]))
+        before = t[:-1] if last is None else np.concatenate([[last], t[:-1]])
+        row0 = int(index[0]) + (0 if last is None else -1)  # data row of steps' first sample
+        if len(steps) and (steps <= 0).any():
+            i = int(np.flatnonzero(steps <= 0)[0])
+            r = row0 + i + 1  # 0-based row of the sample that does not increase
+            raise LogError(
+                f"{path}: column {time_name}, row {r + 1}: time {before[i] + steps[i]:g} s does "
+                f"not increase (row {r}: {before[i]:g} s)"
+            )
+        long += [(row0 + i + 1, steps[i], before[i]) for i in np.flatnonzero(steps > max_gap_s)]
+        first = t[0] if first is None else first
+        last, rows = t[-1], rows + len(t)
+    duration = float(last - first) if rows else 0.0
+    if duration < window_s:
+        raise LogError(
+            f"{path}: column {time_name}: the log spans {duration:g} s over {rows} rows, "
+            f"shorter than one {window_s:g} s window"
+        )
+    rate = (rows - 1) / duration
+    if rate < 1.0:
+        raise LogError(f"{path}: column {time_name}: mean sample rate {rate:.3g} Hz is under 1 Hz")
+    if long and not allow_gaps:
+        r, step, before_gap = long[0]
+        raise LogError(
+            f"{path}: column {time_name}, row {r + 1}: a {step:g} s gap after {before_gap:g} s "
+            f"is longer than max_gap_s = {max_gap_s:g} s (--allow-gaps skips the windows with gaps)"
+        )
+    gaps = [(float(b), float(b + step)) for _, step, b in long]
+    return LogFile(path, sources, factors, gaps, rows, chunk_rows)
 
 
 def read_log(
@@ -164,63 +312,10 @@ def read_log(
     allow_gaps: bool = False,
     window_s: float = WINDOW_S,
 ) -> FlightLog:
-    """Read and check a flight log; values come back in the log format's units and signal order.
-
-    With `allow_gaps`, gaps longer than `max_gap_s` are returned (windows containing one are
-    to be skipped) instead of raising.
-    """
-    path = Path(path)
-    mapping = read_map(Path(map_path)) if map_path is not None else {}
-    table = _read_table(path)
-    sources = {c: mapping[c].source if c in mapping else c for c in LOG_COLUMNS}
-    missing = [c for c, s in sources.items() if s not in table.columns]
-    if missing:
-        c = missing[0]
-        where = f" (mapped from {sources[c]!r})" if c in mapping else ""
-        raise LogError(
-            f"{path}: column {sources[c]}{where} missing{_suggest(sources[c], table.columns)}; "
-            f"{len(missing)} of the {len(LOG_COLUMNS)} required columns missing: "
-            f"{', '.join(missing)}"
-        )
-    columns = {}
-    for c in LOG_COLUMNS:
-        values = _numeric(path, table, sources[c])
-        bad = np.flatnonzero(~np.isfinite(values))
-        if len(bad):
-            r = int(bad[0])
-            raise LogError(
-                f"{path}: column {sources[c]}, row {r + 1}: {values[r]} (NaN or inf) is not a "
-                "measurement"
-            )
-        columns[c] = values * (mapping[c].factor if c in mapping else 1.0)
-    t = columns[signals.TIME_COLUMN]
-    time_name = sources[signals.TIME_COLUMN]
-    steps = np.diff(t)
-    if len(steps) and (steps <= 0).any():
-        r = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise LogError(
-            f"{path}: column {time_name}, row {r + 1}: time {t[r]:g} s does not increase "
-            f"(row {r}: {t[r - 1]:g} s)"
-        )
-    duration = float(t[-1] - t[0]) if len(t) else 0.0
-    if duration < window_s:
-        raise LogError(
-            f"{path}: column {time_name}: the log spans {duration:g} s over {len(t)} rows, "
-            f"shorter than one {window_s:g} s window"
-        )
-    rate = (len(t) - 1) / duration
-    if rate < 1.0:
-        raise LogError(f"{path}: column {time_name}: mean sample rate {rate:.3g} Hz is under 1 Hz")
-    long = np.flatnonzero(steps > max_gap_s)
-    if len(long) and not allow_gaps:
-        r = int(long[0]) + 1
-        raise LogError(
-            f"{path}: column {time_name}, row {r + 1}: a {steps[r - 1]:g} s gap after "
-            f"{t[r - 1]:g} s "
-            f"is longer than max_gap_s = {max_gap_s:g} s (--allow-gaps skips the windows with gaps)"
-        )
-    values = np.column_stack([columns[c] for c in signals.COLUMNS])
-    return FlightLog(path, t, values, [(float(t[i]), float(t[i + 1])) for i in long])
+    """Read and check a flight log whole (open_log, then every piece in memory); values come
+    back in the log format's units and signal order."""
+    opened = open_log(path, map_path, max_gap_s=max_gap_s, allow_gaps=allow_gaps, window_s=window_s)
+    return opened.read()
 
 
 def write_log(table: pd.DataFrame, path: str | Path) -> Path:
