@@ -60,6 +60,8 @@ HOST_TAG, PID_TAG = "aerofdc.host", "aerofdc.pid"
 
 def _owner() -> dict[str, str]:
     return {HOST_TAG: socket.gethostname(), PID_TAG: str(os.getpid())}
+
+
 _hosting: set[str] = set()  # member runs a stage run already logs into (a second one nests)
 
 

@@ -269,8 +269,10 @@ def open_log(
     factors = {c: mapping[c].factor if c in mapping else 1.0 for c in LOG_COLUMNS}
     file = LogFile(path, sources, factors, [], 0, chunk_rows)
     time_name = sources[signals.TIME_COLUMN]
-    first = last = None
-    rows, long = 0, []  # long: (row of the later sample, step, time before it)
+    first: float | None = None
+    last: float | None = None
+    rows = 0
+    long: list[tuple[int, float, float]] = []  # (row of the later sample, step, time before it)
     for index, t, _ in file.samples():
         steps = np.diff(t if last is None else np.concatenate([[last], t]))
         before = t[:-1] if last is None else np.concatenate([[last], t[:-1]])
@@ -282,10 +284,13 @@ def open_log(
                 f"{path}: column {time_name}, row {r + 1}: time {before[i] + steps[i]:g} s does "
                 f"not increase (row {r}: {before[i]:g} s)"
             )
-        long += [(row0 + i + 1, steps[i], before[i]) for i in np.flatnonzero(steps > max_gap_s)]
-        first = t[0] if first is None else first
-        last, rows = t[-1], rows + len(t)
-    duration = float(last - first) if rows else 0.0
+        long += [
+            (row0 + int(i) + 1, float(steps[i]), float(before[i]))
+            for i in np.flatnonzero(steps > max_gap_s)
+        ]
+        first = float(t[0]) if first is None else first
+        last, rows = float(t[-1]), rows + len(t)
+    duration = last - first if first is not None and last is not None else 0.0
     if duration < window_s:
         raise LogError(
             f"{path}: column {time_name}: the log spans {duration:g} s over {rows} rows, "
