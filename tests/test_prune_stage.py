@@ -24,12 +24,12 @@ def _stage(work, stage, *overrides):
 @pytest.fixture(scope="module")
 def pruned(smoke_trained, tmp_path_factory):
     """The fine-tuned smoke run, pruned by taylor (a Pareto study, the default, with a near net
-    that any net passes: the budget net), l1 (a fixed ratio) and random (an accuracy-only
-    study)."""
+    that any net passes: the budget net), l1 (a fixed ratio: no search) and random (an
+    accuracy-only study, no near net)."""
     work = copy_run(smoke_trained, tmp_path_factory.mktemp("prune"))
     _stage(work, "prune", "prune=taylor", "prune.near_points=100")
     _stage(work, "prune", "prune=l1", "prune.ratio=0.5")
-    _stage(work, "prune", "prune=random", "tune.objective=accuracy")
+    _stage(work, "prune", "prune=random", "tune.objective=accuracy", "prune.near_points=null")
     return work
 
 

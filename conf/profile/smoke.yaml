@@ -36,8 +36,9 @@ prune:
   # measured at ratio 0.5 on two machines' nets (tests/test_quality.py): 1e-3 left l1 and l2
   # answering one class on one of them; 3e-3 kept 0.48-0.91 of every parent there
   lr: 3.0e-3
-  # the near net's search re-trains front nets in full: off here, on in tests/test_prune_stage.py
-  near_points: null
+  # the near net's search as on the cpu profile: only the net at near_share is re-trained (fold
+  # 0), so that the smoke run takes that path (and DVC's record of what prune reads holds it)
+  near_retrains: 1
 tune:
   trials: 2
   startup_trials: 1   # then one TPE trial, so the smoke run exercises TPE
