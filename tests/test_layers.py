@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "aerofdc"
 # lowest first; a top-level module or a subpackage, by its first name under aerofdc
 LAYERS = [
-    {"__init__", "errors", "progress"},
+    {"__init__", "errors", "progress", "killpoints"},
     {"config"},
     {"io", "tracking", "artifacts"},
     {"data"},

@@ -197,7 +197,7 @@ def test_bench_args_reach_every_benchmark():
     commands = dry("bench", "BENCH_ARGS=--quick")
     assert commands == [
         f"{RUN} python benchmarks/{script}.py --quick"
-        for script in ("bench_data", "bench_train", "bench_prune")
+        for script in ("bench_data", "bench_train", "bench_prune", "bench_detect")
     ]
     assert dry("bench-gpu", "BENCH_ARGS=--quick") == [
         f"{RUN} python benchmarks/bench_train.py --gpu --quick"

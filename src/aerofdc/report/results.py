@@ -317,6 +317,8 @@ def _pruning(r: Reports) -> pd.DataFrame:
     """reports/pruning.csv as one row per pruned net (index: its name, the criterion or
     <criterion>_near), a column per quantity and stage, and its criterion and kind."""
     df = r.csv("pruning.csv")
+    if "net" not in df:  # written before the near net: one net per criterion, its budget net
+        df = df.assign(net=df.criterion, pruned="budget")
     wide = df.pivot(index="net", columns="quantity", values=["before", "after", "change"])
     wide.columns = [f"{stage}_{q}" for stage, q in wide.columns]
     kinds = df.drop_duplicates("net").set_index("net")[["criterion", "pruned"]]
@@ -374,10 +376,12 @@ def table5(r: Reports) -> list[str]:
     return [
         (
             "Table 5 (pruning): each criterion's pruned and re-trained nets against their "
-            "unpruned parent on the test part, both read off Optuna's size-accuracy front: the "
-            "budget net, the most accurate inside the paper's parameter share, and the near "
-            "net, the smallest whose re-training comes within `prune.near_points` of the "
-            "parent's validation accuracy (`reports/pruning.csv`, `reports/metrics.json`)."
+            "unpruned parent on the test part: the budget net, the most accurate of Optuna's "
+            "size-accuracy front inside the paper's parameter share, and the near net, the "
+            "smallest found whose re-training comes within `prune.near_points` of the parent's "
+            "validation accuracy, at most `prune.near_share` of its parameters (a criterion "
+            "without a near-net row has none, or reports from before the near net) "
+            "(`reports/pruning.csv`, `reports/metrics.json`)."
         ),
         "",
         *_table(
