@@ -96,9 +96,11 @@ def declare(case: np.ndarray, run: np.ndarray, k: int, n: int) -> np.ndarray:
 Span = tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], tuple[dict[str, Any], pd.DataFrame]]]
 
 
-def choose(spans: list[Span]) -> tuple[Rule, pd.DataFrame]:
+def choose(
+    spans: list[Span], max_false_alarms_per_hour: float = MAX_FALSE_ALARMS_PER_HOUR
+) -> tuple[Rule, pd.DataFrame]:
     """The rule of THRESHOLDS x GRID that detects most faults with at most
-    MAX_FALSE_ALARMS_PER_HOUR on the fault-free windows, then the shortest median delay, then
+    `max_false_alarms_per_hour` on the fault-free windows, then the shortest median delay, then
     the lowest threshold (if none is within the limit: fewest false alarms). Returns the rule
     and one row per candidate."""
     rows = []
@@ -129,7 +131,7 @@ def choose(spans: list[Span]) -> tuple[Rule, pd.DataFrame]:
                 }
             )
     table = pd.DataFrame(rows)
-    within = table[table.false_alarms_per_hour <= MAX_FALSE_ALARMS_PER_HOUR]
+    within = table[table.false_alarms_per_hour <= max_false_alarms_per_hour]
     if len(within):
         order = ["detection_rate", "median_delay_s", "threshold"]
         best = within.sort_values(order, ascending=[False, True, True], kind="stable").iloc[0]

@@ -55,6 +55,10 @@ class ModelMeta:
     ratio: float = 0.0
     parent: str | None = None
     persistence: dict[str, float] | None = None  # detector rule {k, n, threshold} (prune)
+    # the user's fault-free logs (SHA-256, hours), seed and rates of `aerofdc calibrate`, which
+    # chose `persistence` again, and of `aerofdc adapt`, which also fine-tuned the weights
+    calibration: dict[str, Any] | None = None
+    adaptation: dict[str, Any] | None = None
 
     @classmethod
     def of(cls, cfg: Config, method: str, **where: Any) -> ModelMeta:
