@@ -29,7 +29,7 @@ from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
 from aerofdc.data.sdi import WINDOW_S, label_windows, normalise_rows, sample_windows, window_ends
 from aerofdc.errors import InputError
 from aerofdc.logs.flightlog import FlightLog, LogFile
-from aerofdc.logs.persistence import Rule, Span, choose, runs
+from aerofdc.logs.persistence import MAX_FALSE_ALARMS_PER_HOUR, Rule, Span, choose, runs
 from aerofdc.nets.evaluate import predict, scores
 from aerofdc.nets.modelfile import ModelMeta, load_model_file
 
@@ -344,7 +344,11 @@ def validation_spans(
 
 
 def choose_rule(
-    net: nn.Module, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]], min_fault_s: float
+    net: nn.Module,
+    meta: ModelMeta,
+    spans: list[tuple[FlightLog, pd.DataFrame]],
+    min_fault_s: float,
+    max_false_alarms_per_hour: float = MAX_FALSE_ALARMS_PER_HOUR,
 ) -> tuple[Rule, pd.DataFrame]:
     """The decision rule for `net` on validation `spans` (aerofdc.logs.persistence.choose):
     each span classified once, its truth labelled once, and every candidate rule measured."""
@@ -360,4 +364,4 @@ def choose_rule(
                 partial(alarm_measures, t_end=t_end, truth=truth, faults=faults),
             )
         )
-    return choose(scored)
+    return choose(scored, max_false_alarms_per_hour)
