@@ -96,6 +96,31 @@ def declare(case: np.ndarray, run: np.ndarray, k: int, n: int) -> np.ndarray:
 Span = tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], tuple[dict[str, Any], pd.DataFrame]]]
 
 
+def measure(rule: Rule, spans: list[Span]) -> dict[str, Any]:
+    """`rule` over every span: faults detected, median delay, false alarms per fault-free hour."""
+    detected = faults = false_alarms = 0
+    hours, delays = 0.0, []
+    for probs, run, measures in spans:
+        summary, per_fault = measures(rule.declare(rule.answers(probs), run))
+        detected += summary["detected"]
+        faults += summary["faults"]
+        false_alarms += summary["false_alarms"]
+        hours += summary["fault_free_hours"]
+        delays += per_fault.delay_s.dropna().tolist()
+    return {
+        "threshold": rule.threshold,
+        "k": rule.k,
+        "n": rule.n,
+        "faults": faults,
+        "detected": detected,
+        "detection_rate": detected / faults if faults else float("nan"),
+        "median_delay_s": float(np.median(delays)) if delays else float("nan"),
+        "false_alarms": false_alarms,
+        "fault_free_hours": hours,
+        "false_alarms_per_hour": false_alarms / hours if hours else float("nan"),
+    }
+
+
 def choose(
     spans: list[Span], max_false_alarms_per_hour: float = MAX_FALSE_ALARMS_PER_HOUR
 ) -> tuple[Rule, pd.DataFrame]:
@@ -103,33 +128,7 @@ def choose(
     `max_false_alarms_per_hour` on the fault-free windows, then the shortest median delay, then
     the lowest threshold (if none is within the limit: fewest false alarms). Returns the rule
     and one row per candidate."""
-    rows = []
-    for threshold in THRESHOLDS:
-        for k, n in GRID:
-            rule = Rule(k, n, threshold)
-            detected = faults = false_alarms = 0
-            hours, delays = 0.0, []
-            for probs, run, measure in spans:
-                summary, per_fault = measure(rule.declare(rule.answers(probs), run))
-                detected += summary["detected"]
-                faults += summary["faults"]
-                false_alarms += summary["false_alarms"]
-                hours += summary["fault_free_hours"]
-                delays += per_fault.delay_s.dropna().tolist()
-            rows.append(
-                {
-                    "threshold": threshold,
-                    "k": k,
-                    "n": n,
-                    "faults": faults,
-                    "detected": detected,
-                    "detection_rate": detected / faults if faults else float("nan"),
-                    "median_delay_s": float(np.median(delays)) if delays else float("nan"),
-                    "false_alarms": false_alarms,
-                    "fault_free_hours": hours,
-                    "false_alarms_per_hour": false_alarms / hours if hours else float("nan"),
-                }
-            )
+    rows = [measure(Rule(k, n, threshold), spans) for threshold in THRESHOLDS for k, n in GRID]
     table = pd.DataFrame(rows)
     within = table[table.false_alarms_per_hour <= max_false_alarms_per_hour]
     if len(within):
