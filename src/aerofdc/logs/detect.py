@@ -29,7 +29,7 @@ from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
 from aerofdc.data.sdi import WINDOW_S, label_windows, normalise_rows, sample_windows, window_ends
 from aerofdc.errors import InputError
 from aerofdc.logs.flightlog import FlightLog, LogFile
-from aerofdc.logs.persistence import MAX_FALSE_ALARMS_PER_HOUR, Rule, Span, choose, runs
+from aerofdc.logs.persistence import Rule, Span, choose, runs
 from aerofdc.nets.evaluate import predict, scores
 from aerofdc.nets.modelfile import ModelMeta, load_model_file
 
@@ -343,15 +343,11 @@ def validation_spans(
     return out
 
 
-def choose_rule(
-    net: nn.Module,
-    meta: ModelMeta,
-    spans: list[tuple[FlightLog, pd.DataFrame]],
-    min_fault_s: float,
-    max_false_alarms_per_hour: float = MAX_FALSE_ALARMS_PER_HOUR,
-) -> tuple[Rule, pd.DataFrame]:
-    """The decision rule for `net` on validation `spans` (aerofdc.logs.persistence.choose):
-    each span classified once, its truth labelled once, and every candidate rule measured."""
+def scored_spans(
+    net: nn.Module, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]], min_fault_s: float
+) -> list[Span]:
+    """Validation `spans` as aerofdc.logs.persistence measures rules on them: each classified
+    once and its truth labelled once."""
     scored: list[Span] = []
     for log, faults in spans:
         windows, _ = classify_log(log, net, meta, Rule())
@@ -364,4 +360,11 @@ def choose_rule(
                 partial(alarm_measures, t_end=t_end, truth=truth, faults=faults),
             )
         )
-    return choose(scored, max_false_alarms_per_hour)
+    return scored
+
+
+def choose_rule(
+    net: nn.Module, meta: ModelMeta, spans: list[tuple[FlightLog, pd.DataFrame]], min_fault_s: float
+) -> tuple[Rule, pd.DataFrame]:
+    """The decision rule for `net` on validation `spans` (aerofdc.logs.persistence.choose)."""
+    return choose(scored_spans(net, meta, spans, min_fault_s))
