@@ -81,7 +81,7 @@ def test_optuna_study_is_kept_and_a_rerun_adds_no_trials(pruned):
     assert (
         len(trials) == 2 and trials.chosen.sum() == 1 and trials.within_budget[trials.chosen].all()
     )
-    # the fixture's own settings: a rerun with others would rewrite the near net the tests below read
+    # the fixture's own settings: a rerun with others would rewrite the near net read below
     done = _stage(pruned, "prune", "prune=taylor", "prune.near_points=100")
     assert "trial" not in done.stdout.split("ratio")[0]  # no new trial lines before the ratio line
     (again,) = [
