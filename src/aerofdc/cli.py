@@ -4,6 +4,7 @@
                    [--k K --n N]
     aerofdc simulate-log --flight B1_cruise --out LOG.csv [--labels LABELS.csv] [--seed 1]
     aerofdc evaluate-log LOG LABELS [--model MODEL] [--out MEASURES.json]
+    aerofdc calibrate MODEL --log CLEAN [--log CLEAN ...] --out NEW [--max-false-alarms-per-hour 1]
     aerofdc ui [--port 5000] [--params params.yaml]
 
 Bad input (a log, map, labels or model file) ends the command with one line naming the file,
@@ -168,12 +169,49 @@ def evaluate_log(args: argparse.Namespace) -> None:
         print(per_fault.to_string(index=False))
 
 
-def _log_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", help="flight log, .csv or .parquet (format: docs/flight-logs.md)")
-    p.add_argument(
-        "--model",
-        help="model file or MLflow model URI (default: reports/best_model.json's pruned net)",
+def calibrate(args: argparse.Namespace) -> None:
+    from aerofdc.config import compose, validate
+
+    out = Path(args.out)
+    _check_output(out)
+    cfg = validate(compose(args.profile))
+    logs = [
+        open_log(log, args.map, max_gap_s=args.max_gap_s, allow_gaps=args.allow_gaps)
+        for log in args.log
+    ]
+    from aerofdc.logs.calibrate import calibrate as choose_again
+
+    result = choose_again(
+        args.model,
+        logs,
+        out,
+        inject=cfg.inject,
+        min_fault_s=cfg.sdi.min_fault_s,
+        max_false_alarms_per_hour=args.max_false_alarms_per_hour,
+        seed=args.seed,
     )
+    record = result.record
+    print(
+        f"calibrate: {len(logs)} fault-free log(s), {record['hours']:.2f} h, scored as they are "
+        f"and with {record['faults_injected']} Table 3 faults injected (seed {args.seed})"
+    )
+    for name, rates in (("before", result.before), ("after", result.after)):
+        print(
+            f"  {name}: {rates['k']:.0f} of {rates['n']:.0f} windows, P(fault) >= "
+            f"{rates['threshold']:.2f}: {rates['detection_rate']:.1%} of the faults detected, "
+            f"median delay {rates['median_delay_s']:.1f} s, "
+            f"{rates['false_alarms_per_hour']:.2f} false alarms per fault-free hour"
+        )
+    if not result.within_limit:
+        print(
+            f"calibrate: no rule keeps to {args.max_false_alarms_per_hour:g} false alarms per "
+            "hour on these logs; the one with the fewest was taken (aerofdc adapt fine-tunes "
+            "the net itself)"
+        )
+    print(f"calibrate: model file {out}")
+
+
+def _reading_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--map", help="YAML map renaming columns and converting units into the log format"
     )
@@ -185,6 +223,15 @@ def _log_options(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="skip windows containing a longer gap instead of failing",
     )
+
+
+def _log_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", help="flight log, .csv or .parquet (format: docs/flight-logs.md)")
+    p.add_argument(
+        "--model",
+        help="model file or MLflow model URI (default: reports/best_model.json's pruned net)",
+    )
+    _reading_options(p)
     p.add_argument(
         "--k",
         type=int,
@@ -251,6 +298,28 @@ def parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--out", help="write the measures as JSON")
     e.set_defaults(func=evaluate_log)
+    c = sub.add_parser(
+        "calibrate",
+        help="choose a model's alarm rule again on fault-free logs of your aircraft (no training)",
+    )
+    c.add_argument("model", help="model file or MLflow model URI")
+    c.add_argument(
+        "--log",
+        action="append",
+        required=True,
+        help="a fault-free flight log of the aircraft (repeat for several)",
+    )
+    c.add_argument("--out", required=True, help="the calibrated model file to write")
+    _reading_options(c)
+    c.add_argument(
+        "--max-false-alarms-per-hour",
+        type=float,
+        default=1.0,
+        help="the most false alarms per fault-free hour the rule may raise on the logs",
+    )
+    c.add_argument("--seed", type=int, default=1, help="seed of the injected faults")
+    c.add_argument("--profile", default="cpu", help="config profile for the faults' block")
+    c.set_defaults(func=calibrate)
     u = sub.add_parser("ui", help="serve the MLflow UI of the pipeline's runs")
     u.add_argument("--port", default="5000")
     u.add_argument("--host", default="127.0.0.1")
