@@ -502,6 +502,7 @@ stages:
       - src/aerofdc/io.py
       - src/aerofdc/killpoints.py
       - src/aerofdc/logs/__init__.py
+      - src/aerofdc/logs/calibrate.py
       - src/aerofdc/logs/detect.py
       - src/aerofdc/logs/flightlog.py
       - src/aerofdc/logs/flown.py
@@ -561,6 +562,8 @@ stages:
       - reports/generalization_detector.csv:
           cache: false
       - reports/generalization_clean.csv:
+          cache: false
+      - reports/generalization_unseen.csv:
           cache: false
       - reports/generalization.md:
           cache: false

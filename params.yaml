@@ -222,6 +222,7 @@ generalize:
   fresh_seed: 1
   clean_seed: 2
   flight_scale: 0.25
+  calibrate_minutes: 60.0
 ablate:
   splitters:
   - random

@@ -115,6 +115,35 @@ def test_generalization_report_has_every_split_model_and_the_detector(generalize
     )
 
 
+def test_an_unseen_aircraft_gets_its_decision_rule_three_ways(generalized):
+    reports = generalized / "reports"
+    steps = pd.read_csv(reports / "generalization_unseen.csv")
+    detector = pd.read_csv(reports / "generalization_detector.csv")
+    metrics = json.loads((reports / "generalization_metrics.json").read_text())
+    assert set(steps.aircraft) == {"B1", "B2", "D", "Y"}
+    for aircraft, part in steps.groupby("aircraft"):
+        assert list(part.step) == ["plain answers", "rule from its validation", "calibrated"]
+        plain = part.iloc[0]
+        assert (plain.k, plain.n, plain.threshold) == (1, 1, 0)
+        # the plain answers are the detector table's rows of the same net on the same flights
+        same = detector[detector.model == f"vgg16 trained without {aircraft}"]
+        assert (plain.windows, plain.faults) == (same.windows.sum(), same.faults.sum())
+        assert plain.detected == same.detected.sum()
+        # calibrated on fault-free flight of the aircraft, its false alarms counted on the rest
+        assert (part.calibrated_on_hours > 0).all() and (part.fault_free_hours > 0).all()
+        assert np.allclose(
+            part.false_alarms_per_hour, part.false_alarms / part.fault_free_hours, rtol=1e-3
+        )
+    calibrated = steps[steps.step == "calibrated"]
+    assert metrics["unseen/calibrated"]["detection_rate"] == pytest.approx(
+        calibrated.detected.sum() / calibrated.faults.sum(), abs=1e-4
+    )
+    assert (
+        "never saw: the decision rule chosen three ways"
+        in (reports / "generalization.md").read_text()
+    )
+
+
 def test_the_random_row_refuses_a_fold0_net_trained_on_other_folds(smoke_run, tmp_path):
     cfg = validate(
         compose(

@@ -47,6 +47,7 @@ REPORTS["generalize"] = {
     "fresh": "generalization_fresh.csv",
     "detector": "generalization_detector.csv",
     "clean": "generalization_clean.csv",
+    "unseen": "generalization_unseen.csv",
     "metrics": "generalization_metrics.json",
 }
 REPORTS["evaluate"] = {

@@ -370,6 +370,8 @@ class Generalize:
     clean_seed: int = 2  # every flight again without faults: false alarms per flight hour
     # the fresh and fault-free flights fly this share of each flight's duration
     flight_scale: float = setting(1.0, check=fraction(open_low=True, open_high=False))
+    # an unseen aircraft's decision rule chosen again on this much of its fault-free flight
+    calibrate_minutes: float = setting(60.0, check=above(0))
 
 
 @dataclass

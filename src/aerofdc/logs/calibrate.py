@@ -52,6 +52,17 @@ def with_faults(log: FlightLog, inject: Inject, seed: int) -> tuple[FlightLog, p
     return FlightLog(path, log.time_s, faulty[list(signals.COLUMNS)].to_numpy(), log.gaps), faults
 
 
+def calibration_spans(
+    logs: list[FlightLog], inject: Inject, seed: int
+) -> list[tuple[FlightLog, pd.DataFrame]]:
+    """Each fault-free log as it is (no faults), then with faults injected (`with_faults`)."""
+    no_faults = pd.DataFrame(columns=FAULT_COLUMNS)
+    spans: list[tuple[FlightLog, pd.DataFrame]] = []
+    for log in logs:
+        spans += [(log, no_faults), with_faults(log, inject, seed)]
+    return spans
+
+
 def calibrate(
     model: str,
     logs: list[LogFile],
@@ -67,18 +78,14 @@ def calibrate(
     if not max_false_alarms_per_hour >= 0:
         raise InputError(f"--max-false-alarms-per-hour {max_false_alarms_per_hour:g}: must be >= 0")
     net, meta = load_detector(model)
-    no_faults = pd.DataFrame(columns=FAULT_COLUMNS)
-    spans: list[tuple[FlightLog, pd.DataFrame]] = []
-    for file in logs:
-        log = file.read()
-        faulty, faults = with_faults(log, inject, seed)
+    spans = calibration_spans([file.read() for file in logs], inject, seed)
+    for file, (log, _), (_, faults) in zip(logs, spans[::2], spans[1::2], strict=True):
         if faults.empty:
             span = log.time_s[-1] - log.time_s[0]
             raise InputError(
                 f"{file.path}: spans {span:g} s; calibration injects one fault per "
                 f"{inject.block_s:g} s block, so a log needs at least {inject.block_s:g} s"
             )
-        spans += [(log, no_faults), (faulty, faults)]
     scored = scored_spans(net, meta, spans, min_fault_s)
     rule, table = choose(scored, max_false_alarms_per_hour)
     before, after = measure(Rule.of(meta), scored), measure(rule, scored)

@@ -300,9 +300,10 @@ def alarm_measures(
 
 
 def validation_spans(
-    art: Artifacts, splitter: str = "grouped", fold: int = 0
+    art: Artifacts, splitter: str = "grouped", fold: int = 0, folds: Path | None = None
 ) -> list[tuple[FlightLog, pd.DataFrame]]:
-    """The validation part of fold `fold` of `splitter` (whole 300 s segments for `grouped`) as
+    """The validation part of fold `fold` of `splitter` in the folds table `folds` (the
+    pipeline's by default; whole 300 s segments for `grouped`) as
     flight-log stretches of the training flights, each with the flight's faults overlapping
     it, and each stretch again as simulated, before the faults were injected (no faults): what
     a detector's decision rule is chosen on, never the flights it is scored on. The fault-free
@@ -314,7 +315,7 @@ def validation_spans(
     from aerofdc.data.signals import COLUMNS, TIME_COLUMN
 
     meta = pd.read_parquet(art.sdi / "meta.parquet")
-    table = read_folds(art.folds, len(meta))
+    table = read_folds(folds or art.folds, len(meta))
     val = meta.iloc[fold_windows(table, splitter, fold, "val")]
     faults = pd.read_parquet(art.injected / "faults.parquet")
     no_faults = faults.iloc[:0][["fault_id", "case", "start_s", "end_s"]]

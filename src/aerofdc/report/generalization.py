@@ -1,5 +1,6 @@
-"""The generalize stage's report: reports/generalization.md from its four tables (splits, fresh
-flights, the detector on fresh and on fault-free flights), and its DVC metrics."""
+"""The generalize stage's report: reports/generalization.md from its five tables (splits, fresh
+flights, the detector on fresh and on fault-free flights, the detector on an aircraft it never
+saw under three decision rules), and its DVC metrics."""
 
 from __future__ import annotations
 
@@ -27,11 +28,25 @@ CLEAN_HEADER = (
     *("flight", "aircraft", "hours", "false alarms", "false alarms per hour"),
     "windows naming a fault",
 )
+UNSEEN_HEADER = (
+    *("left-out aircraft", "decision rule", "k of n", "P(fault) threshold", "window accuracy"),
+    *("faults detected", "median delay [s]", "p90 delay [s]"),
+    "false alarms per fault-free hour (hours)",
+)
 
 
 DETECTOR_NOTE = (
     "The best pruned net on every fresh flight, then each leave-one-aircraft-out VGG16-FDC on the "
     "fresh flights of the aircraft it never saw."
+)
+
+UNSEEN_NOTE = (
+    "Each leave-one-aircraft-out VGG16-FDC on the fresh flights of the aircraft it never saw: "
+    "its plain answers; the rule chosen on its own validation windows (of the other aircraft), "
+    "as prune chooses the pruned nets'; and the rule chosen again as `aerofdc calibrate` does, "
+    "on the first `generalize.calibrate_minutes` of the aircraft's fault-free flights (as flown "
+    "and with faults injected; no training). False alarms are counted on the rest of those "
+    "fault-free flights, which no rule was chosen on."
 )
 
 
@@ -44,6 +59,7 @@ def markdown(
     fresh: pd.DataFrame,
     detector: pd.DataFrame,
     clean: pd.DataFrame,
+    unseen: pd.DataFrame,
     header: str,
 ) -> str:
     split_rows = [
@@ -68,6 +84,12 @@ def markdown(
         + [f"{r.false_alarms_per_hour:.2f}", f"{_pct(r.window_false_alarm_rate)} %"]
         for r in clean.itertuples()
     ]
+    unseen_rows = [
+        [r.aircraft, r.step, f"{r.k:.0f} of {r.n:.0f}", f"{r.threshold:.2f}"]
+        + [_pct(r.window_accuracy), f"{r.detected}/{r.faults}", f"{r.median_delay_s:.1f}"]
+        + [f"{r.p90_delay_s:.1f}", f"{r.false_alarms_per_hour:.1f} ({r.fault_free_hours:.2f})"]
+        for r in unseen.itertuples()
+    ]
     lines = [
         header,
         "",
@@ -88,6 +110,12 @@ def markdown(
         "## The detector on fault-free flights (every flight flown again, no fault injected)",
         "",
         *table(CLEAN_HEADER, clean_rows),
+        "",
+        "## On an aircraft the net never saw: the decision rule chosen three ways",
+        "",
+        UNSEEN_NOTE,
+        "",
+        *table(UNSEEN_HEADER, unseen_rows),
     ]
     return "\n".join(lines) + "\n"
 
@@ -97,7 +125,11 @@ def _finite(v: float) -> float | None:
 
 
 def metrics(
-    splits: pd.DataFrame, fresh: pd.DataFrame, detector: pd.DataFrame, clean: pd.DataFrame
+    splits: pd.DataFrame,
+    fresh: pd.DataFrame,
+    detector: pd.DataFrame,
+    clean: pd.DataFrame,
+    unseen: pd.DataFrame,
 ) -> dict[str, Any]:
     """Accuracy and macro-F1 of each split x model (the mean over leave-one-aircraft-out's
     folds) and of each model on the fresh flights; the best pruned net's detector measures
@@ -127,4 +159,13 @@ def metrics(
         "false_alarms": int(clean.false_alarms.sum()),
         "false_alarms_per_hour": float(clean.false_alarms.sum() / clean.hours.sum()),
     }
+    for step, part in unseen.groupby("step", sort=False) if len(unseen) else ():
+        out[f"unseen/{step}"] = {  # pooled over the left-out aircraft; the worst aircraft's
+            "window_accuracy": _finite(
+                (part.window_accuracy * part.windows).sum() / part.windows.sum()
+            ),
+            "detection_rate": _finite(part.detected.sum() / max(part.faults.sum(), 1)),
+            "false_alarms_per_hour": _finite(part.false_alarms.sum() / part.fault_free_hours.sum()),
+            "worst_false_alarms_per_hour": _finite(part.false_alarms_per_hour.max()),
+        }
     return out

@@ -49,6 +49,7 @@ SOURCES: dict[str, str] = {
     "generalization_fresh.csv": "generalize",
     "generalization_detector.csv": "generalize",
     "generalization_clean.csv": "generalize",
+    "generalization_unseen.csv": "generalize",
     "ablation.csv": "ablate",
     "prune/pareto.csv": "evaluate",
     "prune/fidelity.csv": "fidelity",
@@ -504,12 +505,33 @@ def _detector_row(name: str, part: pd.DataFrame, clean: pd.DataFrame | None) -> 
     ]
 
 
+def _unseen_rows(steps: pd.DataFrame) -> list[list[str]]:
+    """The leave-one-aircraft-out nets under each decision rule, pooled over the aircraft."""
+    rows = []
+    for step, part in steps.groupby("step", sort=False):
+        faults, detected = int(part.faults.sum()), int(part.detected.sum())
+        alarms, hours = int(part.false_alarms.sum()), part.fault_free_hours.sum()
+        rows.append(
+            [
+                f"… {step}",
+                f"{detected:,} of {faults:,} ({100 * detected / faults:.1f} %)",
+                _span(part.median_delay_s),
+                f"{alarms / hours:.1f} ({alarms} in {hours:.1f} h)",
+                "",
+                "",
+                "",
+            ]
+        )
+    return rows
+
+
 def detector(r: Reports) -> list[str]:
     """The flight-log detector (`aerofdc detect`) on fresh and fault-free flights."""
     best, held_out, clean, pruned = _detector_frames(r)
     rows = [_detector_row(f"best pruned net (`{pruned}`)", best, clean)]
     if len(held_out):
         rows.append(_detector_row("unpruned nets, on the aircraft each never saw", held_out, None))
+        rows += _unseen_rows(r.csv("generalization_unseen.csv"))
     rows.append(
         [
             "target",
@@ -526,7 +548,12 @@ def detector(r: Reports) -> list[str]:
             f"The detector on {best.flight.nunique()} fresh flights (new turbulence, noise and "
             "faults) and on every flight flown again without faults: a window every second, a "
             "fault declared by the decision rule stored in the model file "
-            "(`reports/generalization_detector.csv`, `reports/generalization_clean.csv`)."
+            "(`reports/generalization_detector.csv`, `reports/generalization_clean.csv`). "
+            "The unpruned leave-one-aircraft-out nets then under three rules "
+            "(`reports/generalization_unseen.csv`): their plain answers, the rule chosen on their "
+            "own validation windows, and the rule `aerofdc calibrate` chooses on the first "
+            "`generalize.calibrate_minutes` of the aircraft's fault-free flights (no training; "
+            "false alarms counted on the rest of them)."
         ),
         "",
         *_table(

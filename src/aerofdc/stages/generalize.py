@@ -36,8 +36,16 @@ from aerofdc.data.datamodule import read_folds, read_store
 from aerofdc.data.folds import generalization_splits, windows
 from aerofdc.data.sdi import check_sdi, stack_flight
 from aerofdc.io import write_table, write_text
-from aerofdc.logs.detect import default_model, load_detector
-from aerofdc.logs.flown import clean_rows, detector_rows
+from aerofdc.logs.calibrate import calibration_spans
+from aerofdc.logs.detect import (
+    choose_rule,
+    default_model,
+    load_detector,
+    scored_spans,
+    validation_spans,
+)
+from aerofdc.logs.flown import clean_rows, detector_rows, split_fault_free, unseen_rows
+from aerofdc.logs.persistence import Rule, choose
 from aerofdc.nets.evaluate import split_scores
 from aerofdc.nets.kinds import KINDS, Vgg16, check_kinds, vgg16_epochs
 from aerofdc.nets.train import check_training
@@ -82,6 +90,37 @@ def _header(cfg: Config, method: str, fresh_windows: int) -> str:
     )
 
 
+def _unseen_steps(
+    cfg: Config,
+    art: Artifacts,
+    fold: int,
+    aircraft: str,
+    vgg16: Vgg16,
+    flights: list[Flown],
+    fault_free: list[Flown],
+) -> pd.DataFrame:
+    """The leave-one-aircraft-out net of `aircraft` on that aircraft's fresh flights under
+    three decision rules: its plain answers; the rule chosen on its own validation windows (of
+    the other aircraft), as prune chooses one; and the rule chosen again (`aerofdc calibrate`)
+    on the first `generalize.calibrate_minutes` of the aircraft's fault-free flights, its false
+    alarms counted on the rest of them."""
+    g, min_fault_s = cfg.generalize, cfg.sdi.min_fault_s
+    net, meta = vgg16.net, vgg16.meta
+    validation = validation_spans(art, "loao", fold, folds=art.generalize_splits)
+    own, _ = choose_rule(net, meta, validation, min_fault_s)
+    first, rest = split_fault_free(
+        [f for f in fault_free if f.aircraft == aircraft], g.calibrate_minutes
+    )
+    spans = calibration_spans(first, cfg.inject, g.clean_seed)
+    calibrated, _ = choose(scored_spans(net, meta, spans, min_fault_s))
+    rules = {"plain answers": Rule(), "rule from its validation": own, "calibrated": calibrated}
+    fresh = [f for f in flights if f.aircraft == aircraft]
+    table = unseen_rows(net, meta, rules, fresh, rest, min_fault_s)
+    hours = sum(float(log.time_s[-1] - log.time_s[0]) for log in first) / 3600
+    table.insert(0, "aircraft", aircraft)
+    return table.assign(calibrated_on_hours=hours)
+
+
 def run(cfg: Config) -> None:
     check_flights(cfg)
     check_sdi(cfg)
@@ -100,7 +139,7 @@ def run(cfg: Config) -> None:
     kinds = {
         name: KINDS[name](cfg, art.generalize_splits, method) for name in cfg.generalize.models
     }
-    rows, fresh_rows, unseen = [], [], []
+    rows, fresh_rows, unseen, steps = [], [], [], []
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     params = {
         "profile": cfg.profile,
@@ -111,6 +150,7 @@ def run(cfg: Config) -> None:
     with tracking.stage_run("generalize", params):
         best = default_model(art)
         flights = fresh_flights(cfg)  # flown once up front: every split's detector rows read them
+        fault_free = clean_flights(cfg)
         fresh_sdi, fresh_labels, fresh_covered = _stacked(cfg, flights)
         for split in splits:
             test = windows(table, split.splitter, split.fold, "test")
@@ -133,6 +173,11 @@ def run(cfg: Config) -> None:
                 unseen.append(
                     detector_rows(vgg16.net, vgg16.meta, model, mine, cfg.sdi.min_fault_s)
                 )
+                steps.append(
+                    _unseen_steps(
+                        cfg, art, split.fold, split.test_aircraft, vgg16, flights, fault_free
+                    )
+                )
             if split.splitter == "random":  # the fresh flights: scored by the random split's
                 for name, kind in kinds.items():
                     scored = split_scores(fresh_labels, kind.predict(fresh_sdi), fresh_covered)
@@ -142,16 +187,22 @@ def run(cfg: Config) -> None:
             [detector_rows(best_net, best_meta, best, flights, cfg.sdi.min_fault_s), *unseen],
             ignore_index=True,
         )
-        clean = clean_rows(best_net, best_meta, clean_flights(cfg))
+        clean = clean_rows(best_net, best_meta, fault_free)
         split_table, fresh_table = pd.DataFrame(rows), pd.DataFrame(fresh_rows)
+        steps_table = pd.concat(steps, ignore_index=True) if steps else pd.DataFrame()
         fresh_table = fresh_table.assign(split="fresh flights")
-        tables = {"splits": split_table, "fresh": fresh_table, "detector": detector}
+        tables = {
+            "splits": split_table,
+            "fresh": fresh_table,
+            "detector": detector,
+            "unseen": steps_table,
+        }
         for part, df in (tables | {"clean": clean}).items():
             df.to_csv(art.report("generalize", part), index=False, float_format="%.4f")
         header = _header(cfg, method, len(fresh_sdi))
-        text = markdown(split_table, fresh_table, detector, clean, header)
+        text = markdown(split_table, fresh_table, detector, clean, steps_table, header)
         write_text(art.report("generalize", "markdown"), text)
-        numbers = metrics(split_table, fresh_table, detector, clean)
+        numbers = metrics(split_table, fresh_table, detector, clean, steps_table)
         text_json = json.dumps(numbers, indent=2, allow_nan=False) + "\n"
         write_text(art.report("generalize", "metrics"), text_json)
         mlflow.log_metrics(tracking.metric_values(numbers))
