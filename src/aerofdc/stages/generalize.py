@@ -12,7 +12,10 @@ seconds with training windows. This stage scores the same recipe where that cann
 - **fresh flights**: every configured flight flown again with `generalize.fresh_seed`
   (turbulence, noise and faults all new), stacked as the stack stage does: the random-split
   models scored on them, and the registered best pruned net run as the flight-log detector
-  (`aerofdc.logs.detect`) for detection rate, delay, false alarms and isolation.
+  (`aerofdc.logs.detect`) for detection rate, delay, false alarms and isolation;
+- **an aircraft the net never saw**: each leave-one-aircraft-out net on its left-out aircraft's
+  fresh flights under three decision rules (`_unseen_steps`), the last one chosen as
+  `aerofdc calibrate` does on fault-free flight of that aircraft.
 
 Writes the reports of artifacts.REPORTS (markdown, the four tables, DVC metrics) and
 logs them to one MLflow run with the numbers. The splits live in aerofdc.data.folds, the model
