@@ -5,6 +5,7 @@
     aerofdc simulate-log --flight B1_cruise --out LOG.csv [--labels LABELS.csv] [--seed 1]
     aerofdc evaluate-log LOG LABELS [--model MODEL] [--out MEASURES.json]
     aerofdc calibrate MODEL --log CLEAN [--log CLEAN ...] --out NEW [--max-false-alarms-per-hour 1]
+    aerofdc export MODEL --out DIR [--int8] [--data data]
     aerofdc ui [--port 5000] [--params params.yaml]
 
 Bad input (a log, map, labels or model file) ends the command with one line naming the file,
@@ -44,7 +45,12 @@ def _classify(args: argparse.Namespace) -> tuple[LogFile, str, pd.DataFrame, flo
     from aerofdc.logs.persistence import Rule
 
     model = args.model or default_model()
-    net, meta = load_detector(model)
+    if model.lower().endswith(".onnx"):  # a graph of `aerofdc export`, run by ONNX Runtime
+        from aerofdc.deploy.onnxfile import load_onnx_detector
+
+        net, meta = load_onnx_detector(Path(model))
+    else:
+        net, meta = load_detector(model)
     if (args.k is None) != (args.n is None):
         raise InputError(
             "--k and --n: give both (a fault is declared when k of the last n windows name it)"
@@ -211,6 +217,24 @@ def calibrate(args: argparse.Namespace) -> None:
     print(f"calibrate: model file {out}")
 
 
+def export(args: argparse.Namespace) -> None:
+    from aerofdc.deploy.onnxfile import CALIBRATION_WINDOWS
+    from aerofdc.deploy.onnxfile import export as write_graphs
+    from aerofdc.logs.detect import load_detector
+
+    out = Path(args.out)
+    _check_output(out / "model.onnx")
+    net, meta = load_detector(args.model)
+    done = write_graphs(net, meta, out, int8=args.int8, data=Path(args.data))
+    print(f"export: {args.model} -> {done.fp32} ({done.fp32.stat().st_size / 1e6:.2f} MB)")
+    if done.int8 is not None and done.agreement is not None:
+        print(
+            f"export: int8 -> {done.int8} ({done.int8.stat().st_size / 1e6:.2f} MB); it names "
+            f"the class fp32 names on {done.agreement:.1%} of {CALIBRATION_WINDOWS} training "
+            f"windows of {meta.splitter} fold {meta.fold}, those its ranges were calibrated on"
+        )
+
+
 def _reading_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--map", help="YAML map renaming columns and converting units into the log format"
@@ -320,6 +344,17 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=1, help="seed of the injected faults")
     c.add_argument("--profile", default="cpu", help="config profile for the faults' block")
     c.set_defaults(func=calibrate)
+    x = sub.add_parser("export", help="write a model as an ONNX graph (and an int8 copy)")
+    x.add_argument("model", help="model file or MLflow model URI")
+    x.add_argument("--out", required=True, help="folder for model.onnx (and model.int8.onnx)")
+    x.add_argument("--int8", action="store_true", help="also a statically quantised int8 graph")
+    x.add_argument(
+        "--data",
+        default="data",
+        help="the pipeline's data folder: --int8 calibrates on its training windows of the "
+        "model's fold",
+    )
+    x.set_defaults(func=export)
     u = sub.add_parser("ui", help="serve the MLflow UI of the pipeline's runs")
     u.add_argument("--port", default="5000")
     u.add_argument("--host", default="127.0.0.1")

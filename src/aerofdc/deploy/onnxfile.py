@@ -1,0 +1,176 @@
+"""`aerofdc export`: a model file as an ONNX graph, and the graph back as a detector.
+
+The graph takes what the net takes, the inflated and normalised images [N, 1, S, S] (input
+`image`, any N), and gives its logits (`logits`); stacking, inflation and the decision rule stay
+in Python, the same code for a model file and a graph (aerofdc.logs.detect). The model file's
+metadata (augmentation method, image size, normalisation, class names, decision rule, where it
+was trained) rides along as the graph's metadata property `aerofdc`, JSON. With `--int8` a
+statically quantised copy is written beside it (ONNX Runtime's quantisation tools, QDQ, int8
+weights per channel), its activation ranges calibrated on training windows of the model's own
+fold — never its test part.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from aerofdc.artifacts import Artifacts
+from aerofdc.errors import InputError
+from aerofdc.io import atomic_file
+from aerofdc.nets.modelfile import ModelMeta, net_input
+
+META_KEY = "aerofdc"  # the metadata property holding ModelMeta as JSON
+INPUT, OUTPUT = "image", "logits"
+CALIBRATION_WINDOWS = 256  # training windows the int8 activation ranges are measured on
+CALIBRATION_BATCH = 32
+
+
+class OnnxNet(nn.Module):
+    """An exported graph run by ONNX Runtime, called as the torch net is (images -> logits)."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.log_severity_level = 3  # errors only: stderr is the one-line answer's
+        self.path = path
+        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        images = np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)
+        return torch.from_numpy(self.session.run([OUTPUT], {INPUT: images})[0])
+
+
+def load_onnx_detector(path: Path) -> tuple[nn.Module, ModelMeta]:
+    """(net, metadata) of a graph `aerofdc export` wrote; InputError names any other file."""
+    if not path.is_file():
+        raise InputError(f"{path}: ONNX file not found")
+    try:
+        net = OnnxNet(path)
+    except Exception as err:  # onnxruntime raises its own types for a torn or foreign file
+        raise InputError(
+            f"{path}: not a readable ONNX graph ({str(err).splitlines()[0]})"
+        ) from None
+    stored = net.session.get_modelmeta().custom_metadata_map.get(META_KEY)
+    if stored is None:
+        raise InputError(
+            f"{path}: an ONNX graph without aerofdc's metadata; export it with aerofdc export"
+        )
+    return net, ModelMeta.from_dict(json.loads(stored))
+
+
+@dataclass(frozen=True)
+class Exported:
+    fp32: Path
+    int8: Path | None
+    agreement: float | None  # the share of calibration windows both graphs give one class
+
+
+def export(
+    net: nn.Module, meta: ModelMeta, out: Path, *, int8: bool, data: Path = Path("data")
+) -> Exported:
+    """Write `net` as `out`/model.onnx (and model.int8.onnx with `int8`), each holding `meta`;
+    both are made first, so a failure leaves neither."""
+    art = Artifacts(data, Path("models"), Path("reports"))
+    images = calibration_images(meta, art) if int8 else None  # bad input before any work
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = Path(tmp) / "raw.onnx"
+        example = net_input(np.zeros((2, 15, 31), dtype=np.float32), meta)
+        program = torch.onnx.export(
+            net.eval(),
+            (example,),
+            dynamo=True,
+            verbose=False,
+            input_names=[INPUT],
+            output_names=[OUTPUT],
+            dynamic_shapes=({0: torch.export.Dim("batch", min=1, max=1 << 20)},),
+        )
+        assert program is not None  # dynamo=True returns the program
+        program.save(str(raw))
+        made = {out / "model.onnx": raw}
+        agreement = None
+        if images is not None:
+            quantised = _quantise(raw, Path(tmp), images)
+            made[out / "model.int8.onnx"] = quantised
+            x = torch.from_numpy(images)
+            same = OnnxNet(raw)(x).argmax(1) == OnnxNet(quantised)(x).argmax(1)
+            agreement = float(same.float().mean())
+        for target, source in made.items():
+            _save_with_meta(source, target, meta)
+    paths = list(made)
+    return Exported(paths[0], paths[1] if len(paths) > 1 else None, agreement)
+
+
+def calibration_images(meta: ModelMeta, art: Artifacts) -> np.ndarray:
+    """CALIBRATION_WINDOWS training windows of the model's fold (seeded), as its input images."""
+    from aerofdc.data.datamodule import read_folds, read_store
+    from aerofdc.data.folds import windows
+
+    if meta.splitter is None or meta.fold is None:
+        raise InputError(
+            "--int8: the model file names no training fold (metadata splitter, fold), so there "
+            "are no training windows to calibrate on"
+        )
+    sdi, _ = read_store(art.sdi)
+    train = windows(read_folds(art.folds, len(sdi)), meta.splitter, meta.fold, "train")
+    if not len(train):
+        raise InputError(f"{art.folds}: no training windows of {meta.splitter} fold {meta.fold}")
+    rng = np.random.default_rng(0)
+    pick = np.sort(rng.choice(train, min(CALIBRATION_WINDOWS, len(train)), replace=False))
+    return net_input(np.asarray(sdi[pick]), meta).numpy()
+
+
+def _quantise(raw: Path, tmp: Path, images: np.ndarray) -> Path:
+    """`raw` statically quantised (QDQ; int8 weights per channel, uint8 activations whose
+    ranges `images` set)."""
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quantize_static,
+    )
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    class Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            self.batches: Iterator[np.ndarray] = iter(
+                images[i : i + CALIBRATION_BATCH] for i in range(0, len(images), CALIBRATION_BATCH)
+            )
+
+        def get_next(self) -> dict[str, Any] | None:
+            batch = next(self.batches, None)
+            return None if batch is None else {INPUT: batch}
+
+    prepared, quantised = tmp / "prepared.onnx", tmp / "int8.onnx"
+    quant_pre_process(str(raw), str(prepared))
+    quantize_static(
+        str(prepared),
+        str(quantised),
+        Reader(),
+        quant_format=QuantFormat.QDQ,
+        per_channel=True,
+        weight_type=QuantType.QInt8,
+        activation_type=QuantType.QUInt8,
+    )
+    return quantised
+
+
+def _save_with_meta(source: Path, target: Path, meta: ModelMeta) -> None:
+    import onnx
+
+    model = onnx.load(str(source))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = META_KEY, json.dumps(meta.to_dict(), sort_keys=True)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(target) as tmp:
+        onnx.save(model, str(tmp))
