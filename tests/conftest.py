@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import yaml
 from postgres import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,14 +121,36 @@ def smoke_run(dvc_repo, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def smoke_trained(smoke_run, tmp_path_factory) -> Path:
-    """A copy of `smoke_run` after finetune (both smoke methods, folds 0-1) and compare."""
+def smoke_trained(dvc_repo, smoke_run, tmp_path_factory) -> Path:
+    """A copy of `smoke_run` after finetune (both smoke methods, folds 0-1) and compare:
+    `dvc_repo`'s outputs of those stages, and its MLflow store with only their runs (training is
+    deterministic, tests/reliability/test_determinism.py, so training again would write the same
+    nets, at minutes of the suite's critical path)."""
     work = tmp_path_factory.mktemp("trained")
     shutil.copytree(smoke_run / "data", work / "data")
-    for stage in ("finetune", "compare"):
-        done = run_pipeline_script(stage, cwd=work)
-        assert done.returncode == 0, f"{stage} failed:\n{done.stdout}\n{done.stderr}"
+    shutil.copytree(dvc_repo / "models" / "finetune", work / "models" / "finetune")
+    compare = yaml.safe_load((dvc_repo / "dvc.yaml").read_text())["stages"]["compare"]
+    for out in (next(iter(o)) if isinstance(o, dict) else o for o in compare["outs"]):
+        copy = shutil.copytree if (dvc_repo / out).is_dir() else shutil.copy
+        (work / out).parent.mkdir(parents=True, exist_ok=True)
+        copy(dvc_repo / out, work / out)
+    shutil.copy(dvc_repo / "mlflow.db", work / "mlflow.db")
+    _keep_only_runs_of(work / "mlflow.db", {"finetune", "compare"})
     return work
+
+
+def _keep_only_runs_of(store: Path, stages: set[str]) -> None:
+    """Delete the runs of the MLflow store at `store` whose stage is not in `stages`, and its
+    registered models, as if only those stages had run."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{store}")
+    for experiment in client.search_experiments():
+        for run in client.search_runs([experiment.experiment_id]):
+            if run.data.tags.get("stage") not in stages:
+                client.delete_run(run.info.run_id)
+    for model in client.search_registered_models():
+        client.delete_registered_model(model.name)
 
 
 @pytest.fixture(scope="session")
