@@ -19,7 +19,7 @@ LAYERS = [
     {"sim"},
     {"nets"},
     {"pruning", "explain"},
-    {"logs"},
+    {"logs", "deploy"},
     {"report"},
     {"registry"},
     {"stages"},
