@@ -52,13 +52,20 @@ def test_calibrate_chooses_within_the_limit_and_detect_finds_its_rate(registered
         assert after["detection_rate"] >= before["detection_rate"]
     if "no rule keeps to" not in printed:
         assert after["false_alarms_per_hour"] <= 20
-    # detect with the calibrated file raises on the fault-free logs the false alarms measured
+    # the rate is over the fault-free logs and the fault-free stretches of their injected copies:
+    # detect with the calibrated file raises on the logs no more false alarms than counted
+    assert after["false_alarms_per_hour"] == pytest.approx(
+        after["false_alarms"] / after["fault_free_hours"], rel=1e-3
+    )
+    assert (
+        after["fault_free_hours"] > 2 * 540 / 3600
+    )  # the logs' windows, then those between faults
     alarms = 0
     for log in logs:
         pred = tmp_path / f"{log.stem}.pred.csv"
         assert main(["detect", str(log), "--model", str(out), "--out", str(pred)]) == 0
         alarms += alarm_starts(pd.read_csv(pred))
-    assert alarms == round(after["false_alarms_per_hour"] * record["hours"])
+    assert alarms <= after["false_alarms"]
     assert f"model file {out}" in printed and "after:" in printed
 
 

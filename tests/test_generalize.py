@@ -132,8 +132,8 @@ def test_an_unseen_aircraft_gets_its_decision_rule_three_ways(generalized):
         # calibrated on fault-free flight of the aircraft, its false alarms counted on the rest
         assert (part.calibrated_on_hours > 0).all() and (part.fault_free_hours > 0).all()
         assert np.allclose(
-            part.false_alarms_per_hour, part.false_alarms / part.fault_free_hours, rtol=1e-3
-        )
+            part.false_alarms_per_hour, part.false_alarms / part.fault_free_hours, rtol=1e-2
+        )  # the hours are written to 4 digits
     calibrated = steps[steps.step == "calibrated"]
     assert metrics["unseen/calibrated"]["detection_rate"] == pytest.approx(
         calibrated.detected.sum() / calibrated.faults.sum(), abs=1e-4
