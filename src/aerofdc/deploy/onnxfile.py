@@ -43,7 +43,6 @@ class OnnxNet(nn.Module):
 
         options = ort.SessionOptions()
         options.log_severity_level = 3  # errors only: stderr is the one-line answer's
-        self.path = path
         self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -97,18 +96,18 @@ def export(
         )
         assert program is not None  # dynamo=True returns the program
         program.save(str(raw))
-        made = {out / "model.onnx": raw}
+        fp32, int8_path = out / "model.onnx", out / "model.int8.onnx"
+        made = {fp32: raw}
         agreement = None
         if images is not None:
             quantised = _quantise(raw, Path(tmp), images)
-            made[out / "model.int8.onnx"] = quantised
+            made[int8_path] = quantised
             x = torch.from_numpy(images)
             same = OnnxNet(raw)(x).argmax(1) == OnnxNet(quantised)(x).argmax(1)
             agreement = float(same.float().mean())
         for target, source in made.items():
             _save_with_meta(source, target, meta)
-    paths = list(made)
-    return Exported(paths[0], paths[1] if len(paths) > 1 else None, agreement)
+    return Exported(fp32, int8_path if int8_path in made else None, agreement)
 
 
 def calibration_images(meta: ModelMeta, art: Artifacts) -> np.ndarray:
