@@ -5,7 +5,7 @@ PROFILE ?= cpu
 UV ?= $(shell command -v uv 2>/dev/null || echo .tools/bin/uv)
 RUN := $(UV) run --frozen
 
-.PHONY: help install params run generalize fidelity ablate lint test test-fast bench bench-gpu ui clean
+.PHONY: help install params run generalize fidelity ablate lint test test-fast bench bench-deploy bench-gpu ship ui clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -84,14 +84,21 @@ test-fast: install ## the tests that run no pipeline stage (not marked slow): th
 
 # BENCH_ARGS=--quick: each benchmark at its smallest size, a check that it runs
 BENCH_ARGS ?=
-bench: install ## print simulation, stacking, gather, training, pruned-latency and detect-at-length numbers on this machine
+bench: install ## print simulation, stacking, gather, training, pruned-latency, deployment-path and detect-at-length numbers on this machine
 	$(RUN) python benchmarks/bench_data.py $(BENCH_ARGS)
 	$(RUN) python benchmarks/bench_train.py $(BENCH_ARGS)
 	$(RUN) python benchmarks/bench_prune.py $(BENCH_ARGS)
+	$(RUN) python benchmarks/bench_deploy.py $(BENCH_ARGS)
 	$(RUN) python benchmarks/bench_detect.py $(BENCH_ARGS)
+
+bench-deploy: install ## every pruned net on torch eager, channels_last, compile, ONNX Runtime fp32 and int8 -> reports/deploy.csv (after make run)
+	$(RUN) python benchmarks/bench_deploy.py --out reports/deploy.csv $(BENCH_ARGS)
 
 bench-gpu: install ## the GPU check: paper net at fp32/bf16 x channels_last, images/s, paper epoch time
 	$(RUN) python benchmarks/bench_train.py --gpu $(BENCH_ARGS)
+
+ship: install ## copy the registered pruned net into the package as `aerofdc detect`'s default (after make run; commit src/aerofdc/deploy/default/)
+	$(RUN) python -m aerofdc.deploy.shipped
 
 UI_PORT ?= 5000
 ui: install ## serve the MLflow UI of the tracking URI on 127.0.0.1:5000 (the runs: the link it prints)

@@ -312,6 +312,7 @@ stages:
         - profile
         - sdi.min_fault_s
         - prune.ratio
+        - prune.classifier_ratio
         - prune.taylor_batches
         - prune.epochs
         - prune.lr

@@ -169,6 +169,7 @@ prune:
   - l2
   - taylor
   ratio: null
+  classifier_ratio: 0.96
   taylor_batches: 10
   epochs: 15
   lr: 0.006
@@ -184,7 +185,7 @@ tune:
   epochs: 4
   train_fraction: 0.25
   ratio_min: 0.5
-  ratio_max: 0.97
+  ratio_max: 0.93
   param_budget_fraction: 0.01033
   objective: pareto
   storage: sqlite:///optuna.db

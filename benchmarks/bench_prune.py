@@ -11,6 +11,7 @@ CPU and on a GPU when there is one. Weights are random: latency does not depend 
 from __future__ import annotations
 
 import argparse
+import copy
 import tempfile
 from pathlib import Path
 
@@ -29,6 +30,19 @@ def file_mib(model: torch.nn.Module, folder: Path, size: int) -> float:
     return path.stat().st_size / 2**20
 
 
+def pruned_copy(
+    before: torch.nn.Module, criterion: str, ratio: float, size: int
+) -> torch.nn.Module:
+    """A copy of `before` (a VGG16-FDC of random weights) pruned at `ratio` by `criterion`,
+    in eval mode (taylor scores one random batch: the weights are random anyway)."""
+    after = copy.deepcopy(before)
+    x = torch.randn(4, 1, size, size)
+    importance = importance_for(criterion)
+    if criterion == "taylor":
+        importance.accumulate(after, [(x, torch.randint(0, 10, (4,)))])
+    return prune(after, importance, ratio, x[:1]).eval()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ratio", type=float, default=0.898)
@@ -45,7 +59,6 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for label, width, size in nets[1:] if args.quick else nets:
             before = build_vgg16_fdc(width=width).eval()
-            x = torch.randn(4, 1, size, size)
             mib = file_mib(before, Path(tmp), size)
             print(
                 f"{label}: width {width}, {size}x{size}: unpruned {count_parameters(before):,} "
@@ -53,13 +66,7 @@ def main() -> None:
                 f"{mib:.1f} MiB"
             )
             for criterion in CRITERIA:
-                after = build_vgg16_fdc(width=width)
-                after.load_state_dict(before.state_dict())
-                importance = importance_for(criterion)
-                if criterion == "taylor":
-                    importance.accumulate(after, [(x, torch.randint(0, 10, (4,)))])
-                prune(after, importance, args.ratio, x[:1])
-                after.eval()
+                after = pruned_copy(before, criterion, args.ratio, size)
                 for device in devices:
                     b, a = paired_latency(before, after, size, runs, 3, rounds, device)
                     print(

@@ -83,6 +83,18 @@ def test_bench_prune_prints_each_criterions_size_and_latency() -> None:
         ), out
 
 
+def test_bench_deploy_prints_each_paths_time_and_share_of_the_peak() -> None:
+    out = bench("bench_deploy.py", "--quick")
+    assert re.search(rf"^deployment paths: .*peak by GEMM: 1 thread {NUMBER} GFLOP/s$", out, re.M)
+    assert re.search(r"^cpu: width 0.125, 32x32, ", out, re.M), out
+    for path in ("eager", "channels_last", "compile", "ort fp32", "ort int8"):
+        rows = re.findall(
+            rf"^    {path} +{NUMBER} ms +{NUMBER} GFLOP/s +{NUMBER} % of peak", out, re.M
+        )
+        assert len(rows) == len(CRITERIA), out
+    assert len(re.findall(r"\(fastest\)", out)) == len(CRITERIA), out
+
+
 def test_bench_detect_prints_each_logs_rate_and_peak_memory() -> None:
     out = bench("bench_detect.py", "--quick")
     for hours, rows in (("0.05", "18,000"), ("0.1", "36,000")):

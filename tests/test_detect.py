@@ -285,6 +285,18 @@ def test_the_rule_is_the_one_that_detects_most_within_the_false_alarm_limit():
     assert rule == Rule(1, 1, 0.8)
 
 
+def test_between_rules_as_quick_the_one_with_fewer_false_alarms_wins():
+    t = np.arange(30.0, 7230.0)  # two hours of windows
+    faults = pd.DataFrame({"fault_id": [0], "case": [2], "start_s": [1000.0], "end_s": [1040.0]})
+    case = np.zeros(len(t), dtype=int)
+    case[(t >= 1003) & (t < 1060)] = 2
+    case[4000] = 7  # one stray: within the limit, but a threshold above 0.85 removes it
+    rule, table = choose([_span(case, np.where(case == 7, 0.85, 0.99), t, faults)])
+    raw = table[(table.k == 1) & (table.n == 1) & (table.threshold == 0)].iloc[0]
+    assert 0 < raw.false_alarms_per_hour <= 1 and raw.detection_rate == 1.0
+    assert rule == Rule(1, 1, 0.86)  # as quick as the raw answers, with no false alarm
+
+
 def test_the_threshold_turns_unsure_fault_answers_into_no_fault():
     probs = np.array([[0.5, 0.4, 0.1], [0.05, 0.9, 0.05], [0.3, 0.3, 0.4]])
     probs = np.pad(probs, ((0, 0), (0, N_CLASSES - 3)))

@@ -197,11 +197,20 @@ def test_bench_args_reach_every_benchmark():
     commands = dry("bench", "BENCH_ARGS=--quick")
     assert commands == [
         f"{RUN} python benchmarks/{script}.py --quick"
-        for script in ("bench_data", "bench_train", "bench_prune", "bench_detect")
+        for script in ("bench_data", "bench_train", "bench_prune", "bench_deploy", "bench_detect")
+    ]
+    assert dry("bench-deploy") == [
+        f"{RUN} python benchmarks/bench_deploy.py --out reports/deploy.csv"
     ]
     assert dry("bench-gpu", "BENCH_ARGS=--quick") == [
         f"{RUN} python benchmarks/bench_train.py --gpu --quick"
     ]
+    check_commands_exist(commands)
+
+
+def test_ship_copies_the_registered_net_into_the_package():
+    commands = dry("ship")
+    assert commands == [f"{RUN} python -m aerofdc.deploy.shipped"]
     check_commands_exist(commands)
 
 

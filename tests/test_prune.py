@@ -183,6 +183,23 @@ def test_every_pruned_layer_keeps_min_channels():
     assert model.eval()(torch.zeros(2, 1, 32, 32)).shape == (2, 10)
 
 
+def test_the_classifier_ratio_prunes_the_hidden_linears_apart_from_the_convs():
+    # at 32x32 the first hidden Linear reads the last conv's 1x1 map copied 7x7 times: at one
+    # ratio of 0.9 it holds most of what is left; 0.96 there buys convs of twice the width
+    uniform = build_vgg16_fdc(width=0.125, arch="vgg16_bn")
+    prune(uniform, importance_for("l1"), 0.9, torch.zeros(1, 1, 32, 32), min_channels=4)
+    split = build_vgg16_fdc(width=0.125, arch="vgg16_bn")
+    prune(split, importance_for("l1"), 0.8, torch.zeros(1, 1, 32, 32), 4, classifier_ratio=0.96)
+    convs, hidden = widths_of(split)
+    assert convs[-1] == 12 and hidden == [20, 20]  # 64 lose 80 %, 512 lose 96 %
+    assert abs(count_parameters(split) - count_parameters(uniform)) < 100  # the same budget
+    first = classifier_of(uniform)[0]
+    assert isinstance(first, nn.Linear)
+    assert first.weight.numel() > count_parameters(uniform) / 2  # where a uniform ratio spends it
+    with pytest.raises(ValueError, match="classifier ratio"):
+        prune(split, importance_for("l1"), 0.5, torch.zeros(1, 1, 32, 32), classifier_ratio=1.0)
+
+
 def test_a_model_files_bytes_depend_on_the_net_and_its_metadata_only(tmp_path):
     """Not on the file's name or the process that wrote it: torch, given a path, names the
     archive's records after the (temporary) file, so reruns wrote different bytes (and sizes)."""

@@ -174,7 +174,7 @@ def test_a_pareto_study_takes_the_most_accurate_net_inside_the_budget_from_its_f
 
 def test_a_fresh_study_first_tries_the_largest_net_inside_the_budget(pruned):
     from aerofdc.config import compose, validate
-    from aerofdc.pruning.prune import importance_for, prune
+    from aerofdc.pruning.prune import importance_for, prune_as_configured
     from aerofdc.pruning.study import ratio_for_size
 
     cfg = validate(compose("smoke", ["prune=taylor"]))  # the fixture's taylor run
@@ -183,7 +183,7 @@ def test_a_fresh_study_first_tries_the_largest_net_inside_the_budget(pruned):
 
     def pruned_size(ratio):
         net = load_model_file(parent)[0]
-        prune(net, importance_for("l1"), ratio, torch.zeros(1, 1, 32, 32), cfg.prune.min_channels)
+        prune_as_configured(cfg, net, importance_for("l1"), ratio)
         return count_parameters(net)
 
     # the smoke range [0.90, 0.96] fits its 2 % budget throughout: its lower end is the edge

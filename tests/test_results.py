@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from aerofdc.artifacts import REPORTS
+from aerofdc.pruning.prune import CRITERIA
 from aerofdc.report import results
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,6 +44,8 @@ def test_the_stage_named_for_each_report_file_writes_it():
             assert f"reports/{name}" in plots
         elif stage == "fidelity":  # make fidelity's study, no DVC stage: its files' home
             assert name in REPORTS["fidelity"].values()
+        elif stage == "bench-deploy":  # a benchmark's rows: the make target names the file
+            assert f"--out reports/{name}" in (ROOT / "Makefile").read_text()
         else:
             assert f"reports/{name}" in _outs(dvc["stages"][stage]), (name, stage)
 
@@ -197,3 +200,40 @@ def test_a_spread_whose_seeds_exclude_the_run_shown_is_not_shown():
     assert results._of_this_run(sp, "table5", inside) is sp
     kept = results._of_this_run(sp, "table5", {**inside, ("l1", "parameters"): 21_554.0})
     assert kept is not None and list(kept.table) == ["table4"]
+
+
+def test_a_near_net_at_its_budget_nets_ratio_is_one_row_naming_both():
+    reports = results.Reports(ROOT / "reports")
+    metrics = reports.json("metrics.json")
+    lines = results.table5(reports)
+    for criterion in CRITERIA:
+        near = metrics.get(f"{criterion}_near")
+        same = near is not None and near["ratio"] == metrics[criterion]["ratio"]
+        both = [line for line in lines if line.startswith(f"| {criterion}, budget = near")]
+        apart = [line for line in lines if line.startswith(f"| {criterion}, near")]
+        assert (len(both), len(apart)) == ((1, 0) if same else (0, int(near is not None)))
+
+
+def test_the_deploy_block_shows_each_paths_time_the_fastest_and_its_speedup(tmp_path):
+    columns = "size,criterion,parameters,macs,threads,path,ms,gflops,peak_gflops,share_of_peak,"
+    columns += "x_unpruned_eager,unpruned_eager_ms,torch_test_acc,int8_test_acc\n"
+    rows = [
+        f"{size},l2,{n},1000,2,{path},{ms},1,100,{share},{x},{unpruned},{acc},{int8}"
+        for size, n, unpruned, acc, int8 in (
+            ("paper", 1387000, 150.0, "", ""),
+            ("cpu", 21188, "", 0.886, 0.884),
+        )
+        for path, ms, share, x in (
+            ("eager", 8.0, 0.1, 18.75),
+            ("channels_last", 6.0, 0.15, 25.0),
+            ("compile", 5.0, 0.2, 30.0),
+            ("ort fp32", 2.0, 0.45, 75.0),
+            ("ort int8", 3.0, 0.3, 50.0),
+        )
+    ]
+    (tmp_path / "deploy.csv").write_text(columns + "\n".join(rows) + "\n")
+    lines = results.deploy(results.Reports(tmp_path))
+    times = "8.00 | 6.00 | 5.00 | 2.00 | 3.00 | ort fp32: 45 %"
+    assert f"| paper, l2 | 1,387,000 | 2 | {times} | 75× | – (untrained) |" in lines
+    assert f"| cpu, l2 | 21,188 | 2 | {times} | – | 88.60 / 88.40 |" in lines
+    assert "The unpruned full-width net in torch eager: 150–150 ms." in lines[0]

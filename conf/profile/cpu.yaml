@@ -56,12 +56,20 @@ prune:               # chosen on fold 0's validation part (benchmarks/prune_reci
   # parent's parameters: each re-training costs about 2 minutes of make run's 30 (schema: 3)
   # min_channels: 4 (the schema's default): Torch-Pruning's plain uniform ratio would leave the
   # 16-channel convs of this 1/8-width net 1 channel each
+  classifier_ratio: 0.96  # at 32x32 the first hidden Linear reads the last conv's 1x1 map
+  # copied 7x7 times: at one ratio of 0.9 it holds 86 % of the budget net, whose convs keep 4-6
+  # channels. Convs at 0.80 and the classifier at 0.96, the same size (21,188 against 21,145),
+  # re-trained to validation accuracy random 85.8 -> 89.1 %, l1 85.4 -> 89.0, l2 86.6 -> 88.8,
+  # taylor 86.3 -> 87.4 (parent 89.7; prune_recipe.py --criterion C --ratio 0.8 against
+  # --ratio 0.9 prune.classifier_ratio=null); the budget is met from ratio 0.80 on
 tune:
   trials: 8           # per criterion (paper profile: 20)
   startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
   epochs: 4           # on a quarter of the windows: trials of 2 epochs ranked the ratios
-  train_fraction: 0.25  # worse (make fidelity FIDELITY=tune.epochs=2). The Pareto search
-  # spans ratio 0.5-0.97 (the schema's); the budget of 1.033 % is met from ratio 0.90 on
+  train_fraction: 0.25  # worse (make fidelity FIDELITY=tune.epochs=2)
+  ratio_max: 0.93     # the Pareto search spans ratio 0.5-0.93, 90,294 to 6,490 parameters: past
+  # 0.93 every conv is at min_channels and every ratio the same net (the schema's 0.97 spent 4
+  # of random's 8 trials there)
 evaluate:
   latency_runs: 30
 generalize:

@@ -41,10 +41,10 @@ def _classify(args: argparse.Namespace) -> tuple[LogFile, str, pd.DataFrame, flo
     # first: a bad log is refused before torch is imported (seconds); then it is read again,
     # a piece at a time, as it is classified
     log = _open(args)
-    from aerofdc.logs.detect import classify_log, default_model, load_detector
+    from aerofdc.logs.detect import classify_log, load_detector
     from aerofdc.logs.persistence import Rule
 
-    model = args.model or default_model()
+    model = args.model or _default_model()
     if model.lower().endswith(".onnx"):  # a graph of `aerofdc export`, run by ONNX Runtime
         from aerofdc.deploy.onnxfile import load_onnx_detector
 
@@ -64,6 +64,27 @@ def _classify(args: argparse.Namespace) -> tuple[LogFile, str, pd.DataFrame, flo
         raise InputError(f"{flags}: {err}") from None
     windows, rate = classify_log(log, net, meta, rule)
     return log, model, windows, rate
+
+
+def _default_model() -> str:
+    """The net evaluate registered in this project (reports/best_model.json, after make run),
+    else the one the package ships (aerofdc.deploy.shipped)."""
+    from aerofdc.deploy.shipped import shipped_model
+    from aerofdc.logs.detect import default_model
+
+    try:
+        named = default_model()
+        if Path(named).is_file():
+            return named
+    except InputError:
+        named = None
+    shipped = shipped_model()
+    if shipped is not None:
+        return str(shipped)
+    raise InputError(
+        f"{named or 'reports/best_model.json'}: missing, and this install ships no model; "
+        "pass --model FILE or URI, or run the pipeline (make run)"
+    )
 
 
 def _check_output(path: Path) -> None:
@@ -201,7 +222,8 @@ def calibrate(args: argparse.Namespace) -> None:
         f"calibrate: {len(logs)} fault-free log(s), {record['hours']:.2f} h, scored as they are "
         f"and with {record['faults_injected']} Table 3 faults injected (seed {args.seed})"
     )
-    for name, rates in (("before", result.before), ("after", result.after)):
+    for name in ("before", "after"):
+        rates = record[name]
         print(
             f"  {name}: {rates['k']:.0f} of {rates['n']:.0f} windows, P(fault) >= "
             f"{rates['threshold']:.2f}: {rates['detection_rate']:.1%} of the faults detected, "
@@ -211,8 +233,7 @@ def calibrate(args: argparse.Namespace) -> None:
     if not result.within_limit:
         print(
             f"calibrate: no rule keeps to {args.max_false_alarms_per_hour:g} false alarms per "
-            "hour on these logs; the one with the fewest was taken (aerofdc adapt fine-tunes "
-            "the net itself)"
+            "hour on these logs; the one with the fewest was taken"
         )
     print(f"calibrate: model file {out}")
 

@@ -274,8 +274,12 @@ class Prune:
     """Section 4.3: prune the fine-tuned net, then fine-tune it again."""
 
     criteria: list[str] = MISSING  # group conf/prune/
-    # share of channels removed from every conv and hidden Linear; null: tuned
+    # share of channels removed from every conv (and hidden Linear, unless classifier_ratio);
+    # null: tuned
     ratio: float | None = setting(None, check=fraction(null=True))
+    # share of neurons removed from the two hidden Linear layers instead; null: `ratio` (the
+    # paper: one ratio for every layer)
+    classifier_ratio: float | None = setting(None, check=fraction(null=True))
     # training batches the Taylor scores (Eq. 17) average over
     taylor_batches: int = setting(10, check=at_least(1))
     # fine-tuning after pruning, on the same fold's training part

@@ -24,7 +24,9 @@ FaultKind = Literal["drift", "noise", "loss"]
 BLOCK_S = 60.0  # the paper's injection block: one fault in every 60 s of data
 MAX_SENSORS = 3  # the most sensors one case touches (gyro and accel triads)
 MAG_COLUMNS = tuple(f"mag_{i + 1}" for i in range(MAX_SENSORS))
-PLAN_COLUMNS = ("fault_id", "case", "start_s", "end_s", *MAG_COLUMNS)
+FAULT_COLUMNS = ("fault_id", "case", "start_s", "end_s")  # a fault table: which, what, when
+PLAN_COLUMNS = (*FAULT_COLUMNS, *MAG_COLUMNS)
+NO_FAULTS = pd.DataFrame(columns=list(FAULT_COLUMNS))  # the fault table of a fault-free flight
 
 
 @dataclass(frozen=True)

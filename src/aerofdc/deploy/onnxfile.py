@@ -37,12 +37,14 @@ CALIBRATION_BATCH = 32
 class OnnxNet(nn.Module):
     """An exported graph run by ONNX Runtime, called as the torch net is (images -> logits)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, threads: int | None = None) -> None:
         super().__init__()
         import onnxruntime as ort
 
         options = ort.SessionOptions()
         options.log_severity_level = 3  # errors only: stderr is the one-line answer's
+        if threads is not None:  # else ONNX Runtime's default: every core
+            options.intra_op_num_threads = threads
         self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -83,24 +85,12 @@ def export(
     art = Artifacts(data, Path("models"), Path("reports"))
     images = calibration_images(meta, art) if int8 else None  # bad input before any work
     with tempfile.TemporaryDirectory() as tmp:
-        raw = Path(tmp) / "raw.onnx"
-        example = net_input(np.zeros((2, 15, 31), dtype=np.float32), meta)
-        program = torch.onnx.export(
-            net.eval(),
-            (example,),
-            dynamo=True,
-            verbose=False,
-            input_names=[INPUT],
-            output_names=[OUTPUT],
-            dynamic_shapes=({0: torch.export.Dim("batch", min=1, max=1 << 20)},),
-        )
-        assert program is not None  # dynamo=True returns the program
-        program.save(str(raw))
+        raw = to_onnx(net, net_input(np.zeros((2, 15, 31), dtype=np.float32), meta), Path(tmp))
         fp32, int8_path = out / "model.onnx", out / "model.int8.onnx"
         made = {fp32: raw}
         agreement = None
         if images is not None:
-            quantised = _quantise(raw, Path(tmp), images)
+            quantised = quantise(raw, Path(tmp), images)
             made[int8_path] = quantised
             x = torch.from_numpy(images)
             same = OnnxNet(raw)(x).argmax(1) == OnnxNet(quantised)(x).argmax(1)
@@ -108,6 +98,24 @@ def export(
         for target, source in made.items():
             _save_with_meta(source, target, meta)
     return Exported(fp32, int8_path if int8_path in made else None, agreement)
+
+
+def to_onnx(net: nn.Module, example: torch.Tensor, folder: Path) -> Path:
+    """`net` (in eval mode) exported to `folder`/raw.onnx: input `image` of any batch size, as
+    `example` otherwise; output `logits`."""
+    program = torch.onnx.export(
+        net.eval(),
+        (example,),
+        dynamo=True,
+        verbose=False,
+        input_names=[INPUT],
+        output_names=[OUTPUT],
+        dynamic_shapes=({0: torch.export.Dim("batch", min=1, max=1 << 20)},),
+    )
+    assert program is not None  # dynamo=True returns the program
+    raw = folder / "raw.onnx"
+    program.save(str(raw))
+    return raw
 
 
 def calibration_images(meta: ModelMeta, art: Artifacts) -> np.ndarray:
@@ -129,9 +137,9 @@ def calibration_images(meta: ModelMeta, art: Artifacts) -> np.ndarray:
     return net_input(np.asarray(sdi[pick]), meta).numpy()
 
 
-def _quantise(raw: Path, tmp: Path, images: np.ndarray) -> Path:
+def quantise(raw: Path, tmp: Path, images: np.ndarray) -> Path:
     """`raw` statically quantised (QDQ; int8 weights per channel, uint8 activations whose
-    ranges `images` set)."""
+    ranges `images` set), written in the folder `tmp`."""
     from onnxruntime.quantization import (
         CalibrationDataReader,
         QuantFormat,

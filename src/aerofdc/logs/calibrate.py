@@ -19,7 +19,7 @@ import pandas as pd
 
 from aerofdc.config import Inject
 from aerofdc.data import signals
-from aerofdc.data.faults import plan_and_inject
+from aerofdc.data.faults import FAULT_COLUMNS, NO_FAULTS, plan_and_inject
 from aerofdc.errors import InputError
 from aerofdc.io import sha256_file
 from aerofdc.logs.detect import load_detector, scored_spans
@@ -28,15 +28,13 @@ from aerofdc.logs.persistence import Rule, choose, measure
 from aerofdc.nets.modelfile import save_model_file
 from aerofdc.sim.simulate import flight_seed
 
-FAULT_COLUMNS = ["fault_id", "case", "start_s", "end_s"]
-
 
 @dataclass(frozen=True)
 class Calibration:
-    before: dict[str, Any]  # persistence.measure of the model file's own rule on the logs
-    after: dict[str, Any]  # ... of the rule chosen
+    # what the new file's ModelMeta.calibration holds; its "before" and "after" are the rates
+    # of the model file's own rule and of the rule chosen, on the logs
+    record: dict[str, Any]
     within_limit: bool  # False: no candidate met the limit; the one with fewest false alarms
-    record: dict[str, Any]  # what the new file's ModelMeta.calibration holds
 
 
 def with_faults(log: FlightLog, inject: Inject, seed: int) -> tuple[FlightLog, pd.DataFrame]:
@@ -47,7 +45,7 @@ def with_faults(log: FlightLog, inject: Inject, seed: int) -> tuple[FlightLog, p
     table.insert(0, signals.TIME_COLUMN, log.time_s - t0)  # the injector's blocks start at 0
     rng = flight_seed(seed, f"{log.path.name}:faults")
     faulty, plan = plan_and_inject(table, inject.block_s, inject.min_duration_s, rng)
-    faults = plan[FAULT_COLUMNS].assign(start_s=plan.start_s + t0, end_s=plan.end_s + t0)
+    faults = plan[list(FAULT_COLUMNS)].assign(start_s=plan.start_s + t0, end_s=plan.end_s + t0)
     path = Path(f"{log.path} with faults")
     return FlightLog(path, log.time_s, faulty[list(signals.COLUMNS)].to_numpy(), log.gaps), faults
 
@@ -56,10 +54,9 @@ def calibration_spans(
     logs: list[FlightLog], inject: Inject, seed: int
 ) -> list[tuple[FlightLog, pd.DataFrame]]:
     """Each fault-free log as it is (no faults), then with faults injected (`with_faults`)."""
-    no_faults = pd.DataFrame(columns=FAULT_COLUMNS)
     spans: list[tuple[FlightLog, pd.DataFrame]] = []
     for log in logs:
-        spans += [(log, no_faults), with_faults(log, inject, seed)]
+        spans += [(log, NO_FAULTS), with_faults(log, inject, seed)]
     return spans
 
 
@@ -105,7 +102,7 @@ def calibrate(
     except OSError as err:  # a full disk, no permission
         raise InputError(f"{out}: cannot be written: {err.strerror or err}") from None
     within = bool(after["false_alarms_per_hour"] <= max_false_alarms_per_hour)
-    return Calibration(record["before"], record["after"], within, record)
+    return Calibration(record, within)
 
 
 def _rates(row: dict[str, Any]) -> dict[str, float]:

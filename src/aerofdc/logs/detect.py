@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from aerofdc.artifacts import Artifacts
-from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, N_CLASSES
+from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES, FAULT_COLUMNS, N_CLASSES, NO_FAULTS
 from aerofdc.data.sdi import WINDOW_S, label_windows, normalise_rows, sample_windows, window_ends
 from aerofdc.errors import InputError
 from aerofdc.logs.flightlog import FlightLog, LogFile
@@ -318,7 +318,6 @@ def validation_spans(
     table = read_folds(folds or art.folds, len(meta))
     val = meta.iloc[fold_windows(table, splitter, fold, "val")]
     faults = pd.read_parquet(art.injected / "faults.parquet")
-    no_faults = faults.iloc[:0][["fault_id", "case", "start_s", "end_s"]]
     out = []
     for flight, part in val.groupby("flight"):
         samples = {}
@@ -339,8 +338,8 @@ def validation_spans(
                     recorded[list(COLUMNS)].to_numpy()[inside],
                     [],
                 )
-                truth = overlapping if kind == "faulty" else no_faults
-                out.append((log, truth[["fault_id", "case", "start_s", "end_s"]]))
+                truth = overlapping if kind == "faulty" else NO_FAULTS
+                out.append((log, truth[list(FAULT_COLUMNS)]))
     return out
 
 

@@ -11,11 +11,12 @@ import pandas as pd
 from torch import nn
 
 from aerofdc.data import signals
+from aerofdc.data.faults import NO_FAULTS
 from aerofdc.logs.detect import PROB_COLUMNS, STRIDE_S, classify_log, log_measures
 from aerofdc.logs.flightlog import FlightLog
 from aerofdc.logs.persistence import Rule, runs
 from aerofdc.nets.modelfile import ModelMeta
-from aerofdc.sim.fresh import NO_FAULTS, Flown
+from aerofdc.sim.fresh import Flown
 
 
 def as_log(flown: Flown) -> FlightLog:

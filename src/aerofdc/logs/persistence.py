@@ -126,14 +126,15 @@ def choose(
 ) -> tuple[Rule, pd.DataFrame]:
     """The rule of THRESHOLDS x GRID that detects most faults with at most
     `max_false_alarms_per_hour` on the fault-free windows, then the shortest median delay, then
-    the lowest threshold (if none is within the limit: fewest false alarms). Returns the rule
-    and one row per candidate."""
+    the fewest false alarms, then the lowest threshold (if none is within the limit: fewest false
+    alarms). Returns the rule and one row per candidate."""
     rows = [measure(Rule(k, n, threshold), spans) for threshold in THRESHOLDS for k, n in GRID]
     table = pd.DataFrame(rows)
     within = table[table.false_alarms_per_hour <= max_false_alarms_per_hour]
     if len(within):
-        order = ["detection_rate", "median_delay_s", "threshold"]
-        best = within.sort_values(order, ascending=[False, True, True], kind="stable").iloc[0]
+        order = ["detection_rate", "median_delay_s", "false_alarms_per_hour", "threshold"]
+        up = [False, True, True, True]
+        best = within.sort_values(order, ascending=up, kind="stable").iloc[0]
     else:
         order = ["false_alarms_per_hour", "detection_rate"]
         best = table.sort_values(order, ascending=[True, False], kind="stable").iloc[0]

@@ -16,6 +16,12 @@ Every conv and both hidden Linear layers are pruned by the same ratio, but each 
 `min_channels` (a narrow net's 16-channel convs would keep 1 at ratio 0.9: a one-channel
 bottleneck); the 10-class layer is never pruned. Torch-Pruning's dependency graph removes each
 BatchNorm2d channel with its conv's.
+
+`classifier_ratio` prunes the hidden Linear layers by a ratio of their own. At 224x224 (the
+paper's) the last conv's map is 7x7; below that, VGG's adaptive pooling copies a smaller map up
+to 7x7, and the first hidden Linear reads each of the last conv's channels 49 times: at 32x32
+it holds 78 % of the parameters, and a uniform ratio spends most of a small budget there, on
+copies, while the convs keep 4-6 channels.
 """
 
 from __future__ import annotations
@@ -32,7 +38,14 @@ from aerofdc.nets.model import conv_blocks, features_of, head_of, relus_out_of_p
 
 CRITERIA = ("random", "l1", "l2", "taylor")  # the importance of each name: importance_for
 
-__all__ = ["CRITERIA", "ActivationTaylorImportance", "check_pruning", "importance_for", "prune"]
+__all__ = [
+    "CRITERIA",
+    "ActivationTaylorImportance",
+    "check_pruning",
+    "importance_for",
+    "prune",
+    "prune_as_configured",
+]
 
 
 def _scored_layers(model: nn.Module) -> dict[nn.Conv2d | nn.Linear, nn.Module]:
@@ -126,14 +139,18 @@ def importance_for(criterion: str) -> tp.importance.Importance:
     )
 
 
-def _layer_ratios(model: nn.Module, ratio: float, min_channels: int) -> dict[nn.Module, float]:
-    """Each pruned layer -> the share of its channels to remove: `ratio`, or less where the layer
-    would keep fewer than `min_channels` (it keeps all it has when it has no more)."""
-    widths = {
-        m: m.out_channels if isinstance(m, nn.Conv2d) else m.out_features
-        for m in _scored_layers(model)
-    }
-    return {m: min(ratio, max(0.0, 1 - min_channels / width)) for m, width in widths.items()}
+def _layer_ratios(
+    model: nn.Module, ratio: float, min_channels: int, classifier_ratio: float
+) -> dict[nn.Module, float]:
+    """Each pruned layer -> the share of its channels to remove: `ratio` (a hidden Linear:
+    `classifier_ratio`), or less where the layer would keep fewer than `min_channels` (it keeps
+    all it has when it has no more)."""
+    out: dict[nn.Module, float] = {}
+    for m in _scored_layers(model):
+        width: int = m.out_channels if isinstance(m, nn.Conv2d) else m.out_features
+        share = ratio if isinstance(m, nn.Conv2d) else classifier_ratio
+        out[m] = min(share, max(0.0, 1 - min_channels / width))
+    return out
 
 
 def prune(
@@ -142,23 +159,37 @@ def prune(
     ratio: float,
     example: torch.Tensor,
     min_channels: int = 1,
+    classifier_ratio: float | None = None,
 ) -> nn.Module:
-    """Remove `ratio` of the channels of every conv and hidden Linear of `model` (in place), each
-    keeping at least `min_channels`."""
-    if not 0 <= ratio < 1:
-        raise ValueError(f"pruning ratio must lie in [0, 1), got {ratio}")
+    """Remove `ratio` of the channels of every conv and hidden Linear of `model` (in place), or
+    `classifier_ratio` of the hidden Linears' neurons where given, each layer keeping at least
+    `min_channels`."""
+    for name, share in (("pruning ratio", ratio), ("classifier ratio", classifier_ratio)):
+        if share is not None and not 0 <= share < 1:
+            raise ValueError(f"{name} must lie in [0, 1), got {share}")
+    classifier = ratio if classifier_ratio is None else classifier_ratio
     pruner = tp.pruner.BasePruner(
         model,
         example,
         importance=importance,
         pruning_ratio=ratio,
-        pruning_ratio_dict=_layer_ratios(model, ratio, min_channels),
+        pruning_ratio_dict=_layer_ratios(model, ratio, min_channels, classifier),
         global_pruning=False,
         iterative_steps=1,
         ignored_layers=[head_of(model)],
     )
     pruner.step()
     return model
+
+
+def prune_as_configured(
+    cfg: Config, model: nn.Module, importance: tp.importance.Importance, ratio: float
+) -> nn.Module:
+    """`prune` at `ratio` with the profile's `prune.min_channels` and `prune.classifier_ratio`,
+    on an input of its `augment.image_size`."""
+    size, p = cfg.augment.image_size, cfg.prune
+    example = torch.zeros(1, 1, size, size)
+    return prune(model, importance, ratio, example, p.min_channels, p.classifier_ratio)
 
 
 def check_pruning(cfg: Config) -> None:

@@ -23,7 +23,7 @@ from aerofdc.data.datamodule import SdiDataModule, datamodule_for
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file
 from aerofdc.nets.train import FdcModule, fit
-from aerofdc.pruning.prune import importance_for, prune
+from aerofdc.pruning.prune import importance_for, prune_as_configured
 
 log = logging.getLogger(__name__)
 
@@ -90,8 +90,7 @@ def pruned_parent(
         importance.accumulate(
             net, (datamodule.images(b) for b in itertools.islice(loader, cfg.prune.taylor_batches))
         )
-    size = cfg.augment.image_size
-    return prune(net, importance, ratio, torch.zeros(1, 1, size, size), cfg.prune.min_channels)
+    return prune_as_configured(cfg, net, importance, ratio)
 
 
 def finetune_pruned(

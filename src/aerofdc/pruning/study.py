@@ -27,7 +27,6 @@ import mlflow
 import numpy as np
 import optuna
 import pandas as pd
-import torch
 from optuna.trial import TrialState
 
 from aerofdc import tracking
@@ -41,7 +40,7 @@ from aerofdc.nets.evaluate import count_macs
 from aerofdc.nets.model import count_parameters, widths_of
 from aerofdc.nets.modelfile import load_model_file
 from aerofdc.pruning.front import on_front
-from aerofdc.pruning.prune import importance_for, prune
+from aerofdc.pruning.prune import importance_for, prune_as_configured
 from aerofdc.pruning.retrain import finetune_pruned, pruned_parent
 
 log = logging.getLogger(__name__)
@@ -81,7 +80,12 @@ def study_name(cfg: Config, criterion: str, parent: Path) -> str:
     tune.pop("trials")  # more trials extend the same study
     settings = {
         "tune": tune,
-        "prune": {"taylor_batches": p.taylor_batches, "lr": p.lr, "min_channels": p.min_channels},
+        "prune": {
+            "taylor_batches": p.taylor_batches,
+            "lr": p.lr,
+            "min_channels": p.min_channels,
+            "classifier_ratio": p.classifier_ratio,
+        },
         "train": tracked(cfg.train),
         "parent": sha256_file(parent),
     }
@@ -93,12 +97,11 @@ def ratio_for_size(cfg: Config, parent: Path, budget: int) -> float:
     paper's budget for a fresh study's first trial; the near net's largest size): a bisection
     on the pruned size, no training. A uniform ratio gives every criterion the same widths, so
     l1 (no data needed) stands in for all. tune.ratio_max when nothing fits."""
-    size, tu = cfg.augment.image_size, cfg.tune
+    tu = cfg.tune
 
     def fits(ratio: float) -> bool:
         net, _ = load_model_file(parent)
-        example = torch.zeros(1, 1, size, size)
-        prune(net, importance_for("l1"), ratio, example, cfg.prune.min_channels)
+        prune_as_configured(cfg, net, importance_for("l1"), ratio)
         return count_parameters(net) <= budget
 
     low, high = tu.ratio_min, tu.ratio_max

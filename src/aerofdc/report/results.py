@@ -53,9 +53,15 @@ SOURCES: dict[str, str] = {
     "ablation.csv": "ablate",
     "prune/pareto.csv": "evaluate",
     "prune/fidelity.csv": "fidelity",
+    "deploy.csv": "bench-deploy",
 }
 # the rest: make run
-COMMANDS = {"generalize": "make generalize", "ablate": "make ablate", "fidelity": "make fidelity"}
+COMMANDS = {
+    "generalize": "make generalize",
+    "ablate": "make ablate",
+    "fidelity": "make fidelity",
+    "bench-deploy": "make bench-deploy",
+}
 
 # The paper's Table 4 (test accuracy [%], average and STD of its 5 folds) and Table 5 (Taylor
 # pruning of VGG16-FDC), as printed in shared/reference/paper.tex.
@@ -338,14 +344,24 @@ def table5(r: Reports) -> list[str]:
         shown[(str(net), "parameters")] = s.after_parameters
     sp = _of_this_run(_spread(r), "table5", shown)
     rows = []
+    ratios = {str(net): metrics.get(str(net), {}).get("ratio") for net in wide.index}
     for net, s in wide.iterrows():
-        registered = (s.criterion, s.pruned) == (best["criterion"], best.get("net", "budget"))
+        ratio = ratios[str(net)]
+        # a near net at its budget net's ratio is that net (the search found the budget net
+        # near enough): one row for both
+        twin = {"budget": f"{s.criterion}_near", "near": str(s.criterion)}.get(str(s.pruned))
+        same = twin in ratios and ratio is not None and ratios[twin] == ratio
+        if same and s.pruned == "near":
+            continue
+        kinds = ("budget", "near") if same else (str(s.pruned),)
+        registered = (best["criterion"], best.get("net", "budget")) in {
+            (s.criterion, kind) for kind in kinds
+        }
         mark = " (registered)" if registered else ""
-        ratio = metrics.get(str(net), {}).get("ratio")
         share = 100 * s.after_parameters / s.before_parameters
         rows.append(
             [
-                f"{s.criterion}, {s.pruned}{mark}",
+                f"{s.criterion}, {' = '.join(kinds)}{mark}",
                 f"{ratio:.3f}" if ratio is not None else "–",
                 f"{s.before_parameters:,.0f} → {s.after_parameters:,.0f} ({share:.2f} %)",
                 f"{s.before_size_mib:.2f} → {s.after_size_mib:.2f}",
@@ -381,7 +397,8 @@ def table5(r: Reports) -> list[str]:
             "size-accuracy front inside the paper's parameter share, and the near net, the "
             "smallest found whose re-training comes within `prune.near_points` of the parent's "
             "validation accuracy, at most `prune.near_share` of its parameters (a criterion "
-            "without a near-net row has none, or reports from before the near net) "
+            "without a near-net row has none, or reports from before the near net; `budget = "
+            "near`: the budget net is near enough, and is both) "
             "(`reports/pruning.csv`, `reports/metrics.json`)."
         ),
         "",
@@ -787,6 +804,66 @@ def fidelity(r: Reports) -> list[str]:
     ]
 
 
+DEPLOY_PATHS = ("eager", "channels_last", "compile", "ort fp32", "ort int8")
+
+
+def deploy(r: Reports) -> list[str]:
+    """Each pruned net's batch-1 time on each deployment path (benchmarks/bench_deploy.py)."""
+    t = r.csv("deploy.csv")
+    rows = []
+    for (size, criterion, threads), g in t.groupby(["size", "criterion", "threads"], sort=False):
+        ms = g.set_index("path").ms
+        best = g.loc[g.ms.idxmin()]
+        speedup = f"{best.x_unpruned_eager:.0f}×" if size == "paper" else "–"
+        accuracy = (
+            f"{100 * best.torch_test_acc:.2f} / {100 * best.int8_test_acc:.2f}"
+            if pd.notna(best.torch_test_acc)
+            else "– (untrained)"
+        )
+        rows.append(
+            [
+                f"{size}, {criterion}",
+                f"{best.parameters:,.0f}",
+                str(threads),
+                *[f"{ms[p]:.2f}" for p in DEPLOY_PATHS],
+                f"{best.path}: {100 * best.share_of_peak:.0f} %",
+                speedup,
+                accuracy,
+            ]
+        )
+    paper = t[t["size"] == "paper"]
+    unpruned = (
+        f" The unpruned full-width net in torch eager: {paper.unpruned_eager_ms.min():.0f}–"
+        f"{paper.unpruned_eager_ms.max():.0f} ms."
+        if len(paper)
+        else ""
+    )
+    return [
+        (
+            "Batch-1 time [ms] of each criterion's pruned net on five paths, timed in alternating "
+            "rounds in one process on this project's 2-core CPU (`reports/deploy.csv`, "
+            "`make bench-deploy`): `paper` is the full-width net at 224×224 pruned at ratio 0.898 "
+            "(random weights: timed only), `cpu` the cpu profile's trained nets at 32×32. The "
+            "fastest path's share of the CPU's peak (a GEMM micro-benchmark at that thread "
+            "count), its speed-up over the unpruned net in eager in the same process, and the "
+            "trained nets' test accuracy in torch and in ONNX Runtime int8 [%]." + unpruned
+        ),
+        "",
+        *_table(
+            [
+                "net",
+                "parameters",
+                "threads",
+                *DEPLOY_PATHS,
+                "fastest: of peak",
+                "× unpruned",
+                "accuracy: torch / int8",
+            ],
+            rows,
+        ),
+    ]
+
+
 def pareto(r: Reports) -> list[str]:
     """Each criterion's Pareto front of its trials, the chosen net marked."""
     t = r.csv("prune/pareto.csv")
@@ -986,6 +1063,7 @@ BLOCKS: dict[str, Callable[[Reports], list[str]]] = {
         tuning,
         fidelity,
         pareto,
+        deploy,
         per_class,
         ablation,
         targets,

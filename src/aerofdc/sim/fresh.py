@@ -14,6 +14,7 @@ import pandas as pd
 
 from aerofdc.config import Config
 from aerofdc.data import signals
+from aerofdc.data.faults import NO_FAULTS
 from aerofdc.sim.simulate import FlightDiverged, fly_all, inject_seeded
 
 log = logging.getLogger(__name__)
@@ -27,9 +28,6 @@ class Flown(NamedTuple):
     aircraft: str
     table: pd.DataFrame  # time_s and the measured columns
     plan: pd.DataFrame
-
-
-NO_FAULTS = pd.DataFrame(columns=["fault_id", "case", "start_s", "end_s"])
 
 
 def _fly_again(cfg: Config, seed: int, what: str) -> list[Flown]:

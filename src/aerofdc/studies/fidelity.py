@@ -47,8 +47,9 @@ ROWS = Path("data") / "fidelity"
 
 
 def trial_recipe(cfg: Config) -> str:
-    tu = cfg.tune
-    return f"{tu.epochs} epochs on {tu.train_fraction:g} of the training windows"
+    tu, share = cfg.tune, cfg.prune.classifier_ratio
+    hidden = "" if share is None else f", hidden Linear layers pruned at {share:g}"
+    return f"{tu.epochs} epochs on {tu.train_fraction:g} of the training windows{hidden}"
 
 
 def full_recipe(cfg: Config) -> str:
@@ -94,6 +95,12 @@ class Retrainer:
                 "lr": p.lr,
                 "min_channels": p.min_channels,
                 "taylor_batches": p.taylor_batches,
+                # rows of the paper's uniform ratio kept from before the setting existed
+                **(
+                    {"classifier_ratio": p.classifier_ratio}
+                    if p.classifier_ratio is not None
+                    else {}
+                ),
                 # a full re-training distils when asked; off, the rows kept before it still hold
                 **(
                     {"distill": [p.distill_weight, p.distill_temperature]}

@@ -1,0 +1,275 @@
+"""Benchmark of the ways to run a pruned net on this CPU (run: `make bench`).
+
+For the pruned net of every criterion, batch 1, at 1 and 2 threads, five paths: torch eager,
+torch eager in `channels_last`, `torch.compile` (inductor), ONNX Runtime fp32 and ONNX Runtime
+int8 (static QDQ quantisation, aerofdc.deploy.onnxfile.quantise). Two sizes:
+
+- `paper`: full-width VGG16-FDC at 224x224 pruned at `--ratio` (0.898: about the paper's
+  1.39 M parameters), random weights (timed only: speed does not depend on them), beside the
+  unpruned net in torch eager, timed in the same rounds;
+- `cpu`: the nets `make run` trained (models/pruned/<criterion>/near_fold0.pt, else
+  fold0.pt), with their accuracy on fold 0's test part in torch and in int8 (int8 calibrated
+  on training windows of the fold, as `aerofdc export --int8` does); skipped where there are
+  none.
+
+All paths of one net are timed in alternating rounds in this process (the median of each
+round's median of `--runs` runs after warm-up, then the median over rounds), so their ratios
+hold when the machine's speed drifts. Beside each time: GFLOP/s (2 x Torch-Pruning's MACs per
+pass) as a share of this CPU's peak at that thread count, measured by a GEMM micro-benchmark
+(torch.mm of two 1024 x 1024 fp32 matrices). `--quick`: the cpu size only (untrained nets of
+its width where `make run` has not run), 1 thread, 5 runs, one round, to check that it runs.
+`--out FILE.csv` also writes one row per net, thread count and path (what README's results
+quote: `make bench-deploy` writes reports/deploy.csv).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from bench_prune import pruned_copy
+from torch import nn
+
+from aerofdc.artifacts import Artifacts
+from aerofdc.config import load_params
+from aerofdc.deploy.onnxfile import OnnxNet, calibration_images, quantise, to_onnx
+from aerofdc.io import write_text
+from aerofdc.nets.evaluate import count_macs
+from aerofdc.nets.model import build_vgg16_fdc, count_parameters
+from aerofdc.nets.modelfile import ModelMeta, load_model_file, net_input
+from aerofdc.pruning.prune import CRITERIA
+
+PATHS = ("eager", "channels_last", "compile", "ort fp32", "ort int8")
+Run = Callable[[], object]
+ROWS: list[dict[str, object]] = []  # what --out writes
+
+
+def gemm_peak_gflops(threads: int, n: int = 1024, runs: int = 20) -> float:
+    """The best GFLOP/s of torch.mm on two n x n fp32 matrices at `threads` threads."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(3):
+        torch.mm(a, b)
+    best = float("inf")
+    for _ in range(runs):
+        started = time.perf_counter()
+        torch.mm(a, b)
+        best = min(best, time.perf_counter() - started)
+    return 2 * n**3 / best / 1e9
+
+
+def runners(net: nn.Module, size: int, threads: int, int8: Path, fp32: Path) -> dict[str, Run]:
+    """Each path's one batch-1 forward pass (inference mode for torch)."""
+    x = torch.zeros(1, 1, size, size)
+    last = copy.deepcopy(net).eval().to(memory_format=torch.channels_last)
+    x_last = x.contiguous(memory_format=torch.channels_last)
+    compiled = torch.compile(copy.deepcopy(net).eval())
+    sessions = {name: OnnxNet(path, threads) for name, path in (("fp32", fp32), ("int8", int8))}
+
+    def torch_run(model: Callable[[torch.Tensor], torch.Tensor], inp: torch.Tensor) -> Run:
+        def run() -> object:
+            with torch.inference_mode():
+                return model(inp)
+
+        return run
+
+    return {
+        "eager": torch_run(net.eval(), x),
+        "channels_last": torch_run(last, x_last),
+        "compile": torch_run(compiled, x),
+        "ort fp32": lambda: sessions["fp32"](x),
+        "ort int8": lambda: sessions["int8"](x),
+    }
+
+
+def timed(paths: dict[str, Run], runs: int, warmup: int, rounds: int) -> dict[str, float]:
+    """Median [ms] per path over `rounds` alternating rounds of median-of-`runs`."""
+    for run in paths.values():
+        for _ in range(warmup):
+            run()
+    per_round: dict[str, list[float]] = {name: [] for name in paths}
+    for _ in range(rounds):
+        for name, run in paths.items():
+            times = []
+            for _ in range(runs):
+                started = time.perf_counter()
+                run()
+                times.append(time.perf_counter() - started)
+            per_round[name].append(1000 * statistics.median(times))
+    return {name: float(np.median(ms)) for name, ms in per_round.items()}
+
+
+def accuracy(
+    predict: Callable[[torch.Tensor], torch.Tensor], images: torch.Tensor, labels: np.ndarray
+) -> float:
+    with torch.inference_mode():
+        answers = torch.cat(
+            [predict(images[i : i + 500]).argmax(1) for i in range(0, len(images), 500)]
+        )
+    return float((answers.numpy() == labels).mean())
+
+
+def trained_nets(params: str) -> tuple[dict[str, tuple[nn.Module, ModelMeta]], Artifacts | None]:
+    """criterion -> (net, metadata) of the cpu profile's pruned nets, where make run wrote them."""
+    try:
+        art = Artifacts.of(load_params(params))
+    except Exception:  # no params.yaml: nothing trained here
+        return {}, None
+    out = {}
+    for criterion in CRITERIA:
+        folder = art.models / "pruned" / criterion
+        for name in ("near_fold0.pt", "fold0.pt"):
+            if (folder / name).is_file():
+                out[criterion] = load_model_file(folder / name)
+                break
+    return out, art
+
+
+def test_part(art: Artifacts, meta: ModelMeta) -> tuple[torch.Tensor, np.ndarray]:
+    from aerofdc.data.datamodule import read_folds, read_store
+    from aerofdc.data.folds import windows
+
+    assert meta.splitter is not None and meta.fold is not None  # the pipeline's nets say
+    sdi, labels = read_store(art.sdi)
+    test = windows(read_folds(art.folds, len(sdi)), meta.splitter, meta.fold, "test")
+    return net_input(np.asarray(sdi[test]), meta), labels[test]
+
+
+def line(label: str, ms: float, flops: float, peak: float, extra: str = "") -> str:
+    gflops = flops / (ms / 1000) / 1e9
+    share = 100 * gflops / peak
+    return f"    {label:14s} {ms:9.3f} ms  {gflops:8.2f} GFLOP/s  {share:5.1f} % of peak{extra}"
+
+
+def bench_net(
+    label: str,
+    net: nn.Module,
+    size: int,
+    calibration: np.ndarray,
+    threads: list[int],
+    peaks: dict[int, float],
+    args: argparse.Namespace,
+    unpruned: nn.Module | None = None,
+    test: tuple[torch.Tensor, np.ndarray] | None = None,
+) -> None:
+    flops = 2 * count_macs(net, size)
+    print(f"  {label}: {count_parameters(net):,} parameters, {flops / 2e6:,.1f} M MACs")
+    with tempfile.TemporaryDirectory() as tmp:
+        fp32 = to_onnx(net, torch.zeros(2, 1, size, size), Path(tmp))
+        int8 = quantise(fp32, Path(tmp), calibration)
+        torch_acc = int8_acc = float("nan")
+        if test is not None:
+            images, labels = test
+            torch_acc = accuracy(net.eval(), images, labels)
+            int8_acc = accuracy(OnnxNet(int8), images, labels)
+            print(
+                f"    accuracy on fold 0's test part ({len(labels):,} windows): torch "
+                f"{100 * torch_acc:.2f} %, ort int8 {100 * int8_acc:.2f} % "
+                f"({100 * (int8_acc - torch_acc):+.2f} points)"
+            )
+        for n in threads:
+            torch.set_num_threads(n)
+            paths = runners(net, size, n, int8, fp32)
+            if unpruned is not None:
+                paths["unpruned eager"] = lambda: unpruned(torch.zeros(1, 1, size, size))
+            with torch.inference_mode():
+                ms = timed(paths, args.runs, args.warmup, args.rounds)
+            print(f"   {n} thread{'s' if n > 1 else ''} (peak {peaks[n]:.1f} GFLOP/s):")
+            fastest = min(PATHS, key=ms.__getitem__)
+            for name in PATHS:
+                extra = " (fastest)" if name == fastest else ""
+                speedup = ms["unpruned eager"] / ms[name] if unpruned is not None else float("nan")
+                if unpruned is not None and name == fastest:
+                    extra += f", {speedup:.1f}x the unpruned net in eager"
+                print(line(name, ms[name], flops, peaks[n], extra))
+                gflops = flops / (ms[name] / 1000) / 1e9
+                ROWS.append(
+                    {
+                        "size": label_size(size),
+                        "criterion": label,
+                        "parameters": count_parameters(net),
+                        "macs": flops // 2,
+                        "threads": n,
+                        "path": name,
+                        "ms": round(ms[name], 4),
+                        "gflops": round(gflops, 3),
+                        "peak_gflops": round(peaks[n], 2),
+                        "share_of_peak": round(gflops / peaks[n], 4),
+                        "x_unpruned_eager": round(speedup, 2),
+                        "unpruned_eager_ms": round(ms.get("unpruned eager", float("nan")), 3),
+                        "torch_test_acc": round(torch_acc, 4),
+                        "int8_test_acc": round(int8_acc, 4),
+                    }
+                )
+            if unpruned is not None:
+                print(
+                    line(
+                        "unpruned eager",
+                        ms["unpruned eager"],
+                        2 * count_macs(unpruned, size),
+                        peaks[n],
+                    )
+                )
+
+
+def label_size(size: int) -> str:
+    return "paper" if size == 224 else "cpu"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ratio", type=float, default=0.898)
+    parser.add_argument("--runs", type=int, default=50, help="timed runs per round")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--warmup", type=int, default=10)
+    parser.add_argument("--params", default="params.yaml")
+    parser.add_argument("--quick", action="store_true", help="the smallest size (a check)")
+    parser.add_argument("--out", type=Path, help="also write the rows to this CSV file")
+    args = parser.parse_args()
+    threads = [1] if args.quick else [1, 2]
+    if args.quick:
+        args.runs, args.rounds, args.warmup = 5, 1, 2
+    peaks = {n: gemm_peak_gflops(n) for n in threads}
+    print(
+        f"deployment paths: batch 1, median of {args.rounds} alternating rounds x {args.runs} runs "
+        f"after {args.warmup} warm-up; peak by GEMM: "
+        + ", ".join(f"{n} thread{'s' if n > 1 else ''} {p:.1f} GFLOP/s" for n, p in peaks.items())
+    )
+    rng = np.random.default_rng(0)
+    if not args.quick:
+        print(f"paper: full width, 224x224, ratio {args.ratio}, random weights (timed only)")
+        unpruned = build_vgg16_fdc(width=1.0).eval()
+        calibration = rng.standard_normal((16, 1, 224, 224)).astype(np.float32)
+        for criterion in CRITERIA:
+            net = pruned_copy(unpruned, criterion, args.ratio, 224)
+            bench_net(criterion, net, 224, calibration, threads, peaks, args, unpruned=unpruned)
+    trained, art = trained_nets(args.params)
+    print("cpu: width 0.125, 32x32, " + ("the trained pruned nets" if trained else "untrained"))
+    for criterion in CRITERIA:
+        if criterion in trained and art is not None:
+            net, meta = trained[criterion]
+            calibration = calibration_images(meta, art)
+            test = test_part(art, meta)
+        elif trained:
+            continue
+        else:
+            net = pruned_copy(build_vgg16_fdc(width=0.125).eval(), criterion, 0.8, 32)
+            calibration, test = rng.standard_normal((16, 1, 32, 32)).astype(np.float32), None
+        bench_net(criterion, net.eval(), 32, calibration, threads, peaks, args, test=test)
+    if args.out is not None:
+        write_text(args.out, pd.DataFrame(ROWS).to_csv(index=False))
+        print(f"rows: {args.out}")
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
