@@ -15,9 +15,10 @@ int8 (static QDQ quantisation, aerofdc.deploy.onnxfile.quantise). Two sizes:
 All paths of one net are timed in alternating rounds in this process (the median of each
 round's median of `--runs` runs after warm-up, then the median over rounds), so their ratios
 hold when the machine's speed drifts. Beside each time: GFLOP/s (2 x Torch-Pruning's MACs per
-pass) as a share of this CPU's peak at that thread count, measured by a GEMM micro-benchmark
-(torch.mm of two 1024 x 1024 fp32 matrices). `--quick`: the cpu size only (untrained nets of
-its width where `make run` has not run), 1 thread, 5 runs, one round, to check that it runs.
+pass) as a share of this CPU's peak at that thread count, measured by micro-benchmarks of dense
+kernels (`peak_gflops`: a 4096^2 GEMM and a VGG-sized 3x3 conv, the best of them). `--quick`:
+the cpu size only (untrained nets of its width where `make run` has not run), 1 thread, 5
+runs, one round, to check that it runs.
 `--out FILE.csv` also writes one row per net, thread count and path (what README's results
 quote: `make bench-deploy` writes reports/deploy.csv).
 """
@@ -53,18 +54,27 @@ Run = Callable[[], object]
 ROWS: list[dict[str, object]] = []  # what --out writes
 
 
-def gemm_peak_gflops(threads: int, n: int = 1024, runs: int = 20) -> float:
-    """The best GFLOP/s of torch.mm on two n x n fp32 matrices at `threads` threads."""
+def peak_gflops(threads: int, runs: int = 10) -> float:
+    """This CPU's peak fp32 GFLOP/s at `threads` threads, as dense kernels reach it: the best of
+    torch.mm on two 4096 x 4096 matrices and a 3x3 conv of 512 to 512 channels on 28 x 28
+    (VGG16's conv4 block at 224 x 224), each the best of `runs`."""
     torch.set_num_threads(threads)
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    for _ in range(3):
-        torch.mm(a, b)
-    best = float("inf")
-    for _ in range(runs):
-        started = time.perf_counter()
-        torch.mm(a, b)
-        best = min(best, time.perf_counter() - started)
-    return 2 * n**3 / best / 1e9
+    a, b = torch.randn(4096, 4096), torch.randn(4096, 4096)
+    conv, x = nn.Conv2d(512, 512, 3, padding=1).eval(), torch.randn(1, 512, 28, 28)
+    kernels = [
+        (lambda: torch.mm(a, b), 2 * 4096**3),
+        (lambda: conv(x), 2 * 512 * 512 * 9 * 28 * 28),
+    ]
+    best = 0.0
+    with torch.inference_mode():
+        for run, flops in kernels:
+            for _ in range(3):
+                run()
+            for _ in range(runs):
+                started = time.perf_counter()
+                run()
+                best = max(best, flops / (time.perf_counter() - started) / 1e9)
+    return best
 
 
 def runners(net: nn.Module, size: int, threads: int, int8: Path, fp32: Path) -> dict[str, Run]:
@@ -238,10 +248,10 @@ def main() -> None:
     threads = [1] if args.quick else [1, 2]
     if args.quick:
         args.runs, args.rounds, args.warmup = 5, 1, 2
-    peaks = {n: gemm_peak_gflops(n) for n in threads}
+    peaks = {n: peak_gflops(n) for n in threads}
     print(
         f"deployment paths: batch 1, median of {args.rounds} alternating rounds x {args.runs} runs "
-        f"after {args.warmup} warm-up; peak by GEMM: "
+        f"after {args.warmup} warm-up; peak by GEMM and conv: "
         + ", ".join(f"{n} thread{'s' if n > 1 else ''} {p:.1f} GFLOP/s" for n, p in peaks.items())
     )
     rng = np.random.default_rng(0)

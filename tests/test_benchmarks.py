@@ -85,7 +85,9 @@ def test_bench_prune_prints_each_criterions_size_and_latency() -> None:
 
 def test_bench_deploy_prints_each_paths_time_and_share_of_the_peak() -> None:
     out = bench("bench_deploy.py", "--quick")
-    assert re.search(rf"^deployment paths: .*peak by GEMM: 1 thread {NUMBER} GFLOP/s$", out, re.M)
+    assert re.search(
+        rf"^deployment paths: .*peak by GEMM and conv: 1 thread {NUMBER} GFLOP/s$", out, re.M
+    )
     assert re.search(r"^cpu: width 0.125, 32x32, ", out, re.M), out
     for path in ("eager", "channels_last", "compile", "ort fp32", "ort int8"):
         rows = re.findall(

@@ -237,3 +237,7 @@ def test_the_deploy_block_shows_each_paths_time_the_fastest_and_its_speedup(tmp_
     assert f"| paper, l2 | 1,387,000 | 2 | {times} | 75× | – (untrained) |" in lines
     assert f"| cpu, l2 | 21,188 | 2 | {times} | – | 88.60 / 88.40 |" in lines
     assert "The unpruned full-width net in torch eager: 150–150 ms." in lines[0]
+    (summary,) = results.deploy_summary(results.Reports(tmp_path))
+    assert "fastest on ort fp32: 2.00 ms, 75× the unpruned net" in summary
+    assert "(the paper: 12.1×), at 45 % of the CPU's measured peak" in summary
+    assert "score -0.20 points against torch" in summary

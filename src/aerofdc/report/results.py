@@ -844,9 +844,10 @@ def deploy(r: Reports) -> list[str]:
             "rounds in one process on this project's 2-core CPU (`reports/deploy.csv`, "
             "`make bench-deploy`): `paper` is the full-width net at 224×224 pruned at ratio 0.898 "
             "(random weights: timed only), `cpu` the cpu profile's trained nets at 32×32. The "
-            "fastest path's share of the CPU's peak (a GEMM micro-benchmark at that thread "
-            "count), its speed-up over the unpruned net in eager in the same process, and the "
-            "trained nets' test accuracy in torch and in ONNX Runtime int8 [%]." + unpruned
+            "fastest path's share of the CPU's peak (the best of a GEMM and a VGG-sized conv "
+            "micro-benchmark at that thread count), its speed-up over the unpruned net in eager "
+            "in the same process, and the trained nets' test accuracy in torch and in ONNX "
+            "Runtime int8 [%]." + unpruned
         ),
         "",
         *_table(
@@ -862,6 +863,37 @@ def deploy(r: Reports) -> list[str]:
             rows,
         ),
     ]
+
+
+def deploy_summary(r: Reports) -> list[str]:
+    """Table 5's speed on this CPU in two sentences (reports/deploy.csv; the full table: deploy)."""
+    t = r.csv("deploy.csv")
+    two = t[t.threads == t.threads.max()]
+    fastest = two.loc[two.groupby(["size", "criterion"]).ms.idxmin()]
+    paper, cpu = fastest[fastest["size"] == "paper"], two[two["size"] == "cpu"]
+    out = []
+    t0, t1 = PAPER_TABLE5["before"][2], PAPER_TABLE5["after"][2]
+    if len(paper):
+        out.append(
+            f"On this project's CPU ({two.threads.iloc[0]} threads, batch 1, `make bench-deploy`), "
+            f"the full-width pruned nets at 224×224 run fastest on "
+            f"{', '.join(sorted(set(paper.path)))}: {_span(paper.ms, '{:.2f}')} ms, "
+            f"{_span(paper.x_unpruned_eager, '{:.0f}')}× the unpruned net in torch eager in the "
+            f"same process (the paper: {t0 / t1:.1f}×), at "
+            f"{_span(100 * paper.share_of_peak, '{:.0f}')} % "
+            "of the CPU's measured peak."
+        )
+    trained = cpu[cpu.torch_test_acc.notna()].drop_duplicates("criterion")
+    if len(trained):
+        change = 100 * (trained.int8_test_acc - trained.torch_test_acc)
+        by_path = cpu.groupby("path").ms.median()
+        out.append(
+            "The cpu profile's trained nets in ONNX Runtime int8 score "
+            f"{_span(change, '{:+.2f}')} points against torch on fold 0's test part; at 32×32 "
+            f"int8 takes {by_path['ort int8']:.3f} ms against fp32's {by_path['ort fp32']:.3f} "
+            "(medians over the criteria). The table: [docs/results.md](docs/results.md#speed)."
+        )
+    return [" ".join(out)]
 
 
 def pareto(r: Reports) -> list[str]:
@@ -1064,6 +1096,7 @@ BLOCKS: dict[str, Callable[[Reports], list[str]]] = {
         fidelity,
         pareto,
         deploy,
+        deploy_summary,
         per_class,
         ablation,
         targets,
