@@ -61,7 +61,8 @@ prune:               # chosen on fold 0's validation part (benchmarks/prune_reci
   # channels. Convs at 0.80 and the classifier at 0.96, the same size (21,188 against 21,145),
   # re-trained to validation accuracy random 85.8 -> 89.1 %, l1 85.4 -> 89.0, l2 86.6 -> 88.8,
   # taylor 86.3 -> 87.4 (parent 89.7; prune_recipe.py --criterion C --ratio 0.8 against
-  # --ratio 0.9 prune.classifier_ratio=null); the budget is met from ratio 0.80 on
+  # prune_recipe.py prune.classifier_ratio=null --criterion C --ratio 0.9); the budget is met
+  # from ratio 0.80 on
 tune:
   trials: 8           # per criterion (paper profile: 20)
   startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
