@@ -42,7 +42,13 @@ from torch import nn
 
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import load_params
-from aerofdc.deploy.onnxfile import OnnxNet, calibration_images, quantise, to_onnx
+from aerofdc.deploy.onnxfile import (
+    OnnxNet,
+    calibration_images,
+    fold_windows,
+    quantise,
+    to_onnx,
+)
 from aerofdc.io import write_text
 from aerofdc.nets.evaluate import count_macs
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters
@@ -83,7 +89,7 @@ def runners(net: nn.Module, size: int, threads: int, int8: Path, fp32: Path) -> 
     last = copy.deepcopy(net).eval().to(memory_format=torch.channels_last)
     x_last = x.contiguous(memory_format=torch.channels_last)
     compiled = torch.compile(copy.deepcopy(net).eval())
-    sessions = {name: OnnxNet(path, threads) for name, path in (("fp32", fp32), ("int8", int8))}
+    ort_fp32, ort_int8 = OnnxNet(fp32, threads), OnnxNet(int8, threads)
 
     def torch_run(model: Callable[[torch.Tensor], torch.Tensor], inp: torch.Tensor) -> Run:
         def run() -> object:
@@ -96,8 +102,8 @@ def runners(net: nn.Module, size: int, threads: int, int8: Path, fp32: Path) -> 
         "eager": torch_run(net.eval(), x),
         "channels_last": torch_run(last, x_last),
         "compile": torch_run(compiled, x),
-        "ort fp32": lambda: sessions["fp32"](x),
-        "ort int8": lambda: sessions["int8"](x),
+        "ort fp32": lambda: ort_fp32(x),
+        "ort int8": lambda: ort_int8(x),
     }
 
 
@@ -145,12 +151,9 @@ def trained_nets(params: str) -> tuple[dict[str, tuple[nn.Module, ModelMeta]], A
 
 
 def test_part(art: Artifacts, meta: ModelMeta) -> tuple[torch.Tensor, np.ndarray]:
-    from aerofdc.data.datamodule import read_folds, read_store
-    from aerofdc.data.folds import windows
-
+    """The model's fold's test part: its images as the net takes them, and their labels."""
     assert meta.splitter is not None and meta.fold is not None  # the pipeline's nets say
-    sdi, labels = read_store(art.sdi)
-    test = windows(read_folds(art.folds, len(sdi)), meta.splitter, meta.fold, "test")
+    sdi, labels, test = fold_windows(meta, art, "test")
     return net_input(np.asarray(sdi[test]), meta), labels[test]
 
 

@@ -118,18 +118,27 @@ def to_onnx(net: nn.Module, example: torch.Tensor, folder: Path) -> Path:
     return raw
 
 
-def calibration_images(meta: ModelMeta, art: Artifacts) -> np.ndarray:
-    """CALIBRATION_WINDOWS training windows of the model's fold (seeded), as its input images."""
+def fold_windows(
+    meta: ModelMeta, art: Artifacts, role: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The SDI store (memory-mapped), its labels, and the sorted indices of the `role` windows
+    ("train", "val", "test") of the fold the model was trained on (its metadata names one)."""
     from aerofdc.data.datamodule import read_folds, read_store
     from aerofdc.data.folds import windows
 
+    assert meta.splitter is not None and meta.fold is not None  # the callers say what is missing
+    sdi, labels = read_store(art.sdi)
+    return sdi, labels, windows(read_folds(art.folds, len(sdi)), meta.splitter, meta.fold, role)
+
+
+def calibration_images(meta: ModelMeta, art: Artifacts) -> np.ndarray:
+    """CALIBRATION_WINDOWS training windows of the model's fold (seeded), as its input images."""
     if meta.splitter is None or meta.fold is None:
         raise InputError(
             "--int8: the model file names no training fold (metadata splitter, fold), so there "
             "are no training windows to calibrate on"
         )
-    sdi, _ = read_store(art.sdi)
-    train = windows(read_folds(art.folds, len(sdi)), meta.splitter, meta.fold, "train")
+    sdi, _, train = fold_windows(meta, art, "train")
     if not len(train):
         raise InputError(f"{art.folds}: no training windows of {meta.splitter} fold {meta.fold}")
     rng = np.random.default_rng(0)
