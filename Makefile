@@ -15,9 +15,12 @@ help: ## list the targets
 	python3 -m pip install --quiet --target .tools uv
 
 .venv/.installed: pyproject.toml uv.lock | $(UV)
-	$(UV) sync --frozen
+	$(UV) sync --frozen --compile-bytecode
 	touch $@
 
+# --compile-bytecode: where PYTHONDONTWRITEBYTECODE is set (it is on this project's machines)
+# Python never caches what it compiles, and every process compiled torch, Lightning and MLflow
+# again: `import lightning` 19.5 s against 6.4 s from the installed bytecode
 install: .venv/.installed ## install uv and every dependency from uv.lock into .venv
 
 # where make params writes (DVC reads params.yaml; the tests write elsewhere)
@@ -72,10 +75,11 @@ lint: install ## ruff (rules and formatting), then mypy, over src, tests, pipeli
 	$(RUN) ruff format --check src tests pipelines benchmarks
 	$(RUN) mypy
 
-# pytest-xdist: TEST_WORKERS processes; the tests of the smoke pipeline's fixtures stay on one
-# (tests/conftest.py groups them), the others take the rest. TEST_WORKERS=0: one process.
+# pytest-xdist: TEST_WORKERS processes, each module's tests on one, handed out in the order
+# tests/conftest.py gives them (--no-loadscope-reorder: not largest first), so that one process
+# builds the smoke pipeline while the other runs the tests that need none. TEST_WORKERS=0: one.
 TEST_WORKERS ?= 2
-PYTEST = $(RUN) pytest -q -n $(TEST_WORKERS) --dist loadgroup
+PYTEST = $(RUN) pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 test: install ## run the test suite (unit tests and a smoke-profile end-to-end run)
 	$(PYTEST)
 

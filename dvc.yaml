@@ -287,6 +287,7 @@ stages:
         - src/aerofdc/nets/latency.py
         - src/aerofdc/nets/model.py
         - src/aerofdc/nets/modelfile.py
+        - src/aerofdc/nets/onnxgraph.py
         - src/aerofdc/nets/train.py
         - src/aerofdc/progress.py
         - src/aerofdc/pruning/__init__.py
@@ -315,6 +316,7 @@ stages:
         - prune.classifier_ratio
         - prune.taylor_batches
         - prune.epochs
+        - prune.patience
         - prune.lr
         - prune.min_channels
         - prune.distill_weight
@@ -326,10 +328,13 @@ stages:
         - tune.startup_trials
         - tune.epochs
         - tune.train_fraction
+        - tune.distill
+        - tune.prefix
         - tune.ratio_min
         - tune.ratio_max
         - tune.param_budget_fraction
         - tune.objective
+        - tune.budget_net
         - tune.seed
         - train
         - cv.folds
@@ -372,6 +377,7 @@ stages:
       - src/aerofdc/nets/latency.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/nets/onnxgraph.py
       - src/aerofdc/nets/table5.py
       - src/aerofdc/progress.py
       - src/aerofdc/pruning/__init__.py
@@ -515,6 +521,7 @@ stages:
       - src/aerofdc/nets/latency.py
       - src/aerofdc/nets/model.py
       - src/aerofdc/nets/modelfile.py
+      - src/aerofdc/nets/onnxgraph.py
       - src/aerofdc/nets/train.py
       - src/aerofdc/progress.py
       - src/aerofdc/report/__init__.py

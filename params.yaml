@@ -172,6 +172,7 @@ prune:
   classifier_ratio: 0.96
   taylor_batches: 10
   epochs: 15
+  patience: null
   lr: 0.006
   min_channels: 4
   distill_weight: 0.9
@@ -182,12 +183,15 @@ prune:
 tune:
   trials: 8
   startup_trials: 4
-  epochs: 4
-  train_fraction: 0.25
+  epochs: 2
+  train_fraction: 1.0
+  distill: false
+  prefix: true
   ratio_min: 0.5
   ratio_max: 0.93
   param_budget_fraction: 0.01033
   objective: pareto
+  budget_net: largest
   storage: sqlite:///optuna.db
   seed: 0
   worker: 0

@@ -42,17 +42,12 @@ from torch import nn
 
 from aerofdc.artifacts import Artifacts
 from aerofdc.config import load_params
-from aerofdc.deploy.onnxfile import (
-    OnnxNet,
-    calibration_images,
-    fold_windows,
-    quantise,
-    to_onnx,
-)
+from aerofdc.deploy.onnxfile import calibration_images, fold_windows, quantise
 from aerofdc.io import write_text
 from aerofdc.nets.evaluate import count_macs
 from aerofdc.nets.model import build_vgg16_fdc, count_parameters
 from aerofdc.nets.modelfile import ModelMeta, load_model_file, net_input
+from aerofdc.nets.onnxgraph import OnnxNet, to_onnx
 from aerofdc.pruning.prune import CRITERIA
 
 PATHS = ("eager", "channels_last", "compile", "ort fp32", "ort int8")

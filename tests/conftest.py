@@ -4,15 +4,17 @@ data, reused by many tests."""
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import os
+import pickle
 import shutil
 import signal
 import subprocess
 import sys
 import time
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -23,22 +25,61 @@ ROOT = Path(__file__).resolve().parents[1]
 AEROFDC = Path(sys.executable).with_name("aerofdc")  # the console script pyproject installs
 # Session fixtures that run the smoke pipeline's stages: a test that uses one is `slow`, as is
 # one marked so that runs the pipeline itself (`make test-fast` leaves those out; `make test`
-# runs everything).
+# runs everything). Each is built once per session, by whichever xdist worker asks first
+# (`built_once`); EVALUATED_FIXTURES are written to by the tests that read them (models
+# registered into their MLflow store), so those tests share one worker.
 PIPELINE_FIXTURES = {"smoke_run", "smoke_trained", "evaluated", "swept", "dvc_repo"}
+EVALUATED_FIXTURES = {"evaluated", "swept"}
+LEAD = "pipeline"  # the group that starts the build of the pipeline fixtures
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups into the node ids
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark the tests of PIPELINE_FIXTURES slow, and group the tests for pytest-xdist (`make
-    test` runs `-n 2 --dist loadgroup`): those of PIPELINE_FIXTURES in one group, so that one
-    worker builds the fixtures once while the others run the rest, each module's other tests in
-    a group of their own, so that its module fixtures are built once too."""
+    """Mark the tests of PIPELINE_FIXTURES slow, and group and order the tests for pytest-xdist
+    (`make test` runs `-n 2 --dist loadgroup --no-loadscope-reorder`, which hands the groups out
+    in this order): each module's tests in a group of their own, so that its module fixtures are
+    built once; the tests of EVALUATED_FIXTURES in one group, LEAD, first, so that one worker
+    starts building the smoke pipeline (14 minutes here) while the other runs the tests that
+    need none; the other modules of the pipeline fixtures last, by then built."""
     for item in items:
-        group = item.nodeid.partition("::")[0]
         if PIPELINE_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
-            group = "pipeline"
-        item.add_marker(pytest.mark.xdist_group(group))
+        item.add_marker(pytest.mark.xdist_group(_group(item)[1]))
+    items.sort(key=lambda item: _group(item)[0])  # stable: files in their order within
+
+
+def _group(item: pytest.Item) -> tuple[int, str]:
+    """The rank of a test's xdist group in the order they are handed out, and the group."""
+    module = item.nodeid.partition("::")[0]
+    fixtures = set(getattr(item, "fixturenames", ()))
+    if EVALUATED_FIXTURES & fixtures:
+        return 0, LEAD
+    if PIPELINE_FIXTURES & fixtures:
+        return 2, f"pipeline {module}"
+    return 1, module
+
+
+def built_once(tmp_path_factory, name: str, build: Callable[[Path], None]) -> Path:
+    """The folder `name` after `build(folder)`, run once per test session: the first xdist
+    worker to ask builds it while another that asks waits on a lock, then both read it (a test
+    that reruns, sweeps or commits works on a copy). Under plain pytest, the session's own."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # the workers' parent
+    folder, built, failed = root / name, root / f"{name}.built", root / f"{name}.failed"
+    with (root / f"{name}.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released as the file closes
+        if failed.exists():
+            pytest.fail(f"{name}, built by another worker, failed:\n{failed.read_text()}")
+        if not built.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir()
+            try:
+                build(folder)
+            except BaseException as error:
+                failed.write_text(str(error))
+                raise
+            built.touch()
+    return folder
 
 
 def missing_tool(reason: str) -> None:
@@ -60,6 +101,21 @@ def postgres():
     server = Postgres().start()
     yield server
     server.stop()
+
+
+@pytest.fixture(autouse=True)
+def _no_store_leaks_into_the_next_test() -> Iterator[None]:
+    """`mlflow.set_tracking_uri` in a test exports MLFLOW_TRACKING_URI, which a later test's
+    tracking.setup in the same worker would take for the user's store."""
+    from aerofdc import tracking
+
+    environment, exported = os.environ.get("MLFLOW_TRACKING_URI"), tracking._exported
+    yield
+    if environment is None:
+        os.environ.pop("MLFLOW_TRACKING_URI", None)
+    else:
+        os.environ["MLFLOW_TRACKING_URI"] = environment
+    tracking._exported = exported
 
 
 def stage_env() -> dict[str, str]:
@@ -109,15 +165,17 @@ def smoke_run(dvc_repo, tmp_path_factory) -> Path:
     """data/ of simulate -> inject -> stack -> augment -> folds (smoke profile) and the flight
     and index map figures: `dvc_repo`'s, with every index map built (augment=all; the smoke
     profile trains two)."""
-    work = tmp_path_factory.mktemp("smoke")
-    for name in UPSTREAM_DATA:
-        shutil.copytree(dvc_repo / "data" / name, work / "data" / name)
-    shutil.copytree(dvc_repo / "reports" / "flights", work / "reports" / "flights")
-    done = run_pipeline_script(
-        "augment", "augment=all", "paths.data=data", "paths.reports=reports", cwd=work
-    )
-    assert done.returncode == 0, f"augment failed:\n{done.stdout}\n{done.stderr}"
-    return work
+
+    def build(work: Path) -> None:
+        for name in UPSTREAM_DATA:
+            shutil.copytree(dvc_repo / "data" / name, work / "data" / name)
+        shutil.copytree(dvc_repo / "reports" / "flights", work / "reports" / "flights")
+        done = run_pipeline_script(
+            "augment", "augment=all", "paths.data=data", "paths.reports=reports", cwd=work
+        )
+        assert done.returncode == 0, f"augment failed:\n{done.stdout}\n{done.stderr}"
+
+    return built_once(tmp_path_factory, "smoke", build)
 
 
 @pytest.fixture(scope="session")
@@ -126,17 +184,19 @@ def smoke_trained(dvc_repo, smoke_run, tmp_path_factory) -> Path:
     `dvc_repo`'s outputs of those stages, and its MLflow store with only their runs (training is
     deterministic, tests/reliability/test_determinism.py, so training again would write the same
     nets, at minutes of the suite's critical path)."""
-    work = tmp_path_factory.mktemp("trained")
-    shutil.copytree(smoke_run / "data", work / "data")
-    shutil.copytree(dvc_repo / "models" / "finetune", work / "models" / "finetune")
-    compare = yaml.safe_load((dvc_repo / "dvc.yaml").read_text())["stages"]["compare"]
-    for out in (next(iter(o)) if isinstance(o, dict) else o for o in compare["outs"]):
-        copy = shutil.copytree if (dvc_repo / out).is_dir() else shutil.copy
-        (work / out).parent.mkdir(parents=True, exist_ok=True)
-        copy(dvc_repo / out, work / out)
-    shutil.copy(dvc_repo / "mlflow.db", work / "mlflow.db")
-    _keep_only_runs_of(work / "mlflow.db", {"finetune", "compare"})
-    return work
+
+    def build(work: Path) -> None:
+        shutil.copytree(smoke_run / "data", work / "data")
+        shutil.copytree(dvc_repo / "models" / "finetune", work / "models" / "finetune")
+        compare = yaml.safe_load((dvc_repo / "dvc.yaml").read_text())["stages"]["compare"]
+        for out in (next(iter(o)) if isinstance(o, dict) else o for o in compare["outs"]):
+            copy = shutil.copytree if (dvc_repo / out).is_dir() else shutil.copy
+            (work / out).parent.mkdir(parents=True, exist_ok=True)
+            copy(dvc_repo / out, work / out)
+        shutil.copy(dvc_repo / "mlflow.db", work / "mlflow.db")
+        _keep_only_runs_of(work / "mlflow.db", {"finetune", "compare"})
+
+    return built_once(tmp_path_factory, "trained", build)
 
 
 def _keep_only_runs_of(store: Path, stages: set[str]) -> None:
@@ -156,11 +216,14 @@ def _keep_only_runs_of(store: Path, stages: set[str]) -> None:
 @pytest.fixture(scope="session")
 def evaluated(smoke_trained, tmp_path_factory) -> Path:
     """A copy of `smoke_trained` after prune (a fixed ratio, all four criteria) and evaluate."""
-    work = copy_run(smoke_trained, tmp_path_factory.mktemp("evaluate"))
-    for stage, extra in (("prune", ["prune.ratio=0.5"]), ("evaluate", [])):
-        done = run_pipeline_script(stage, *extra, cwd=work)
-        assert done.returncode == 0, done.stdout + done.stderr
-    return work
+
+    def build(work: Path) -> None:
+        copy_run(smoke_trained, work)
+        for stage, extra in (("prune", ["prune.ratio=0.5"]), ("evaluate", [])):
+            done = run_pipeline_script(stage, *extra, cwd=work)
+            assert done.returncode == 0, done.stdout + done.stderr
+
+    return built_once(tmp_path_factory, "evaluate", build)
 
 
 def dvc(work: Path, *args: str, extra_env: dict[str, str] | None = None) -> str:
@@ -189,20 +252,28 @@ def dvc_repo(tmp_path_factory) -> Path:
     works on a copy (`copy_repo`)."""
     from aerofdc.config import RECORD_READS, params_yaml
 
-    work = tmp_path_factory.mktemp("dvc") / "repo"
-    work.mkdir()
-    # .gitignore too: as in the project, DVC then writes no .gitignore into data/ or models/
-    # (one there would change the hash of a directory a later stage depends on in a clone)
-    project = ("dvc.yaml", "conf", "src", "pipelines", ".dvc/config", ".dvcignore", ".gitignore")
-    for item in project:
-        target = work / item
-        target.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if (ROOT / item).is_dir() else shutil.copy)(ROOT / item, target)
-    (work / "params.yaml").write_text(params_yaml("smoke"))
-    subprocess.run(["git", "init", "-q"], cwd=work, check=True)
-    first = dvc(work, "repro", extra_env={RECORD_READS: str(work / "reads")})
-    (work / "first_repro.log").write_text(first)
-    return work
+    def build(work: Path) -> None:
+        # .gitignore too: as in the project, DVC then writes no .gitignore into data/ or models/
+        # (one there would change the hash of a directory a later stage depends on in a clone)
+        project = (
+            "dvc.yaml",
+            "conf",
+            "src",
+            "pipelines",
+            ".dvc/config",
+            ".dvcignore",
+            ".gitignore",
+        )
+        for item in project:
+            target = work / item
+            target.parent.mkdir(parents=True, exist_ok=True)
+            (shutil.copytree if (ROOT / item).is_dir() else shutil.copy)(ROOT / item, target)
+        (work / "params.yaml").write_text(params_yaml("smoke"))
+        subprocess.run(["git", "init", "-q"], cwd=work, check=True)
+        first = dvc(work, "repro", extra_env={RECORD_READS: str(work / "reads")})
+        (work / "first_repro.log").write_text(first)
+
+    return built_once(tmp_path_factory, "repo", build)
 
 
 # the sweep `swept` runs: finetune's folds 0 and 1 (one epoch) in parallel, and a bad fold
@@ -213,11 +284,16 @@ SWEEP = ["hydra/launcher=parallel", "augment=all_tile", "train.epochs=1", "cv.fo
 def swept(evaluated, tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
     """A copy of `evaluated` after a Hydra multirun (SWEEP) into the same MLflow store, and
     the multirun's result (it exits 2: one member fails)."""
-    work = copy_run(evaluated, tmp_path_factory.mktemp("swept"))
-    done = run_pipeline_script(
-        "finetune", *SWEEP, f"hydra.sweep.dir={work / 'multirun'}", cwd=work, multirun=True
-    )
-    return work, done
+
+    def build(work: Path) -> None:
+        copy_run(evaluated, work)
+        done = run_pipeline_script(
+            "finetune", *SWEEP, f"hydra.sweep.dir={work / 'multirun'}", cwd=work, multirun=True
+        )
+        (work / "sweep.pickle").write_bytes(pickle.dumps(done))
+
+    work = built_once(tmp_path_factory, "swept", build)
+    return work, pickle.loads((work / "sweep.pickle").read_bytes())
 
 
 def copy_repo(source: Path, target: Path) -> Path:

@@ -189,6 +189,8 @@ def test_metrics_and_figures_are_written(evaluated):
     reports = evaluated / "reports"
     metrics = json.loads((reports / "metrics.json").read_text())
     assert metrics["best_criterion"] in ("random", "l1", "l2", "taylor") and "unpruned" in metrics
+    for name in ("random", "l1", "l2", "taylor"):  # each pruned net in ONNX Runtime too
+        assert metrics[name]["onnx_latency_ms"] > 0
     for name in ("unpruned", "random", "l1", "l2", "taylor"):
         assert (reports / "confusion" / f"{name}.png").stat().st_size > 10_000
     assert (reports / "feature_maps.png").stat().st_size > 10_000

@@ -99,3 +99,24 @@ def test_int8_is_calibrated_on_the_models_training_windows(evaluated, tmp_path, 
     log = write_log(flight_table(120, 10, 5), tmp_path / "flight.csv")
     assert main(["detect", str(log), "--model", str(int8), "--out", str(tmp_path / "p.csv")]) == 0
     assert len(pd.read_csv(tmp_path / "p.csv")) == 91
+
+
+def test_the_int8_copy_keeps_the_convs_under_16_channels_in_fp32(tmp_path):
+    # 1/8 width: convs of 8, 8, 16, 16, 32, ... channels; ONNX Runtime's int8 convs lose to its
+    # fp32 ones below 16 (aerofdc.deploy.onnxfile.INT8_MIN_CHANNELS)
+    import torch
+
+    from aerofdc.deploy.onnxfile import narrow_convs, quantise
+    from aerofdc.nets.onnxgraph import to_onnx
+
+    torch.manual_seed(0)
+    net = build_vgg16_fdc(width=0.125).eval()
+    raw = to_onnx(net, torch.zeros(2, 1, 32, 32), tmp_path)
+    convs = [n.name for n in onnx.load(str(raw)).graph.node if n.op_type == "Conv"]
+    assert narrow_convs(raw) == convs[:2]
+    images = np.random.default_rng(0).random((8, 1, 32, 32), dtype=np.float32)
+    nodes = onnx.load(str(quantise(raw, tmp_path, images))).graph.node
+    # a quantised conv reads its weight through a DequantizeLinear; the narrow ones read floats
+    made = {o: n.op_type for n in nodes for o in n.output}
+    weight_source = [made.get(n.input[1], "initializer") for n in nodes if n.op_type == "Conv"]
+    assert weight_source == ["initializer"] * 2 + ["DequantizeLinear"] * (len(convs) - 2)

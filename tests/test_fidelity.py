@@ -65,6 +65,7 @@ def test_rho_per_criterion_and_a_new_trial_recipe_reruns_the_trials_only(tmp_pat
                     "prune.criteria=[l1,random]",
                     "prune.epochs=2",
                     f"tune.epochs={trial_epochs}",
+                    "tune.prefix=false",  # a short trial of its own
                     "tune.train_fraction=0.5",  # else a 2-epoch trial is the full re-training
                     "runtime.threads=1",
                 ],
@@ -95,3 +96,28 @@ def test_rho_per_criterion_and_a_new_trial_recipe_reruns_the_trials_only(tmp_pat
     recipe = "2 epochs on 0.5 of the training windows"
     assert set(again.trial_recipe) == {recipe}
     assert list(pd.read_csv(art.report("fidelity", "table")).trial_recipe.unique()) == [recipe]
+
+
+def test_the_full_re_training_ranks_from_the_first_epoch_whose_ranking_then_holds():
+    from aerofdc.report.fidelity import early_ranking
+
+    # three ratios: epoch 1 ranks them backwards, epoch 2 right, epoch 3 swaps two, 4 right
+    curves = [[0.1, 0.6, 0.7, 0.9], [0.2, 0.5, 0.8, 0.8], [0.3, 0.4, 0.5, 0.7]]
+    assert early_ranking(curves) == (4.0, 1.0)  # epoch 2 ranks right, but 3 does not
+    curves[1][2] = 0.6
+    assert early_ranking(curves) == (2.0, 1.0)
+    assert all(np.isnan(early_ranking([])))
+
+
+def test_early_stopping_ends_a_curve_once_it_has_not_risen_for_the_patience():
+    from aerofdc.report.fidelity import early_stopping, patience_table
+
+    rising, plateau = [0.1, 0.2, 0.3, 0.4, 0.5], [0.5, 0.6, 0.6, 0.55, 0.7]
+    assert early_stopping([rising], 1) == (0, 0, 0.0)
+    # patience 2: the plateau ends after epoch 4 (two epochs below 0.6), losing 0.7 - 0.55
+    stopped, saved, lost = early_stopping([rising, plateau], 2)
+    assert (stopped, saved) == (1, 1) and lost == pytest.approx(0.15)
+    assert early_stopping([plateau], 3) == (0, 0, 0.0)
+    table = patience_table({"a": [rising], "b": [plateau]})
+    assert list(table.patience) == [1, 2, 3, 4, 5] and set(table.retrainings) == {2}
+    assert list(table.stopped_early) == [1, 1, 0, 0, 0]

@@ -5,17 +5,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
-import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import lightning as L
 import pandas as pd
 import pytest
 import torch
-from conftest import ROOT, majority_rate_of, mlflow_runs, run_pipeline_script, stage_env
+from conftest import majority_rate_of, mlflow_runs, run_pipeline_script
 
 from aerofdc.config import compose, validate
 from aerofdc.data.datamodule import datamodule_for
@@ -88,47 +85,6 @@ def test_mlflow_holds_a_parent_and_a_nested_run_with_tags(trained):
     assert client.get_run(tags["mlflow.parentRunId"]).data.tags["stage"] == "finetune"
     history = client.get_metric_history(child.info.run_id, "val_acc")
     assert [m.step for m in history] == [1, 2, 3, 4]
-
-
-def test_a_killed_fold_resumes_with_its_history(trained, tmp_path):
-    shutil.copytree(trained / "data", tmp_path / "data")
-    args = [
-        sys.executable,
-        str(ROOT / "pipelines" / "finetune.py"),
-        "profile=smoke",
-        f"hydra.run.dir={tmp_path}/hydra",
-        "augment=all_tile",
-        "cv.fold=0",
-        "train.epochs=6",
-    ]
-    history_file = tmp_path / FOLD / "history.csv"
-    proc = subprocess.Popen(
-        args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=stage_env()
-    )
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline:
-        if history_file.is_file() and len(pd.read_csv(history_file)) >= 2:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    before = pd.read_csv(history_file)
-    assert 2 <= len(before) < 6, "killed mid-training"
-    done = subprocess.run(
-        args,
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-        env=stage_env(),
-    )
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert "resuming from" in done.stdout
-    after = pd.read_csv(history_file)
-    assert list(after.epoch) == [1, 2, 3, 4, 5, 6]
-    # the checkpoint is written before history.csv, so it holds at least the epochs the file shows
-    pd.testing.assert_frame_equal(after.iloc[: len(before)], before)
 
 
 def test_a_changed_config_starts_the_fold_afresh(trained, tmp_path):

@@ -26,7 +26,7 @@ from aerofdc.nets.model import init_weights, vgg16_fdc_of
 from aerofdc.nets.modelfile import ModelMeta, save_model_file
 from aerofdc.nets.train import FdcModule, make_trainer
 from aerofdc.pruning.prune import CRITERIA
-from aerofdc.pruning.retrain import prune_and_finetune
+from aerofdc.pruning.retrain import prune_and_finetune, pruned_parent, trial_finetune, trial_seed
 
 PER_CLASS = {"train": 100, "val": 8, "test": 16}  # windows of each class in each part
 EPOCHS = 6  # the smoke profile's 30 would cost 5x as long for nothing more to learn here
@@ -76,6 +76,7 @@ class Learnt:
     history: list[dict[str, float]]
     model_file: Path  # the trained net, as finetune saves it
     floor: float  # the test part's majority-class rate
+    cfg_overrides: list[str]  # what cfg was composed with over the smoke profile
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +118,7 @@ def learnt(tmp_path_factory) -> Learnt:
             fold=0,
         ),
     )
-    return Learnt(cfg, datamodule, module.history, model_file, floor)
+    return Learnt(cfg, datamodule, module.history, model_file, floor, overrides)
 
 
 def test_the_smoke_net_learns_a_separable_sdi_task(learnt):
@@ -142,3 +143,19 @@ def test_a_pruned_retrained_net_keeps_most_of_its_parents_accuracy(learnt, crite
         f"{how}: test acc {pruned:.3f}, the parent's {parent:.3f} (majority class "
         f"{learnt.floor:.3f}); it must keep {SHARE:.0%} of it"
     )
+
+
+def test_a_prefix_trial_scores_what_the_full_retraining_scores_after_as_many_epochs(learnt):
+    # tune.prefix: the trial is the start of prune's re-training of the same net, so it ranks
+    # the ratios as that re-training ranks them after tune.epochs (make fidelity's
+    # full_ranks_from_epoch), distilled as it is, the parent's answers shared between the two
+    overrides = ["tune.prefix=true", "tune.epochs=2", "prune.epochs=3", "prune.distill_weight=0.5"]
+    cfg = validate(compose("smoke", [*learnt.cfg_overrides, *overrides]))
+    net = pruned_parent(cfg, "random", RATIO, learnt.model_file, learnt.datamodule, trial_seed(cfg))
+    trial = trial_finetune(cfg, net, learnt.datamodule, learnt.model_file)
+    _, full = prune_and_finetune(
+        cfg, "random", RATIO, learnt.model_file, learnt.datamodule, 3, cfg.train.seed
+    )
+    assert [row["epoch"] for row in trial] == [1, 2] and len(full) == 3
+    assert [row["val_acc"] for row in trial] == [row["val_acc"] for row in full[:2]]
+    assert [row["train_loss"] for row in trial] == [row["train_loss"] for row in full[:2]]

@@ -128,7 +128,7 @@ def test_install_fetches_uv_when_it_is_not_on_the_path_then_syncs_the_lock():
         text=True,
         check=True,
     ).stdout.splitlines()
-    sync = [".tools/bin/uv sync --frozen", "touch .venv/.installed"]
+    sync = [".tools/bin/uv sync --frozen --compile-bytecode", "touch .venv/.installed"]
     if not (ROOT / ".tools/bin/uv").exists():
         sync.insert(0, "python3 -m pip install --quiet --target .tools uv")
     assert out == sync
@@ -163,8 +163,11 @@ def test_run_and_generalize_reproduce_their_stage_on_the_profile(target, profile
         ("ablate", [f"{RUN} python -m aerofdc.studies.ablation"]),
         ("fidelity", [f"{RUN} python -m aerofdc.studies.fidelity"]),
         ("results", [f"{RUN} python -m aerofdc.report.results"]),
-        ("test", [f"{RUN} pytest -q -n 2 --dist loadgroup"]),
-        ("test-fast", [f'{RUN} pytest -q -n 2 --dist loadgroup -m "not slow"']),
+        ("test", [f"{RUN} pytest -q -n 2 --dist loadgroup --no-loadscope-reorder"]),
+        (
+            "test-fast",
+            [f'{RUN} pytest -q -n 2 --dist loadgroup --no-loadscope-reorder -m "not slow"'],
+        ),
         (
             "lint",
             [

@@ -1,6 +1,8 @@
 """Pruning: the paper's Taylor criterion (Eq. 17) against an explicit computation, and the
 structured pruning of VGG16-FDC by every criterion."""
 
+from typing import Any
+
 import pytest
 import torch
 from torch import nn
@@ -240,3 +242,107 @@ def test_distillation_adds_the_teachers_softened_answers_to_the_loss():
     # at weight 0 it is plain cross-entropy
     plain = DistilledModule(net, Train(), teacher, weight=0.0, t=4.0)
     assert plain.training_loss(images, logits, labels).item() == pytest.approx(ce.item())
+
+
+@pytest.mark.parametrize(
+    ("setting", "weight", "taught", "schedule", "stop"),
+    [
+        ("tune.distill=false tune.prefix=false", 0.9, False, 3, None),
+        ("tune.distill=true tune.prefix=false", 0.9, True, 3, None),
+        ("tune.distill=true tune.prefix=false", 0.0, False, 3, None),
+        # the start of prune's re-training: its 5 epochs' schedule, stopped after the trial's 3
+        ("tune.prefix=true", 0.9, True, 5, 3),
+        ("tune.prefix=true", 0.0, False, 5, 3),
+    ],
+)
+def test_a_trial_distils_the_parent_only_with_tune_distill_or_prefix(
+    tmp_path, monkeypatch, setting, weight, taught, schedule, stop
+):
+    from aerofdc.config import compose, validate
+    from aerofdc.nets.modelfile import ModelMeta, save_model_file
+    from aerofdc.pruning import retrain
+
+    overrides = [
+        *setting.split(),
+        f"prune.distill_weight={weight}",
+        "tune.epochs=3",
+        "prune.epochs=5",
+    ]
+    cfg = validate(compose("smoke", overrides))
+    parent = tmp_path / "parent.pt"
+    save_model_file(parent, build_vgg16_fdc(width=0.0625), ModelMeta("all_tile", 32, 0.4, 0.2))
+    seen: dict[str, Any] = {}
+
+    def finetune_pruned(cfg, net, datamodule, epochs, teacher=None, stop_after=None):
+        seen.update(epochs=epochs, teacher=teacher, stop_after=stop_after)
+        return [{"val_acc": 0.5}]
+
+    monkeypatch.setattr(retrain, "finetune_pruned", finetune_pruned)
+    no_data: Any = None  # finetune_pruned, replaced, reads none
+    assert retrain.trial_finetune(cfg, nn.Linear(2, 2), no_data, parent) == [{"val_acc": 0.5}]
+    assert seen["epochs"] == schedule and seen["stop_after"] == stop
+    assert isinstance(seen["teacher"], retrain.Teacher) == taught
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        (["tune.train_fraction=0.5"], "tune.train_fraction"),
+        (["tune.distill=true"], "tune.distill"),
+        (["tune.epochs=6"], "tune.epochs"),
+    ],
+)
+def test_a_prefix_trial_refuses_settings_that_are_not_the_full_retrainings(overrides, key):
+    from aerofdc.config import compose, validate
+    from aerofdc.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"^{key}: "):
+        validate(compose("smoke", ["tune.prefix=true", "prune.epochs=5", *overrides]))
+
+
+@pytest.mark.parametrize(("patience", "stop_after"), [(None, None), (3, None), (3, 2), (None, 2)])
+def test_a_retraining_stops_early_with_prune_patience_and_a_trial_after_its_epochs(
+    monkeypatch, patience, stop_after
+):
+    from lightning.pytorch.callbacks import EarlyStopping
+
+    from aerofdc.config import compose, validate
+    from aerofdc.pruning import retrain
+
+    setting = "null" if patience is None else patience
+    cfg = validate(compose("smoke", [f"prune.patience={setting}"]))
+    seen: dict[str, Any] = {}
+
+    def fit(module, datamodule, runtime, epochs, callbacks=(), progress=True):
+        seen.update(epochs=epochs, callbacks=list(callbacks))
+        return module
+
+    monkeypatch.setattr(retrain, "fit", fit)
+    no_data: Any = None  # fit, replaced, reads none
+    retrain.finetune_pruned(cfg, nn.Linear(2, 2), no_data, 7, stop_after=stop_after)
+    early = [c for c in seen["callbacks"] if isinstance(c, EarlyStopping)]
+    cut = [c.epochs for c in seen["callbacks"] if isinstance(c, retrain.StopAfter)]
+    assert seen["epochs"] == 7 and cut == ([] if stop_after is None else [stop_after])
+    # a trial is the start of the schedule, cut by its epochs alone
+    assert len(early) == (patience is not None and stop_after is None)
+    assert all(c.patience == patience and c.monitor == "val_acc" for c in early)
+
+
+def test_the_budget_net_is_the_most_accurate_or_the_largest_trial_inside_the_budget():
+    import pandas as pd
+
+    from aerofdc.pruning.study import budget_trial
+
+    table = pd.DataFrame(
+        {
+            "trial": [0, 1, 2, 3, 4],
+            "parameters": [21_000, 12_000, 9_000, 40_000, 21_000],
+            "val_acc": [0.48, 0.49, 0.49, 0.70, 0.48],
+            "within_budget": [True, True, True, False, True],
+            "same_net_as": [pd.NA, pd.NA, pd.NA, pd.NA, 0],
+        }
+    )
+    accurate, largest = budget_trial(table, "accurate"), budget_trial(table, "largest")
+    assert accurate is not None and accurate.trial == 2  # 0.49, then the smaller
+    assert largest is not None and largest.trial == 0  # not 3 (over the budget), 4 (a repeat)
+    assert budget_trial(table[table.trial == 3], "largest") is None

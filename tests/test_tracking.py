@@ -63,3 +63,20 @@ def test_mlflow_runs_and_artifacts_land_in_the_project_not_the_copy(experiment_c
     assert (project / "mlflow.db").is_file() and not (copy / "mlflow.db").exists()
     assert artifacts.startswith((project.resolve() / "mlruns").as_uri())
     assert list((project / "mlruns").rglob("note.txt")) and not (copy / "mlruns").exists()
+
+
+def test_a_second_setup_goes_to_its_own_store_unless_the_user_set_one(tmp_path, monkeypatch):
+    # set_tracking_uri exports MLFLOW_TRACKING_URI: the first setup's store must not stick
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    saved = mlflow.get_tracking_uri()
+    first, second, user = (f"sqlite:///{tmp_path / name}.db" for name in ("a", "b", "user"))
+    try:
+        for uri in (first, second):
+            tracking.setup(uri, "aerofdc")
+            assert mlflow.get_tracking_uri() == uri
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", user)
+        for uri in (first, second):
+            tracking.setup(uri, "aerofdc")
+            assert mlflow.get_tracking_uri() == user
+    finally:
+        mlflow.set_tracking_uri(saved)

@@ -49,9 +49,10 @@ cv:
 prune:               # chosen on fold 0's validation part (benchmarks/prune_recipe.py)
   epochs: 15          # 5 epochs fall far short; 25 still gain, at 5/3 of the time
   lr: 6.0e-3          # 3x train.lr: better than 2e-3 at 15 epochs
-  distill_weight: 0.9       # distilling the parent helped every criterion at ratio 0.9 (each
-  distill_temperature: 4.0  # --criterion of benchmarks/prune_recipe.py --also
-  # prune.distill_weight=0); 10 distilled epochs fell short of 15 undistilled
+  distill_weight: 0.9       # under one ratio for every layer distilling helped every criterion
+  distill_temperature: 4.0  # at ratio 0.9; under this allocation three of four (validation,
+  # distilled / not, at 0.8: random 89.1 / 88.1, l1 89.0 / 87.5, l2 88.8 / 87.6, taylor 87.4 /
+  # 87.9; docs/results.md); 10 distilled epochs fell short of 15 undistilled
   near_retrains: 1     # the near net's search checks only the net at near_share (10 %) of the
   # parent's parameters: each re-training costs about 2 minutes of make run's 30 (schema: 3)
   # min_channels: 4 (the schema's default): Torch-Pruning's plain uniform ratio would leave the
@@ -66,8 +67,17 @@ prune:               # chosen on fold 0's validation part (benchmarks/prune_reci
 tune:
   trials: 8           # per criterion (paper profile: 20)
   startup_trials: 4   # then 4 TPE trials (with Optuna's 10 the 8 trials would all be random)
-  epochs: 4           # on a quarter of the windows: trials of 2 epochs ranked the ratios
-  train_fraction: 0.25  # worse (make fidelity FIDELITY=tune.epochs=2)
+  prefix: true        # a trial is the first tune.epochs of prune's own re-training of its net
+  epochs: 2           # (make fidelity: rank correlation with the full re-training, random / l1 /
+  # l2 / taylor, 0.94 / 0.94 / 1.00 / 0.94, about 20 s a trial). Short trials of their own
+  # ranked worse: 4 epochs on a quarter of the windows 0.77 / 0.77 / 1.00 / 1.00 (6 s), the same
+  # distilled 0.66 / 0.83 / 0.83 / 0.94, 8 epochs (random, l1) 0.71 / 1.00, half the windows
+  # 0.60 / 0.54
+  budget_net: largest # inside the budget the trials cannot tell neighbours apart: l2's put
+  # 12,786 parameters 0.2 point above 21,188 after 2 epochs, which re-trained in full reach 86.1
+  # and 88.8 %; the epoch-2 scores of two ratios disagree with their finished order by up to 16
+  # points (make fidelity's curves), while the finished re-trainings gain with size at every
+  # criterion (one pair of neighbours within 0.3 point)
   ratio_max: 0.93     # the Pareto search spans ratio 0.5-0.93, 90,294 to 6,490 parameters: past
   # 0.93 every conv is at min_channels and every ratio the same net (the schema's 0.97 spent 4
   # of random's 8 trials there)

@@ -40,6 +40,7 @@ prune:
   # 0), so that the smoke run takes that path (and DVC's record of what prune reads holds it)
   near_retrains: 1
 tune:
+  prefix: true        # as the cpu profile: a trial is the start of prune's re-training
   trials: 2
   startup_trials: 1   # then one TPE trial, so the smoke run exercises TPE
   epochs: 1

@@ -40,6 +40,7 @@ REPORTS["fidelity"] = {
     "table": "prune/fidelity.csv",
     "points": "prune/fidelity_points.csv",
     "figure": "prune/fidelity.png",
+    "patience": "prune/patience.csv",
 }
 REPORTS["generalize"] = {
     "markdown": "generalization.md",

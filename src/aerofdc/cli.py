@@ -183,6 +183,7 @@ def evaluate_log(args: argparse.Namespace) -> None:
         "macro_f1",
         "detection_rate",
         "median_delay_s",
+        "p90_delay_s",
         "max_delay_s",
         "false_alarms_per_hour",
         "isolation_accuracy",
@@ -227,7 +228,7 @@ def calibrate(args: argparse.Namespace) -> None:
         print(
             f"  {name}: {rates['k']:.0f} of {rates['n']:.0f} windows, P(fault) >= "
             f"{rates['threshold']:.2f}: {rates['detection_rate']:.1%} of the faults detected, "
-            f"median delay {rates['median_delay_s']:.1f} s, "
+            f"median delay {rates['median_delay_s']:.1f} s (p90 {rates['p90_delay_s']:.1f}), "
             f"{rates['false_alarms_per_hour']:.2f} false alarms per fault-free hour"
         )
     if not result.within_limit:

@@ -36,6 +36,7 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 DEFAULT_PROFILE = "cpu"
 PROFILES = ("smoke", "cpu", "paper")
 TUNE_OBJECTIVES = ("accuracy", "pareto")
+BUDGET_NETS = ("accurate", "largest")  # tune.budget_net
 # the two pruned nets per criterion the prune stage keeps (issue "Table 5 as a study"): budget,
 # the most accurate inside the paper's parameter budget; near, the smallest near the parent's
 # accuracy (prune.near_points)
@@ -284,13 +285,16 @@ class Prune:
     taylor_batches: int = setting(10, check=at_least(1))
     # fine-tuning after pruning, on the same fold's training part
     epochs: int = setting(10, check=at_least(1))
+    # ...ended once validation accuracy has not risen for this many epochs (Lightning's
+    # EarlyStopping; make fidelity's reports/prune/patience.csv replays it); null: every epoch
+    patience: int | None = setting(None, check=at_least(1, null=True))
     # lr of that fine-tuning and of the tuning trials; null: train.lr
     lr: float | None = setting(None, check=above(0, null=True))
     # every pruned layer keeps at least this many (binds only in narrow nets)
     min_channels: int = setting(4, check=at_least(1))
     # that fine-tuning learns from the unpruned parent too (knowledge distillation, Hinton et
     # al. 2015): loss (1 - w) cross-entropy + w T^2 KL(parent || net) at temperature T; 0: off.
-    # Tuning trials train without it
+    # Tuning trials distil with tune.prefix or tune.distill
     distill_weight: float = setting(0.0, check=fraction(open_high=False))
     distill_temperature: float = setting(4.0, check=above(0))
     # the `near` net: the smallest net whose re-training on fold 0 comes within this many points
@@ -313,15 +317,23 @@ class Tune:
     epochs: int = setting(2, check=at_least(1))
     # share of fold 0's training windows a trial fine-tunes on (seeded subset)
     train_fraction: float = setting(1.0, check=fraction(open_low=True, open_high=False))
+    # a trial distils the parent as prune's re-training does (prune.distill_weight > 0 only)
+    distill: bool = False
+    # a trial is the start of prune's own re-training of its net, stopped after tune.epochs:
+    # prune.epochs' learning-rate schedule, prune's distillation, all the training windows, the
+    # stage's fold-0 seed (tune.train_fraction and tune.distill then keep their defaults)
+    prefix: bool = False
     # the range of pruning ratios searched (the share kept, 1 - ratio, drawn log-uniformly)
     ratio_min: float = 0.50
     ratio_max: float = 0.97
     # the paper's 1,387,333 of 134,300,362 parameters
     param_budget_fraction: float = setting(0.01033, check=fraction(open_low=True, open_high=False))
     # pareto: validation accuracy up and parameters down, the whole size-accuracy front searched;
-    # accuracy: validation accuracy alone, trials over the budget infeasible. Either way the net
-    # re-trained is the most accurate trial inside the budget
+    # accuracy: validation accuracy alone, trials over the budget infeasible
     objective: str = "pareto"
+    # the trial inside the budget that prune re-trains: accurate, the most accurate (then the
+    # smaller); largest, the one with the most parameters (then the more accurate)
+    budget_net: str = "accurate"
     # kept outside DVC's outputs; a PostgreSQL URL shares a study
     storage: str = setting("sqlite:///optuna.db", runtime=True)
     seed: int = 0
@@ -570,6 +582,19 @@ def _validate_training(cfg: Config) -> None:
         "tune.objective",
         f"unknown {tu.objective!r}; known: {', '.join(TUNE_OBJECTIVES)}",
     )
+    check(
+        tu.budget_net in BUDGET_NETS,
+        "tune.budget_net",
+        f"unknown {tu.budget_net!r}; known: {', '.join(BUDGET_NETS)}",
+    )
+    if tu.prefix:  # the start of prune's re-training: its windows, its distillation, its length
+        check(tu.train_fraction == 1, "tune.train_fraction", "must be 1 with tune.prefix: true")
+        check(not tu.distill, "tune.distill", "with tune.prefix: true the trial distils as prune")
+        check(
+            tu.epochs <= cfg.prune.epochs,
+            "tune.epochs",
+            f"with tune.prefix: true, at most prune.epochs ({cfg.prune.epochs})",
+        )
     check(
         cfg.prune.near_share > tu.param_budget_fraction,
         "prune.near_share",

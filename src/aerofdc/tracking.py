@@ -90,10 +90,22 @@ def configured_tracking(params: Path = Path("params.yaml")) -> Tracking:
     return load_params(params).tracking if params.is_file() else Tracking()
 
 
+# set_tracking_uri exports the store as MLFLOW_TRACKING_URI (for subprocesses): the store setup
+# last chose, and whether it was the user's MLFLOW_TRACKING_URI, so that a later setup in the same
+# process (tests, `make ablate`) still tells the user's variable from this process's own export
+_exported: tuple[str | None, bool] = (None, False)
+
+
+def _user_uri() -> str | None:
+    environment = os.environ.get("MLFLOW_TRACKING_URI")
+    exported, from_user = _exported
+    return environment if environment and (environment != exported or from_user) else None
+
+
 def tracking_uri(configured: str) -> str:
-    """The store runs go to: MLFLOW_TRACKING_URI when set, else `configured` (`tracking.uri`),
-    through store_uri."""
-    return store_uri(os.environ.get("MLFLOW_TRACKING_URI") or configured)
+    """The store runs go to: the user's MLFLOW_TRACKING_URI when set, else `configured`
+    (`tracking.uri`), through store_uri."""
+    return store_uri(_user_uri() or configured)
 
 
 # A tracking server's first answer is awaited this long, with this many retries, backing off
@@ -126,8 +138,11 @@ def _first_contact(uri: str) -> Iterator[None]:
 
 def setup(uri: str, experiment: str) -> str:
     """Point MLflow at the store and the experiment (made if missing); its id."""
+    global _exported
+    from_user = _user_uri() is not None
     uri = tracking_uri(uri)
     mlflow.set_tracking_uri(uri)
+    _exported = (uri, from_user)
     with _first_contact(uri):
         return _experiment(uri, experiment)
 

@@ -6,8 +6,8 @@ in Python, the same code for a model file and a graph (aerofdc.logs.detect). The
 metadata (augmentation method, image size, normalisation, class names, decision rule, where it
 was trained) rides along as the graph's metadata property `aerofdc`, JSON. With `--int8` a
 statically quantised copy is written beside it (ONNX Runtime's quantisation tools, QDQ, int8
-weights per channel), its activation ranges calibrated on training windows of the model's own
-fold — never its test part.
+weights per channel, the narrow convs kept fp32), its activation ranges calibrated on training
+windows of the model's own fold — never its test part.
 """
 
 from __future__ import annotations
@@ -27,29 +27,17 @@ from aerofdc.artifacts import Artifacts
 from aerofdc.errors import InputError
 from aerofdc.io import atomic_file
 from aerofdc.nets.modelfile import ModelMeta, net_input
+from aerofdc.nets.onnxgraph import INPUT, OnnxNet, to_onnx
 
 META_KEY = "aerofdc"  # the metadata property holding ModelMeta as JSON
-INPUT, OUTPUT = "image", "logits"
 CALIBRATION_WINDOWS = 256  # training windows the int8 activation ranges are measured on
 CALIBRATION_BATCH = 32
-
-
-class OnnxNet(nn.Module):
-    """An exported graph run by ONNX Runtime, called as the torch net is (images -> logits)."""
-
-    def __init__(self, path: Path, threads: int | None = None) -> None:
-        super().__init__()
-        import onnxruntime as ort
-
-        options = ort.SessionOptions()
-        options.log_severity_level = 3  # errors only: stderr is the one-line answer's
-        if threads is not None:  # else ONNX Runtime's default: every core
-            options.intra_op_num_threads = threads
-        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        images = np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)
-        return torch.from_numpy(self.session.run([OUTPUT], {INPUT: images})[0])
+# Convs with fewer output channels stay fp32 in the int8 copy: ONNX Runtime's int8 convs
+# (QLinearConv, NHWC) lose to its blocked fp32 convs there. The full-width net pruned at 0.898
+# (convs of 6, 6, 13, 13, 26, ... channels) ran at 224x224, 1 thread, in 5.1 ms all int8, 2.7 ms
+# with its four convs under 16 channels in fp32, against 3.9 ms fp32 (/tmp scratch, one run,
+# alternating rounds); keeping 2, 7 or 10 convs fp32 gave 3.0, 3.1, 3.6 ms
+INT8_MIN_CHANNELS = 16
 
 
 def load_onnx_detector(path: Path) -> tuple[nn.Module, ModelMeta]:
@@ -100,24 +88,6 @@ def export(
     return Exported(fp32, int8_path if int8_path in made else None, agreement)
 
 
-def to_onnx(net: nn.Module, example: torch.Tensor, folder: Path) -> Path:
-    """`net` (in eval mode) exported to `folder`/raw.onnx: input `image` of any batch size, as
-    `example` otherwise; output `logits`."""
-    program = torch.onnx.export(
-        net.eval(),
-        (example,),
-        dynamo=True,
-        verbose=False,
-        input_names=[INPUT],
-        output_names=[OUTPUT],
-        dynamic_shapes=({0: torch.export.Dim("batch", min=1, max=1 << 20)},),
-    )
-    assert program is not None  # dynamo=True returns the program
-    raw = folder / "raw.onnx"
-    program.save(str(raw))
-    return raw
-
-
 def fold_windows(
     meta: ModelMeta, art: Artifacts, role: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -146,9 +116,23 @@ def calibration_images(meta: ModelMeta, art: Artifacts) -> np.ndarray:
     return net_input(np.asarray(sdi[pick]), meta).numpy()
 
 
+def narrow_convs(graph: Path) -> list[str]:
+    """The names of the graph's Conv nodes with fewer than INT8_MIN_CHANNELS output channels."""
+    import onnx
+
+    model = onnx.load(str(graph))
+    channels = {w.name: w.dims[0] for w in model.graph.initializer}
+    return [
+        n.name
+        for n in model.graph.node
+        if n.op_type == "Conv" and channels.get(n.input[1], INT8_MIN_CHANNELS) < INT8_MIN_CHANNELS
+    ]
+
+
 def quantise(raw: Path, tmp: Path, images: np.ndarray) -> Path:
     """`raw` statically quantised (QDQ; int8 weights per channel, uint8 activations whose
-    ranges `images` set), written in the folder `tmp`."""
+    ranges `images` set; convs narrower than INT8_MIN_CHANNELS kept fp32), written in the
+    folder `tmp`."""
     from onnxruntime.quantization import (
         CalibrationDataReader,
         QuantFormat,
@@ -177,6 +161,7 @@ def quantise(raw: Path, tmp: Path, images: np.ndarray) -> Path:
         per_channel=True,
         weight_type=QuantType.QInt8,
         activation_type=QuantType.QUInt8,
+        nodes_to_exclude=narrow_convs(prepared),
     )
     return quantised
 

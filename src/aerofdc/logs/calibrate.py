@@ -108,7 +108,8 @@ def calibrate(
 def _rates(row: dict[str, Any]) -> dict[str, float]:
     """The rule and its measures, as plain floats (JSON, the model file's metadata)."""
     keys = (
-        *("k", "n", "threshold", "detection_rate", "median_delay_s", "false_alarms_per_hour"),
+        *("k", "n", "threshold", "detection_rate", "median_delay_s", "p90_delay_s"),
+        "false_alarms_per_hour",
         *("false_alarms", "fault_free_hours"),  # the fault-free logs' and between faults
     )
     return {key: round(float(row[key]), 4) for key in keys}

@@ -258,9 +258,9 @@ def alarm_measures(
     window_s: float = WINDOW_S,
 ) -> tuple[dict[str, Any], pd.DataFrame]:
     """Measures of the declared faults `alarms` [N] of windows ending at `t_end` against their
-    truth (`label_windows`) and fault table: episodes detected, median and max detection delay,
-    false alarms per fault-free flight hour; and one row per fault episode (detected, delay_s
-    from onset to the first window declaring the right case)."""
+    truth (`label_windows`) and fault table: episodes detected, median, 90th-percentile and max
+    detection delay, false alarms per fault-free flight hour; and one row per fault episode
+    (detected, delay_s from onset to the first window declaring the right case)."""
     rows = []
     for f in faults.itertuples():
         near = (t_end >= f.start_s) & (t_end - window_s < f.end_s)
@@ -289,6 +289,7 @@ def alarm_measures(
         "detected": int(per_fault.detected.sum()),
         "detection_rate": float(per_fault.detected.mean()) if len(per_fault) else float("nan"),
         "median_delay_s": float(per_fault.delay_s.median()) if found else float("nan"),
+        "p90_delay_s": float(per_fault.delay_s.quantile(0.9)) if found else float("nan"),
         "max_delay_s": float(per_fault.delay_s.max()) if found else float("nan"),
         "fault_free_hours": clean_hours,
         "false_alarms": int(alarm_starts.sum()),

@@ -24,11 +24,14 @@ from aerofdc.nets.modelfile import ModelMeta
 
 # (k, n) candidates, from the raw answers (1 of 1) to a 9-window vote
 GRID = ((1, 1), (2, 2), (2, 3), (3, 3), (3, 4), (3, 5), (4, 5), (4, 6), (5, 5), (5, 7), (7, 9))
-# P(fault) thresholds: none (the net's plain answers), then 0.80 to 0.98 by 0.02. On the cpu
-# profile's l1 net the coarser 0.8, 0.9, 0.95, 0.98 chose 0.90 (94.5 % of the fresh flights'
-# faults detected, 1.2 false alarms per fault-free hour), where 0.88 is within the limit too
-# (96.2 %, 1.7 per hour)
-THRESHOLDS = (0.0, *(round(0.80 + 0.02 * i, 2) for i in range(10)))
+# P(fault) thresholds: none (the net's plain answers), then 0.80 to 0.98 by 0.02, then 0.99 and
+# 0.995. On the cpu profile's l1 net the coarser 0.8, 0.9, 0.95, 0.98 chose 0.90 (94.5 % of the
+# fresh flights' faults detected, 1.2 false alarms per fault-free hour), where 0.88 is within the
+# limit too (96.2 %, 1.7 per hour). The random budget net's false alarms are confident ones: no
+# rule up to 0.98 met the limit on validation (5 of 5 at 0.98: 1.6 per hour), 0.99 does (0.7,
+# median delay 7.8 s against 7.6). A CUSUM on each case's probability traded delay for false
+# alarms no better than the votes did there (the note of 2026-12-24), and is not a candidate.
+THRESHOLDS = (0.0, *(round(0.80 + 0.02 * i, 2) for i in range(10)), 0.99, 0.995)
 MAX_FALSE_ALARMS_PER_HOUR = 1.0  # the product's target on fault-free flight
 
 
@@ -97,7 +100,8 @@ Span = tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], tuple[dict[str, Any]
 
 
 def measure(rule: Rule, spans: list[Span]) -> dict[str, Any]:
-    """`rule` over every span: faults detected, median delay, false alarms per fault-free hour."""
+    """`rule` over every span: faults detected, median and 90th-percentile delay, false alarms
+    per fault-free hour."""
     detected = faults = false_alarms = 0
     hours, delays = 0.0, []
     for probs, run, measures in spans:
@@ -115,6 +119,7 @@ def measure(rule: Rule, spans: list[Span]) -> dict[str, Any]:
         "detected": detected,
         "detection_rate": detected / faults if faults else float("nan"),
         "median_delay_s": float(np.median(delays)) if delays else float("nan"),
+        "p90_delay_s": float(np.percentile(delays, 90)) if delays else float("nan"),
         "false_alarms": false_alarms,
         "fault_free_hours": hours,
         "false_alarms_per_hour": false_alarms / hours if hours else float("nan"),

@@ -4,10 +4,10 @@ in one process, so their ratio holds even when the machine's speed drifts."""
 
 from __future__ import annotations
 
-import os
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -59,27 +59,13 @@ def paired_latency(
 
 
 def onnx_latency(net: nn.Module, size: int, runs: int, warmup: int) -> float:
-    """Median batch-1 latency [ms] of `net` exported to ONNX and run by onnxruntime on the CPU."""
-    import time
+    """Median batch-1 latency [ms] of `net` exported to ONNX (as `aerofdc export` writes it) and
+    run by ONNX Runtime on the CPU, with torch's thread count."""
+    from aerofdc.nets.onnxgraph import OnnxNet, to_onnx
 
-    import onnxruntime as ort
-
-    x = torch.zeros(1, 1, size, size)
     with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "net.onnx")
-        torch.onnx.export(net.eval(), (x,), path, dynamo=True, verbose=False)
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = torch.get_num_threads()
-        session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
-        feed = {session.get_inputs()[0].name: x.numpy()}
-        for _ in range(warmup):
-            session.run(None, feed)
-        times = []
-        for _ in range(runs):
-            started = time.perf_counter()
-            session.run(None, feed)
-            times.append(time.perf_counter() - started)
-    return 1000 * float(np.median(times))
+        graph = to_onnx(net, torch.zeros(1, 1, size, size), Path(tmp))
+        return latency_ms(OnnxNet(graph, torch.get_num_threads()), size, runs, warmup)
 
 
 def latencies(

@@ -64,8 +64,9 @@ def best_net(folds: pd.DataFrame, register: str) -> tuple[str, str]:
 
 def table5_metrics(folds: pd.DataFrame, best: str, kind: str) -> dict[str, Any]:
     """Per net (unpruned, each criterion's budget net under its name, its near net as
-    <criterion>_near): accuracy, macro-F1, parameters, latency, size (and ratio) as means over
-    folds, beside the picked criterion and net."""
+    <criterion>_near): accuracy, macro-F1, parameters, latency (torch; the pruned nets' in ONNX
+    Runtime too, with evaluate.onnx), size (and ratio) as means over folds, beside the picked
+    criterion and net."""
     out: dict[str, Any] = {"best_criterion": best, "best_net": kind}
     unpruned = folds[folds.stage == "before"].drop_duplicates("fold")
     before = folds[folds.stage == "before"]  # latency measured beside each pruned net
@@ -85,4 +86,6 @@ def table5_metrics(folds: pd.DataFrame, best: str, kind: str) -> dict[str, Any]:
             "size_mb": part.size_mb.mean(),
             "ratio": part.ratio.iloc[0],
         }
+        if "onnx_latency_ms" in part:  # evaluate.onnx: the same net in ONNX Runtime
+            out[net]["onnx_latency_ms"] = part.onnx_latency_ms.mean()
     return out

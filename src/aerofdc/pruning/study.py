@@ -41,7 +41,7 @@ from aerofdc.nets.model import count_parameters, widths_of
 from aerofdc.nets.modelfile import load_model_file
 from aerofdc.pruning.front import on_front
 from aerofdc.pruning.prune import importance_for, prune_as_configured
-from aerofdc.pruning.retrain import finetune_pruned, pruned_parent
+from aerofdc.pruning.retrain import pruned_parent, trial_finetune, trial_seed
 
 log = logging.getLogger(__name__)
 
@@ -239,7 +239,7 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
             study.stop()
             raise StudyFull(f"the study already has {tu.trials} trials")
         ratio = 1 - trial.suggest_float("kept", 1 - tu.ratio_max, 1 - tu.ratio_min, log=True)
-        net = pruned_parent(cfg, criterion, ratio, parent, datamodule, tu.seed)
+        net = pruned_parent(cfg, criterion, ratio, parent, datamodule, trial_seed(cfg))
         widths = str(widths_of(net))
         parameters = count_parameters(net)
         for key, value in {"ratio": ratio, "widths": widths, "parameters": parameters}.items():
@@ -251,7 +251,10 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
             {"criterion": criterion, "trial": str(trial.number), "method": method},
         ):
             if same is None:
-                val_acc = finetune_pruned(cfg, net, datamodule, tu.epochs)[-1]["val_acc"]
+                history = trial_finetune(cfg, net, datamodule, parent)
+                for row in history:  # the trial's curve, epoch by epoch
+                    mlflow.log_metric("epoch_val_acc", row["val_acc"], step=int(row["epoch"]))
+                val_acc = history[-1]["val_acc"]
             else:
                 val_acc = same.values[0]
                 trial.set_user_attr("same_net_as", same.number)
@@ -292,9 +295,23 @@ def tune_study(cfg: Config, criterion: str, method: str, budget: int) -> optuna.
     return study
 
 
+def budget_trial(table: pd.DataFrame, rule: str) -> pd.Series | None:
+    """Of the trials inside the budget (not repeats of an earlier trial's net), the one
+    `tune.budget_net` names: accurate, the most accurate (then the smaller: on the front);
+    largest, the most parameters (then the more accurate). None when no trial fits."""
+    inside = table[table.within_budget & table.same_net_as.isna()]
+    order = (
+        (["val_acc", "parameters"], [False, True])
+        if rule == "accurate"
+        else (["parameters", "val_acc"], [False, False])
+    )
+    inside = inside.sort_values(order[0], ascending=order[1])
+    return None if inside.empty else inside.iloc[0]
+
+
 def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[float, pd.DataFrame]:
-    """The Optuna-tuned ratio for `criterion` (fold 0's train/val split): the most accurate trial
-    inside the parameter budget (then the smaller), which is on the front; and the trials table."""
+    """The Optuna-tuned ratio for `criterion` (fold 0's train/val split): the trial inside the
+    parameter budget that `tune.budget_net` names (budget_trial); and the trials table."""
     study = tune_study(cfg, criterion, method, budget)
     complete = study.get_trials(states=(TrialState.COMPLETE,))
     table = pd.DataFrame(
@@ -313,14 +330,11 @@ def tune_ratio(cfg: Config, criterion: str, method: str, budget: int) -> tuple[f
     )
     table["within_budget"] = table.parameters <= budget
     table["on_front"] = on_front(table)
-    feasible = table[table.within_budget & table.same_net_as.isna()].sort_values(
-        ["val_acc", "parameters"], ascending=[False, True]
-    )
-    if feasible.empty:
+    best = budget_trial(table, cfg.tune.budget_net)
+    if best is None:
         raise InputError(
             f"tune: no {criterion} trial within the budget of {budget:,} parameters; "
             f"raise tune.ratio_max (now {cfg.tune.ratio_max})"
         )
-    best = feasible.iloc[0]
     table["chosen"] = table.trial == best.trial
     return float(best.ratio), table

@@ -21,7 +21,7 @@ FRESH_HEADER = (
 )
 DETECTOR_HEADER = (
     *("flight", "aircraft", "model", "windows", "window accuracy", "macro-F1"),
-    *("faults detected", "median delay [s]", "false alarms per fault-free hour"),
+    *("faults detected", "median delay [s]", "p90 delay [s]", "false alarms per fault-free hour"),
     *("isolation accuracy", "windows/s"),
 )
 CLEAN_HEADER = (
@@ -75,7 +75,7 @@ def markdown(
     detector_rows = [
         [r.flight, r.aircraft, r.model, str(r.windows), _pct(r.window_accuracy)]
         + [f"{r.macro_f1:.3f}", f"{r.detected}/{r.faults}", f"{r.median_delay_s:.1f}"]
-        + [f"{r.false_alarms_per_hour:.1f}", f"{r.isolation_accuracy:.3f}"]
+        + [f"{r.p90_delay_s:.1f}", f"{r.false_alarms_per_hour:.1f}", f"{r.isolation_accuracy:.3f}"]
         + [f"{r.windows_per_s:,.0f}"]
         for r in detector.itertuples()
     ]
@@ -149,6 +149,7 @@ def metrics(
     out["detector"] = {
         "detection_rate": _finite(best.detected.sum() / max(best.faults.sum(), 1)),
         "median_delay_s": _finite(best.median_delay_s.median()),
+        "p90_delay_s": _finite(best.p90_delay_s.median()),
         "false_alarms_per_hour": _finite(best.false_alarms.sum() / best.fault_free_hours.sum())
         if best.fault_free_hours.sum()
         else None,

@@ -29,6 +29,7 @@ from aerofdc import progress
 from aerofdc.data.faults import CLASS_NAMES, FAULT_CASES
 from aerofdc.errors import InputError
 from aerofdc.io import write_text
+from aerofdc.report.fidelity import RHO_TARGET
 
 log = logging.getLogger("aerofdc.report.results")  # not __name__: as `python -m` it is __main__
 
@@ -53,6 +54,7 @@ SOURCES: dict[str, str] = {
     "ablation.csv": "ablate",
     "prune/pareto.csv": "evaluate",
     "prune/fidelity.csv": "fidelity",
+    "prune/patience.csv": "fidelity",
     "deploy.csv": "bench-deploy",
 }
 # the rest: make run
@@ -88,7 +90,7 @@ TARGET_GROUPED = 85.0  # VGG16-FDC on grouped folds [%]
 TARGET_PRUNED_POINTS = 1.0  # a pruned net within this many points of its parent
 TARGET_GRADCAM = 3.0  # relevance mass at the resolving layer, in multiples of a uniform map's
 TARGET_DETECTED = 95.0  # faults detected on fresh flights [%]
-TARGET_DELAY_S = 5.0  # median detection delay
+TARGET_DELAY_S = 4.0  # median detection delay (issue: the detector on your own aircraft)
 TARGET_ALARMS = 1.0  # false alarms per fault-free flight hour
 
 _BLOCK = re.compile(
@@ -515,6 +517,7 @@ def _detector_row(name: str, part: pd.DataFrame, clean: pd.DataFrame | None) -> 
         name,
         f"{detected:,} of {faults:,} ({100 * detected / faults:.1f} %)",
         _span(part.median_delay_s),
+        _span(part.p90_delay_s),
         free,
         f"{gaps:.1f}",
         _span(part.isolation_accuracy, "{:.3f}"),
@@ -533,6 +536,7 @@ def _unseen_rows(steps: pd.DataFrame) -> list[list[str]]:
                 f"… {step}",
                 f"{detected:,} of {faults:,} ({100 * detected / faults:.1f} %)",
                 _span(part.median_delay_s),
+                _span(part.p90_delay_s),
                 f"{alarms / hours:.1f} ({alarms} in {hours:.1f} h)",
                 "",
                 "",
@@ -554,6 +558,7 @@ def detector(r: Reports) -> list[str]:
             "target",
             f"≥ {TARGET_DETECTED:.0f} %",
             f"≤ {TARGET_DELAY_S:.0f}",
+            "",
             f"≤ {TARGET_ALARMS:.0f}",
             "",
             "",
@@ -578,6 +583,7 @@ def detector(r: Reports) -> list[str]:
                 "detector",
                 "faults detected",
                 "median delay per flight [s]",
+                "p90 delay per flight [s]",
                 "false alarms per hour, fault-free flights",
                 "false alarms per fault-free hour, between faults",
                 "isolation",
@@ -667,6 +673,7 @@ def detector_flights(r: Reports) -> list[str]:
             f"{s.macro_f1:.3f}",
             f"{s.detected:,}/{s.faults:,}",
             f"{s.median_delay_s:.1f}",
+            f"{s.p90_delay_s:.1f}",
             f"{s.false_alarms_per_hour:.1f}",
             f"{s.isolation_accuracy:.3f}",
             f"{s.windows_per_s:,.0f}",
@@ -695,6 +702,7 @@ def detector_flights(r: Reports) -> list[str]:
                 "macro-F1",
                 "faults detected",
                 "median delay [s]",
+                "p90 delay [s]",
                 "false alarms per fault-free hour",
                 "isolation",
                 "windows/s",
@@ -749,7 +757,8 @@ def tuning(r: Reports) -> list[str]:
     return [
         (
             "The pruning ratio's Optuna trials: each trial prunes fold 0's net, re-trains it "
-            "briefly on part of the training windows and scores validation accuracy "
+            "briefly (with `tune.prefix`, the first `tune.epochs` of its full re-training) and "
+            "scores validation accuracy "
             "(`reports/prune/<criterion>_tuning.csv`); the trials no other beats on both "
             "accuracy and size form the Pareto front (`reports/prune/pareto.csv`, "
             "`pareto.png`). The budget net is the front's most accurate inside the budget; the "
@@ -787,6 +796,9 @@ def fidelity(r: Reports) -> list[str]:
             str(x.ratios),
             f"{x.trial_seconds:.1f}",
             f"{x.full_seconds:.0f}",
+            "–"
+            if pd.isna(x.full_ranks_from_epoch)
+            else f"{x.full_ranks_from_epoch:.0f} (rho {x.full_rho_from_then:.2f})",
         ]
         for x in t.itertuples()
     ]
@@ -798,7 +810,46 @@ def fidelity(r: Reports) -> list[str]:
         ),
         "",
         *_table(
-            ["criterion", "Spearman rho", "ratios", "s per trial", "s per full re-training"],
+            [
+                "criterion",
+                "Spearman rho",
+                "ratios",
+                "s per trial",
+                "s per full re-training",
+                f"full re-training ranks from epoch (rho >= {RHO_TARGET:g} from then on)",
+            ],
+            rows,
+        ),
+        "",
+        *patience(r),
+    ]
+
+
+def patience(r: Reports) -> list[str]:
+    """What early stopping would have done to the fidelity's full re-trainings."""
+    t = r.csv("prune/patience.csv")
+    rows = [
+        [
+            str(x.patience),
+            f"{x.stopped_early} of {x.retrainings}",
+            str(x.epochs_saved),
+            f"{100 * x.most_lost:.1f}",
+        ]
+        for x in t.itertuples()
+    ]
+    return [
+        (
+            "Early stopping on validation accuracy (Lightning's EarlyStopping, `prune.patience`) "
+            "replayed on the same full re-trainings' curves (`reports/prune/patience.csv`):"
+        ),
+        "",
+        *_table(
+            [
+                "patience [epochs]",
+                "re-trainings stopped early",
+                "epochs saved in all",
+                "most accuracy lost [points]",
+            ],
             rows,
         ),
     ]

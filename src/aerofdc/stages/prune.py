@@ -31,6 +31,7 @@ from aerofdc.config import Config
 from aerofdc.data.folds import check_splitters
 from aerofdc.io import atomic_dir, write_text
 from aerofdc.logs.detect import choose_rule, validation_spans
+from aerofdc.logs.persistence import Rule
 from aerofdc.nets.model import count_parameters
 from aerofdc.nets.modelfile import load_model_file, save_model_file
 from aerofdc.nets.train import check_train
@@ -106,6 +107,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
         near, found = _near_ratio(cfg, ratio, retrained, points)
     ratios = {"budget": ratio} | ({} if near is None else {"near": near})
     spans = validation_spans(art)  # the detector's rule is chosen on these
+    rules: dict[tuple[int, float], tuple[Rule, pd.DataFrame]] = {}  # near = budget: one choice
     with atomic_dir(art.pruned(criterion)) as out:
         folds = {
             net: [
@@ -116,6 +118,7 @@ def run_criterion(cfg: Config, criterion: str, method: str) -> None:
                     r,
                     out / art.pruned_model(criterion, fold, net).name,
                     spans,
+                    rules,
                 )
                 for fold in cfg.folds_to_run()
             ]
@@ -167,16 +170,25 @@ def _near_ratio(
 
 
 def _save(
-    cfg: Config, retrained: RetrainedNets, fold: int, ratio: float, path: Path, spans: Any
+    cfg: Config,
+    retrained: RetrainedNets,
+    fold: int,
+    ratio: float,
+    path: Path,
+    spans: Any,
+    chosen: dict[tuple[int, float], tuple[Rule, pd.DataFrame]],
 ) -> dict[str, Any]:
     """The re-trained net of `fold` at `ratio` as a model file at `path`, with the detector's
     rule chosen on `spans` (its history and the rule's candidates beside it, named after
-    path's stem); its summary row."""
+    path's stem; `chosen` keeps each net's rule, so the same net saved twice is scored once);
+    its summary row."""
     net, history = retrained(fold, ratio)
     parent = Artifacts.of(cfg).require_parent(retrained.method, fold)
     _, meta = load_model_file(parent)
     meta = meta.replace(criterion=retrained.criterion, ratio=ratio, parent=str(parent))
-    rule, rules = choose_rule(net.eval(), meta, spans, cfg.sdi.min_fault_s)
+    if (fold, ratio) not in chosen:
+        chosen[fold, ratio] = choose_rule(net.eval(), meta, spans, cfg.sdi.min_fault_s)
+    rule, rules = chosen[fold, ratio]
     beside = path.with_name(f"{path.stem}_persistence.csv")
     rules.to_csv(beside, index=False, float_format="%.4f")
     save_model_file(path, net, meta.replace(persistence=rule.to_dict()))

@@ -5,7 +5,8 @@ the picked method is pruned and re-trained twice (aerofdc.pruning.retrain), both
 0's validation part (the test parts stay held out):
 
 - as a tuning trial does (aerofdc.pruning.study): `tune.epochs` on `tune.train_fraction` of
-  the training windows, seed `tune.seed`;
+  the training windows, seed `tune.seed`; or with `tune.prefix` the first `tune.epochs` of the
+  re-training below;
 - as the prune stage does: `prune.epochs` on the whole training part, seed `train.seed`.
 
 The Spearman rank correlation of the two over the ratios is the criterion's fidelity:
@@ -36,8 +37,14 @@ from aerofdc.errors import ConfigError
 from aerofdc.io import digest, sha256_file, write_text
 from aerofdc.nets.model import count_parameters
 from aerofdc.pruning.prune import check_pruning
-from aerofdc.pruning.retrain import prune_and_finetune
-from aerofdc.report.fidelity import POINT_COLUMNS, figure, summary
+from aerofdc.pruning.retrain import (
+    prune_and_finetune,
+    pruned_parent,
+    trial_distils,
+    trial_finetune,
+    trial_seed,
+)
+from aerofdc.report.fidelity import POINT_COLUMNS, figure, patience_table, summary
 from aerofdc.report.figure import save_figure
 
 log = logging.getLogger("aerofdc.studies.fidelity")  # not __name__: as `python -m` it is __main__
@@ -49,7 +56,10 @@ ROWS = Path("data") / "fidelity"
 def trial_recipe(cfg: Config) -> str:
     tu, share = cfg.tune, cfg.prune.classifier_ratio
     hidden = "" if share is None else f", hidden Linear layers pruned at {share:g}"
-    return f"{tu.epochs} epochs on {tu.train_fraction:g} of the training windows{hidden}"
+    distilled = ", distilled" if trial_distils(cfg) else ""
+    if tu.prefix:
+        return f"the first {tu.epochs} of the full re-training's epochs{distilled}{hidden}"
+    return f"{tu.epochs} epochs on {tu.train_fraction:g} of the training windows{distilled}{hidden}"
 
 
 def full_recipe(cfg: Config) -> str:
@@ -79,10 +89,10 @@ class Retrainer:
         """Pruned by `criterion` at `ratio` and re-trained as a `trial` or `full`: its
         parameters, validation accuracy and seconds (read back when its row file exists)."""
         cfg, tu, p = self.cfg, self.cfg.tune, self.cfg.prune
-        epochs, fraction, seed = (
-            (tu.epochs, tu.train_fraction, tu.seed)
+        epochs, fraction, seed, distill = (
+            (tu.epochs, tu.train_fraction, trial_seed(cfg), trial_distils(cfg))
             if kind == "trial"
-            else (p.epochs, 1.0, cfg.train.seed)
+            else (p.epochs, 1.0, cfg.train.seed, p.distill_weight > 0)
         )
         shapes = {
             "parent": self.parent_sha,
@@ -101,13 +111,14 @@ class Retrainer:
                     if p.classifier_ratio is not None
                     else {}
                 ),
-                # a full re-training distils when asked; off, the rows kept before it still hold
-                **(
-                    {"distill": [p.distill_weight, p.distill_temperature]}
-                    if kind == "full" and p.distill_weight > 0
-                    else {}
-                ),
+                # a re-training that distils says so; one that does not keeps the rows (full)
+                # made before the setting existed
+                **({"distill": [p.distill_weight, p.distill_temperature]} if distill else {}),
             },
+            # trial rows made before the trials could distil (they distilled unasked) are not
+            # read back
+            **({"trial_recipe": 2} if kind == "trial" else {}),
+            **({"schedule_epochs": p.epochs} if kind == "trial" and tu.prefix else {}),
             "train": tracked(cfg.train),
         }
         row_file = self.rows / f"{digest(shapes, 16)}.json"
@@ -118,9 +129,14 @@ class Retrainer:
                 cfg, self.method, 0, score_test=False, train_fraction=fraction
             )
         started = time.perf_counter()
-        net, history = prune_and_finetune(
-            cfg, criterion, ratio, self.parent, self.datamodules[fraction], epochs, seed
-        )
+        datamodule = self.datamodules[fraction]
+        if kind == "trial":  # as aerofdc.pruning.study's trials do
+            net = pruned_parent(cfg, criterion, ratio, self.parent, datamodule, seed)
+            history = trial_finetune(cfg, net, datamodule, self.parent)
+        else:  # as the prune stage does
+            net, history = prune_and_finetune(
+                cfg, criterion, ratio, self.parent, datamodule, epochs, seed
+            )
         row = {
             "parameters": count_parameters(net),
             "val_acc": history[-1]["val_acc"],
@@ -135,14 +151,20 @@ class Retrainer:
         return row
 
 
-def measure(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
-    """One row per criterion x ratio (report.fidelity.POINT_COLUMNS)."""
+def measure(
+    cfg: Config, ratios: list[float], rows: Path
+) -> tuple[pd.DataFrame, dict[str, list[list[float]]]]:
+    """One row per criterion x ratio (report.fidelity.POINT_COLUMNS), and per criterion each
+    full re-training's validation accuracy epoch by epoch (where every row kept one)."""
     retrained = Retrainer(cfg, rows)
     points = []
+    curves: dict[str, list[list[float]]] = {}
     for criterion in cfg.prune.criteria:
         for ratio in ratios:
             trial = retrained(criterion, ratio, "trial")
             full = retrained(criterion, ratio, "full")
+            if "curve" in full:
+                curves.setdefault(criterion, []).append(full["curve"])
             points.append(
                 (
                     criterion,
@@ -154,7 +176,9 @@ def measure(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
                     full["seconds"],
                 )
             )
-    return pd.DataFrame(points, columns=list(POINT_COLUMNS))
+    return pd.DataFrame(points, columns=list(POINT_COLUMNS)), {
+        c: v for c, v in curves.items() if len(v) == len(ratios)
+    }
 
 
 def run(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
@@ -164,12 +188,16 @@ def run(cfg: Config, ratios: list[float], rows: Path) -> pd.DataFrame:
     tracking.setup(cfg.tracking.uri, cfg.tracking.experiment)
     params = {"trial_recipe": recipe, "full_recipe": full_recipe(cfg), "ratios": ratios}
     with tracking.stage_run("fidelity", params):
-        points = measure(cfg, ratios, rows)
-        rho = summary(points, recipe, full_recipe(cfg))
+        points, curves = measure(cfg, ratios, rows)
+        rho = summary(points, recipe, full_recipe(cfg), curves)
         write_text(
             art.report("fidelity", "points"), points.to_csv(index=False, float_format="%.4f")
         )
         write_text(art.report("fidelity", "table"), rho.to_csv(index=False, float_format="%.4f"))
+        write_text(
+            art.report("fidelity", "patience"),
+            patience_table(curves).to_csv(index=False, float_format="%.4f"),
+        )
         save_figure(figure(points, rho, recipe), art.report("fidelity", "figure"))
         mlflow.log_metrics({f"rho_{r.criterion}": r.spearman_rho for r in rho.itertuples()})
         for path in art.reports_of("fidelity"):
