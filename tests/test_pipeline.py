@@ -74,6 +74,12 @@ def test_dvc_repro_caches_and_reruns_only_what_changed(dvc_repo, tmp_path):
     assert "Running stage" not in again and "up to date" in again
     shown = dvc(work, "metrics", "show", "--json")
     assert "best_criterion" in shown and "relevance_mass" in shown and "detection_rate" in shown
+    # A fold run again (it resumes from its finished last.ckpt; training twice gives the same
+    # weights: reliability/test_determinism.py) writes the same bytes, no time or run id, so
+    # nothing downstream of it is stale
+    forced = dvc(work, "repro", "--force", "--single-item", "finetune@all_repeat-1")
+    assert "Running stage 'finetune@all_repeat-1'" in forced
+    assert stale(work) == set()
 
     # What a changed setting makes stale, by DVC's own status: a Grad-CAM setting gradcam
     # alone; prune.lr, which dvc.yaml once missed, the four prune stages alone. Then prune@l1

@@ -132,7 +132,10 @@ def run(cfg: Config) -> None:
                 with tracking.child_run(f"evaluate {net}", {"net": net, "method": method}):
                     mlflow.log_metrics(tracking.metric_values(values))
         best_file = art.require_pruned(best, cfg.folds_to_run()[0], kind)
+        # the version stays out of best_model.json: it counts this MLflow store's registrations,
+        # not anything the pipeline's inputs decide, and the stages after evaluate read the file
         version = register(best_file, cfg.evaluate.registered_model, cfg.evaluate.alias)
+        log.info(f"{best_file}: {cfg.evaluate.registered_model} version {version}")
         _, best_meta = load_model_file(best_file)
         if best_meta.parent is None:  # prune's files name their parent
             raise InputError(
@@ -149,7 +152,6 @@ def run(cfg: Config) -> None:
                     "parent": best_meta.parent,
                     "registered_model": cfg.evaluate.registered_model,
                     "alias": cfg.evaluate.alias,
-                    "version": version,
                     "uri": f"models:/{cfg.evaluate.registered_model}@{cfg.evaluate.alias}",
                 },
                 indent=2,

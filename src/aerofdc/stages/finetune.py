@@ -16,7 +16,6 @@ import contextlib
 import dataclasses
 import json
 import logging
-import time
 from statistics import fmean
 from typing import Any
 
@@ -101,14 +100,12 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
         )
         if resumed and chief:
             log.info(f"{method} fold {fold}: resuming from {checkpoint}")
-        started = time.perf_counter()
         trainer.fit(
             module,
             datamodule=datamodule,
             ckpt_path=checkpoint if resumed else None,
             weights_only=True,
         )
-        seconds = time.perf_counter() - started
         history = module.history
         if len(history) != t.epochs:
             raise RuntimeError(
@@ -118,7 +115,7 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
         if run is None:  # not rank 0
             return None
         last = history[-1]
-        summary = {
+        summary: dict[str, Any] = {
             "method": method,
             "fold": fold,
             "splitter": splitter,
@@ -134,8 +131,6 @@ def finetune_fold(cfg: Config, method: str, fold: int, chief: bool = True) -> di
             "val_windows": len(datamodule.windows["val"]),
             "test_windows": len(datamodule.windows["test"]),
             "parameters": count_parameters(net),
-            "seconds_this_run": round(seconds, 1),
-            "mlflow_run_id": run.info.run_id,
         }
         save_model_file(
             art.fold_file(method, fold, "model"),
