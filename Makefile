@@ -57,13 +57,16 @@ ablate: install ## one factor at a time on fold 0 (data and training settings) -
 # Tables 4, 5 and the generalize splits under SEEDS training seeds (train.seed) and SEEDS
 # simulation seeds (simulate.seed with inject.seed), each seed a DVC experiment on PROFILE
 # (`dvc exp run --temp`, one after another; docs/experiments.md), then their spread.
-# SPREAD: the kinds of seed; SPREAD_STAGES: the stages each experiment runs to.
+# SPREAD: the kinds of seed; SPREAD_STAGES: the stages each experiment runs to;
+# SPREAD_STAGES_FOR: a kind's own, e.g. simulate=compare,evaluate (a simulation seed reruns
+# every stage: its generalize is the costliest part).
 SEEDS ?= 3
 SPREAD ?= train simulate
 SPREAD_STAGES ?= compare evaluate generalize
+SPREAD_STAGES_FOR ?=
 .PHONY: spread
 spread: install ## Tables 4, 5 and generalize over seeds -> reports/spread.csv (cpu: hours)
-	$(RUN) python -m aerofdc.studies.spread --profile $(PROFILE) --seeds $(SEEDS) --kinds $(SPREAD) --stages $(SPREAD_STAGES)
+	$(RUN) python -m aerofdc.studies.spread --profile $(PROFILE) --seeds $(SEEDS) --kinds $(SPREAD) --stages $(SPREAD_STAGES) $(addprefix --stages-for ,$(SPREAD_STAGES_FOR))
 	$(RUN) python -m aerofdc.report.spread
 
 .PHONY: results

@@ -23,11 +23,11 @@ from aerofdc.studies import spread
 
 # ---- the collector on hand-made reports ----
 
-MANIFEST = """kind,seed,name,profile,overrides,stages,baseline,commit
-train,0,spread-cpu-base,cpu,profile=cpu,compare evaluate,b0,c0
-train,1,spread-cpu-train1,cpu,profile=cpu train.seed=1,compare evaluate,b0,c1
-train,2,spread-cpu-train2,cpu,profile=cpu train.seed=2,compare evaluate,b0,c2
-simulate,0/1,spread-cpu-base,cpu,profile=cpu,compare evaluate,b0,c0
+MANIFEST = """kind,seed,name,profile,overrides,stages,tables,baseline,commit
+train,0,spread-cpu-base,cpu,profile=cpu,compare evaluate,table4 table5,b0,c0
+train,1,spread-cpu-train1,cpu,profile=cpu train.seed=1,compare evaluate,table4 table5,b0,c1
+train,2,spread-cpu-train2,cpu,profile=cpu train.seed=2,compare evaluate,table4 table5,b0,c2
+simulate,0/1,spread-cpu-base,cpu,profile=cpu,compare,table4,b0,c0
 """
 COMPARISON = """method,key,fold 0,mean,std,val_mean,val_std,test_macro_f1,majority_rate
 All_Repeat,all_repeat,{a},{a},,{v},,0.9,24.5
@@ -48,7 +48,7 @@ NUMBERS = {
 @pytest.fixture
 def exported(tmp_path) -> Path:
     """reports/ with a spread/ folder as `make spread` exports it: three training seeds (the
-    third without Table 5) and one simulation seed, the first shared."""
+    third without Table 5) and one simulation seed of Table 4 only, the first shared."""
     folder = tmp_path / "reports" / "spread"
     folder.mkdir(parents=True)
     (folder / "experiments.csv").write_text(MANIFEST)
@@ -88,14 +88,16 @@ def test_the_spread_of_each_number_over_each_kinds_seeds(exported, capsys):
     assert _row(df, "table5", "l1", "parameters", "train")["max"] == 9000
     assert _row(df, "table5", "unpruned", "accuracy_pct", "train")["std"] == 0.0
     assert set(df.table) == {"table4", "table5"}  # no experiment exported generalization.csv
+    # the simulation seeds measure Table 4 only: the shared baseline's pruning.csv is not theirs
+    assert set(df.kind[df.table == "table5"]) == {"train"}
     # every number's training row before its simulation row
     assert list(df.kind[df["item"] == "All_Repeat"][:2]) == ["train", "simulate"]
 
     md = (exported / "spread.md").read_text()
-    assert "3 training seeds (train.seed 0 1 2); 1 simulation seed (" in md
+    assert "3 training seeds (train.seed 0 1 2; stages compare evaluate); 1 simulation seed (" in md
     row = "| All_Repeat | test accuracy [%] | 82.00 ± 2.00 [80.00 to 84.00] | 80.00 (one seed) |"
     assert row in md
-    assert "| l1 | parameters | 8,500 ± 707 [8,000 to 9,000] | 8,000 (one seed) |" in md
+    assert "| l1 | parameters | 8,500 ± 707 [8,000 to 9,000] | not measured |" in md
 
 
 def test_generalization_numbers_are_per_split_aircraft_and_model():
@@ -112,6 +114,7 @@ def test_generalization_numbers_are_per_split_aircraft_and_model():
     [
         (None, "experiments.csv: missing; `make spread` writes it"),
         ("kind,seed\ntrain,0\n", "no column(s) name, profile"),
+        (MANIFEST.replace(",tables,", ","), "no column(s) tables"),
         (MANIFEST.replace("simulate,0/1", "flights,0/1"), "kind 'flights': not one of"),
         (MANIFEST + MANIFEST.splitlines()[1] + "\n", "a kind x seed listed twice"),
     ],
@@ -180,6 +183,49 @@ def test_each_table_is_exported_only_where_its_stage_runs():
         assert f"reports/{collect.TABLES[table][0]}" in outs
 
 
+def test_a_kind_with_stages_of_its_own_counts_only_their_tables(tmp_path, monkeypatch):
+    """The baseline experiment, shared, runs every stage a kind needs; each kind's rows list
+    the tables its own stages reach."""
+    reached = spread.upstream(ROOT)
+    ran: dict[str, list[str]] = {}
+    exported: dict[str, list[str]] = {}
+    monkeypatch.setattr(spread, "upstream", lambda root: reached)
+    monkeypatch.setattr(spread, "fingerprint", lambda root: "clean")
+
+    def run_experiment(root, exp, stages, changes):
+        ran[exp.name] = stages
+        return "b0", f"c-{exp.name}"
+
+    monkeypatch.setattr(spread, "run_experiment", run_experiment)
+    monkeypatch.setattr(spread, "export", lambda r, c, tables, folder: exported.update({c: tables}))
+    stages_for = spread.parse_stages_for(["simulate=compare,evaluate"])
+    out = spread.run(tmp_path, "cpu", 2, ["train", "simulate"], ["generalize"], stages_for)
+    assert ran == {
+        "spread-cpu-base": ["generalize", "compare", "evaluate"],
+        "spread-cpu-train1": ["generalize"],
+        "spread-cpu-simulate1": ["compare", "evaluate"],
+    }
+    assert exported["c-spread-cpu-simulate1"] == ["table4", "table5"]
+    assert exported["c-spread-cpu-base"] == ["table4", "table5", "generalization"]
+    manifest = collect.read_manifest(out)
+    assert list(manifest.tables) == ["table4 table5 generalization"] * 2 + ["table4 table5"] * 2
+    assert list(manifest.stages) == ["generalize"] * 2 + ["compare evaluate"] * 2
+
+
+@pytest.mark.parametrize(
+    ("values", "kinds", "message"),
+    [
+        (["simulate"], ["simulate"], "--stages-for 'simulate': KIND=STAGE[,STAGE...]"),
+        (["flights=compare"], ["train"], "--stages-for 'flights=compare': KIND=STAGE"),
+        (["simulate=,"], ["simulate"], "--stages-for 'simulate=,'"),
+        (["simulate=compare"], ["train"], "--stages-for simulate: not one of the kinds run"),
+    ],
+)
+def test_bad_stages_for_is_a_config_error(values, kinds, message):
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        spread.stages_of(kinds, ["compare"], spread.parse_stages_for(values))
+
+
 def _git(work: Path, *args: str) -> str:
     done = subprocess.run(
         ["git", "-c", "user.email=t@aerofdc", "-c", "user.name=t", *args],
@@ -194,10 +240,12 @@ def _git(work: Path, *args: str) -> str:
 def test_an_experiment_saved_with_the_same_message_is_reused_another_replaced(tmp_path):
     """Reused on its baseline and on later commits that leave the stages' inputs alone."""
     work = tmp_path / "repo"
-    work.mkdir()
+    (work / "src").mkdir(parents=True)
     _git(work, "init", "-q")
-    (work / "a.txt").write_text("a\n")
-    _git(work, "add", "a.txt")
+    stage = {"stages": {"s": {"cmd": "python src/stage.py", "deps": ["src/stage.py"]}}}
+    (work / "dvc.yaml").write_text(yaml.safe_dump(stage))
+    (work / "src" / "stage.py").write_text("x = 1\n")
+    _git(work, "add", "dvc.yaml", "src")
     _git(work, "commit", "-qm", "base")
     head = _git(work, "rev-parse", "HEAD")
     exp = spread.Experiment("spread-smoke-train1", ("profile=smoke", "train.seed=1"))
@@ -209,14 +257,18 @@ def test_an_experiment_saved_with_the_same_message_is_reused_another_replaced(tm
     _git(work, "update-ref", ref, saved)
 
     assert spread.run_experiment(work, exp, ["compare"], "clean") == (head, saved)
-    # a later commit of what the stages do not run (reports, tests, docs): still reused
+    # a later commit of what the stages do not run (docs; code no stage lists as a
+    # dependency, as this study's own): still reused, and uncommitted it leaves them clean
     (work / "README.md").write_text("results\n")
-    _git(work, "add", "README.md")
+    (work / "src" / "study.py").write_text("y = 1\n")
+    _git(work, "add", "README.md", "src")
     _git(work, "commit", "-qm", "docs")
     assert spread.run_experiment(work, exp, ["compare"], "clean") == (head, saved)
-    # a later commit of code the stages run: no longer (dvc runs, and fails: no DVC project)
-    (work / "src").mkdir()
-    (work / "src" / "stage.py").write_text("x = 1\n")
+    (work / "src" / "study.py").write_text("y = 2\n")
+    (work / "src" / "new.py").write_text("z = 1\n")
+    assert spread.fingerprint(work) == "clean"
+    # a later commit of code a stage runs: no longer (dvc runs, and fails: no DVC project)
+    (work / "src" / "stage.py").write_text("x = 2\n")
     _git(work, "add", "src")
     _git(work, "commit", "-qm", "code")
     with pytest.raises(InputError, match="spread-smoke-train1: dvc exp run exited"):
@@ -227,8 +279,7 @@ def test_an_experiment_saved_with_the_same_message_is_reused_another_replaced(tm
         spread.run_experiment(work, exp, ["evaluate"], "clean")
     assert subprocess.run(["git", "rev-parse", "-q", "--verify", ref], cwd=work).returncode != 0
     # an uncommitted change to what the stages run changes the fingerprint
-    (work / "src").mkdir()
-    (work / "src" / "new.py").write_text("x = 1\n")
+    (work / "src" / "stage.py").write_text("x = 3\n")
     assert spread.fingerprint(work).startswith("changes ")
 
 
@@ -255,6 +306,8 @@ def test_make_spread_runs_the_experiments_then_collects_their_reports():
     assert _dry("spread") == [f"{default} generalize", collect]
     smoke = _dry("spread", "PROFILE=smoke", "SEEDS=2", "SPREAD=train", "SPREAD_STAGES=evaluate")
     assert smoke == [f"{run} --profile smoke --seeds 2 --kinds train --stages evaluate", collect]
+    own = _dry("spread", "SPREAD_STAGES_FOR=simulate=compare,evaluate")
+    assert own[0] == f"{default} generalize --stages-for simulate=compare,evaluate"
     assert "spread" not in " ".join(_dry("run"))  # not part of make run
 
 

@@ -2,9 +2,10 @@
 from the per-seed reports that `make spread` (aerofdc.studies.spread) exported.
 
 Input, under `reports/spread/`: `experiments.csv` (one row per kind and seed: kind
-`train` or `simulate`, the seed's label, the DVC experiment's name, overrides and commit) and,
-per experiment, a folder of the report files it wrote (`augment_comparison.csv`,
-`pruning.csv`, `generalization.csv`; only those of the stages it ran). Output: one row per
+`train` or `simulate`, the seed's label, the DVC experiment's name, overrides, the stages it
+ran to for that kind and the tables those measure, commit) and, per experiment, a folder of
+the report files it wrote (`augment_comparison.csv`, `pruning.csv`, `generalization.csv`;
+only those of the stages it ran). Output: one row per
 table x item x quantity x kind with the seeds, n, mean, sample std (n - 1; empty for one
 seed), min and max. Reading only those files, this module runs nothing: its tests feed it
 small hand-made tables.
@@ -31,7 +32,10 @@ from aerofdc.io import write_text
 log = logging.getLogger("aerofdc.report.spread")  # not __name__: as `python -m` it is __main__
 
 MANIFEST = "experiments.csv"
-MANIFEST_COLUMNS = ("kind", "seed", "name", "profile", "overrides", "stages", "baseline", "commit")
+MANIFEST_COLUMNS = (
+    *("kind", "seed", "name", "profile", "overrides", "stages", "tables"),
+    *("baseline", "commit"),
+)
 KINDS = {"train": "training seeds", "simulate": "simulation seeds"}
 KIND_KEYS = {"train": "train.seed", "simulate": "simulate.seed/inject.seed"}
 COLUMNS = (
@@ -127,7 +131,8 @@ def samples(folder: Path) -> pd.DataFrame:
     for _, e in manifest.iterrows():
         for table, (name, numbers) in TABLES.items():
             path = folder / e["name"] / name
-            if not path.is_file():  # a stage the experiment did not run
+            # a table this kind does not measure, or a stage the experiment did not run
+            if table not in e.tables.split() or not path.is_file():
                 continue
             for item, quantity, value in numbers(pd.read_csv(path)):
                 rows.append((table, item, quantity, e.kind, e.profile, e.seed, value))
@@ -187,19 +192,17 @@ def markdown(df: pd.DataFrame, manifest: pd.DataFrame) -> str:
     profile = ", ".join(dict.fromkeys(manifest.profile))
     kinds = [k for k in KINDS if k in set(df.kind)]
     seeds = "; ".join(
-        f"{counted(len(manifest[manifest.kind == k]), k)} ({KIND_KEYS[k]} "
-        f"{' '.join(manifest[manifest.kind == k].seed)})"
+        f"{counted(len(mine), k)} ({KIND_KEYS[k]} {' '.join(mine.seed)}; stages "
+        f"{', '.join(dict.fromkeys(mine.stages))})"
         for k in kinds
+        for mine in [manifest[manifest.kind == k]]
     )
     names = ", ".join(f"`{n}`" for n in dict.fromkeys(manifest.name))
     baselines = ", ".join(b[:7] for b in dict.fromkeys(manifest.baseline))
     lines = [
         "# Spread over seeds",
         "",
-        (
-            f"Profile {profile}: {seeds}. Stages {', '.join(dict.fromkeys(manifest.stages))}; "
-            f"baseline commit {baselines}."
-        ),
+        f"Profile {profile}: {seeds}. Baseline commit {baselines}.",
         "",
         (
             "Each seed is one DVC experiment (`make spread`; `dvc exp show` lists them: "
@@ -216,7 +219,7 @@ def markdown(df: pd.DataFrame, manifest: pd.DataFrame) -> str:
         rows = []
         for (item, quantity), number in part.groupby(["item", "quantity"], sort=False):
             by = number.set_index("kind")
-            cells = [cell(by.loc[k]) if k in by.index else "–" for k in kinds]
+            cells = [cell(by.loc[k]) if k in by.index else "not measured" for k in kinds]
             rows.append(f"| {item} | {QUANTITIES.get(quantity, quantity)} | {' | '.join(cells)} |")
         lines += [
             "",

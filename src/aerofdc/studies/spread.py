@@ -17,16 +17,19 @@ conf/, reruns what the seed changes and saves params, dvc.lock and reports/ in a
 (`dvc exp show` lists the experiments; the workspace's params.yaml is never touched). From
 that ref the report of each table whose stage the targets reach is written to
 `reports/spread/<experiment>/` (a table whose stage did not run would be the baseline's),
-and `reports/spread/experiments.csv` lists kind, seed, experiment and commit.
+and `reports/spread/experiments.csv` lists kind, seed, experiment, the stages and tables
+that kind measures, and commit. `--stages-for simulate=compare,evaluate` gives one kind stages
+of its own (a simulation seed reruns every stage, so its generalize costs the most); the
+baseline experiment, shared by the kinds, runs all that any kind needs.
 
 An experiment already saved under its name with the same overrides, stages and uncommitted
 changes (its commit message records them), on this baseline commit or on an earlier one from
-which no committed change touched what the stages run (FINGERPRINTED), is reused: `make
+which no committed change touched what the stages run (`fingerprinted`), is reused: `make
 spread` after an interruption, or after commits of reports, tests or docs, runs only the seeds
 still missing. One of that name on this baseline that differs is replaced.
 
     python -m aerofdc.studies.spread --profile cpu --seeds 3 --kinds train simulate \\
-        --stages compare evaluate generalize
+        --stages compare evaluate generalize [--stages-for simulate=compare,evaluate]
 """
 
 from __future__ import annotations
@@ -55,11 +58,9 @@ from aerofdc.report.spread import KINDS, MANIFEST, MANIFEST_COLUMNS, TABLES
 # the stage that writes each table's report (dvc.yaml; tests/test_spread.py checks them)
 TABLE_STAGES = {"compare": "table4", "evaluate": "table5", "generalize": "generalization"}
 DEFAULT_STAGES = ("compare", "evaluate", "generalize")
-# what an experiment runs besides the baseline commit: its uncommitted changes to these
-FINGERPRINTED = (
-    *("dvc.yaml", "dvc.lock", "params.yaml", ".dvc/config", "uv.lock"),
-    *("conf", "src", "pipelines", ":(exclude)src/aerofdc/studies"),  # studies run no stage
-)
+# what an experiment runs besides the baseline commit: its uncommitted changes to these, and
+# to every file dvc.yaml names as a stage's dependency (`fingerprinted`)
+FINGERPRINTED = ("dvc.yaml", "dvc.lock", "params.yaml", ".dvc/config", "uv.lock", "conf")
 
 log = logging.getLogger("aerofdc.studies.spread")  # not __name__: as `python -m` it is __main__
 
@@ -158,13 +159,29 @@ def _git(root: Path, *args: str, check: bool = True) -> str:
     return done.stdout
 
 
+def fingerprinted(root: Path) -> tuple[str, ...]:
+    """What the stages run: FINGERPRINTED and every dependency of a stage in dvc.yaml (the
+    code each imports: tests/test_dvc_deps.py holds the lists to the imports). Code no stage
+    runs (this study, the results and spread reports, the CLI) is not in it."""
+    dvc_yaml = root / "dvc.yaml"
+    stages = yaml.safe_load(dvc_yaml.read_text())["stages"] if dvc_yaml.is_file() else {}
+    deps = {
+        dep
+        for stage in stages.values()
+        for dep in stage.get("do", stage).get("deps", [])
+        if "${" not in dep  # a foreach item's own path: under the folders named as well
+    }
+    return (*FINGERPRINTED, *sorted(deps))
+
+
 def fingerprint(root: Path) -> str:
     """`clean`, or a digest of the uncommitted changes (untracked files included) to what the
-    stages run: the temporary copy DVC runs an experiment in carries them."""
-    diff = _git(root, "diff", "HEAD", "--binary", "--", *FINGERPRINTED)
-    untracked = _git(
-        root, "ls-files", "--others", "--exclude-standard", "-z", "--", *FINGERPRINTED
-    ).split("\0")
+    stages run (`fingerprinted`): the temporary copy DVC runs an experiment in carries them."""
+    paths = fingerprinted(root)
+    diff = _git(root, "diff", "HEAD", "--binary", "--", *paths)
+    untracked = _git(root, "ls-files", "--others", "--exclude-standard", "-z", "--", *paths).split(
+        "\0"
+    )
     h = hashlib.sha256(diff.encode())
     for name in sorted(n for n in untracked if n):
         h.update(name.encode() + b"\0" + (root / name).read_bytes())
@@ -192,7 +209,7 @@ def _env() -> dict[str, str]:
 
 def reusable(root: Path, name: str, text: str) -> tuple[str, str] | None:
     """The baseline and commit of an experiment `name` saved with message `text` on HEAD, or
-    else on a commit from which HEAD changed nothing the stages run (FINGERPRINTED); None."""
+    else on a commit from which HEAD changed nothing the stages run (`fingerprinted`); None."""
     head = _git(root, "rev-parse", "HEAD").strip()
     found = []
     pattern = f"refs/exps/*/*/{name}"  # exp_ref of any baseline
@@ -207,7 +224,8 @@ def reusable(root: Path, name: str, text: str) -> tuple[str, str] | None:
             return baseline, commit
         if not _git(root, "rev-parse", "-q", "--verify", f"{baseline}^{{commit}}", check=False):
             continue  # its baseline is gone
-        if not _git(root, "diff", "--name-only", baseline, "HEAD", "--", *FINGERPRINTED).strip():
+        changed = _git(root, "diff", "--name-only", baseline, "HEAD", "--", *fingerprinted(root))
+        if not changed.strip():
             found.append((baseline, commit))
     return found[0] if found else None
 
@@ -244,26 +262,68 @@ def export(root: Path, commit: str, tables: list[str], folder: Path) -> None:
         write_text(folder / name, text)
 
 
-def run(root: Path, profile: str, seeds: int, kinds: list[str], stages: list[str]) -> Path:
+def stages_of(
+    kinds: list[str], stages: list[str], stages_for: dict[str, list[str]]
+) -> dict[str, list[str]]:
+    """The stages each kind's experiments run to: `stages_for` its own, else `stages`."""
+    for kind in stages_for:
+        if kind not in kinds:
+            raise ConfigError(f"--stages-for {kind}: not one of the kinds run ({' '.join(kinds)})")
+    return {k: list(stages_for.get(k, stages)) for k in dict.fromkeys(kinds)}
+
+
+def run(
+    root: Path,
+    profile: str,
+    seeds: int,
+    kinds: list[str],
+    stages: list[str],
+    stages_for: dict[str, list[str]] | None = None,
+) -> Path:
     """Every sample's experiment run (or reused) and exported under reports/spread/; that
-    folder."""
+    folder. A kind's samples count the tables its stages reach; the baseline experiment,
+    shared by the kinds, runs every stage any kind needs."""
     samples = plan(profile, seeds, kinds)
-    tables = tables_run(upstream(root), stages)
+    reached = upstream(root)
+    per_kind = stages_of(kinds, stages, stages_for or {})
+    tables = {kind: tables_run(reached, names) for kind, names in per_kind.items()}
+    needs: dict[str, list[str]] = {}  # experiment -> the stages it runs
+    for s in samples:
+        before = needs.get(s.experiment.name, [])
+        needs[s.experiment.name] = list(dict.fromkeys([*before, *per_kind[s.kind]]))
     changes = fingerprint(root)
     commits: dict[str, tuple[str, str]] = {}  # experiment -> (baseline, commit)
     for s in samples:
-        if s.experiment.name not in commits:
-            commits[s.experiment.name] = run_experiment(root, s.experiment, stages, changes)
+        name = s.experiment.name
+        if name not in commits:
+            commits[name] = run_experiment(root, s.experiment, needs[name], changes)
     out = root / Artifacts.default().spread_dir
     shutil.rmtree(out, ignore_errors=True)  # this run's seeds only
+    for name, (_, commit) in commits.items():
+        export(root, commit, tables_run(reached, needs[name]), out / name)
     rows = []
     for s in samples:
         baseline, commit = commits[s.experiment.name]
-        export(root, commit, tables, out / s.experiment.name)
-        overrides, ran = " ".join(s.experiment.overrides), " ".join(stages)
-        rows.append((s.kind, s.seed, s.experiment.name, profile, overrides, ran, baseline, commit))
+        overrides, ran = " ".join(s.experiment.overrides), " ".join(per_kind[s.kind])
+        rows.append(
+            (s.kind, s.seed, s.experiment.name, profile, overrides, ran, " ".join(tables[s.kind]))
+            + (baseline, commit)
+        )
     manifest = pd.DataFrame(rows, columns=list(MANIFEST_COLUMNS))
     write_text(out / MANIFEST, manifest.to_csv(index=False))
+    return out
+
+
+def parse_stages_for(values: list[str]) -> dict[str, list[str]]:
+    """`--stages-for simulate=compare,evaluate` (repeatable) as {kind: stages}."""
+    out: dict[str, list[str]] = {}
+    for value in values:
+        kind, sep, names = value.partition("=")
+        if not sep or kind not in KINDS or not names.strip(","):
+            raise ConfigError(
+                f"--stages-for {value!r}: KIND=STAGE[,STAGE...], KIND one of {', '.join(KINDS)}"
+            )
+        out[kind] = [n for n in names.split(",") if n]
     return out
 
 
@@ -275,11 +335,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=3, help="seeds per kind (default 3)")
     parser.add_argument("--kinds", nargs="+", default=list(KINDS), help="train, simulate")
     parser.add_argument("--stages", nargs="+", default=list(DEFAULT_STAGES))
+    parser.add_argument(
+        "--stages-for",
+        action="append",
+        default=[],
+        metavar="KIND=STAGE[,STAGE...]",
+        help="the stages of one kind's experiments instead of --stages (repeatable)",
+    )
     parser.add_argument("--root", type=Path, default=Path("."), help="the project (a git repo)")
     args = parser.parse_args(argv)
 
     def spread() -> None:
-        out = run(args.root.resolve(), args.profile, args.seeds, args.kinds, args.stages)
+        stages_for = parse_stages_for(args.stages_for)
+        root = args.root.resolve()
+        out = run(root, args.profile, args.seeds, args.kinds, args.stages, stages_for)
         log.info("%s: written; `python -m aerofdc.report.spread` summarises it", out / MANIFEST)
 
     return progress.command("spread", spread)
