@@ -5,6 +5,7 @@
     aerofdc simulate-log --flight B1_cruise --out LOG.csv [--labels LABELS.csv] [--seed 1]
     aerofdc evaluate-log LOG LABELS [--model MODEL] [--out MEASURES.json]
     aerofdc calibrate MODEL --log CLEAN [--log CLEAN ...] --out NEW [--max-false-alarms-per-hour 1]
+    aerofdc adapt MODEL --log CLEAN [--log CLEAN ...] --out NEW [--epochs 8] [--copies 4]
     aerofdc export MODEL --out DIR [--int8] [--data data]
     aerofdc ui [--port 5000] [--params params.yaml]
 
@@ -23,7 +24,7 @@ import sys
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import pandas as pd
 
@@ -31,6 +32,9 @@ from aerofdc.data import signals
 from aerofdc.errors import ConfigError, InputError
 from aerofdc.io import atomic_file
 from aerofdc.logs.flightlog import MAX_GAP_S, LogFile, open_log, write_log
+
+if TYPE_CHECKING:
+    from aerofdc.config import Config
 
 
 def _open(args: argparse.Namespace) -> LogFile:
@@ -197,7 +201,20 @@ def evaluate_log(args: argparse.Namespace) -> None:
         print(per_fault.to_string(index=False))
 
 
-def calibrate(args: argparse.Namespace) -> None:
+def _print_rates(record: dict[str, Any]) -> None:
+    """The rule a model file had and the one chosen, with their rates (calibrate, adapt)."""
+    for name in ("before", "after"):
+        rates = record[name]
+        print(
+            f"  {name}: {rates['k']:.0f} of {rates['n']:.0f} windows, P(fault) >= "
+            f"{rates['threshold']:.2f}: {rates['detection_rate']:.1%} of the faults detected, "
+            f"median delay {rates['median_delay_s']:.1f} s (p90 {rates['p90_delay_s']:.1f}), "
+            f"{rates['false_alarms_per_hour']:.2f} false alarms per fault-free hour"
+        )
+
+
+def _fault_free_logs(args: argparse.Namespace) -> tuple[Path, Config, list[LogFile]]:
+    """calibrate's and adapt's output (checked), profile and fault-free logs (checked)."""
     from aerofdc.config import compose, validate
 
     out = Path(args.out)
@@ -207,6 +224,11 @@ def calibrate(args: argparse.Namespace) -> None:
         open_log(log, args.map, max_gap_s=args.max_gap_s, allow_gaps=args.allow_gaps)
         for log in args.log
     ]
+    return out, cfg, logs
+
+
+def calibrate(args: argparse.Namespace) -> None:
+    out, cfg, logs = _fault_free_logs(args)
     from aerofdc.logs.calibrate import calibrate as choose_again
 
     result = choose_again(
@@ -223,20 +245,48 @@ def calibrate(args: argparse.Namespace) -> None:
         f"calibrate: {len(logs)} fault-free log(s), {record['hours']:.2f} h, scored as they are "
         f"and with {record['faults_injected']} Table 3 faults injected (seed {args.seed})"
     )
-    for name in ("before", "after"):
-        rates = record[name]
-        print(
-            f"  {name}: {rates['k']:.0f} of {rates['n']:.0f} windows, P(fault) >= "
-            f"{rates['threshold']:.2f}: {rates['detection_rate']:.1%} of the faults detected, "
-            f"median delay {rates['median_delay_s']:.1f} s (p90 {rates['p90_delay_s']:.1f}), "
-            f"{rates['false_alarms_per_hour']:.2f} false alarms per fault-free hour"
-        )
+    _print_rates(record)
     if not result.within_limit:
         print(
             f"calibrate: no rule keeps to {args.max_false_alarms_per_hour:g} false alarms per "
             "hour on these logs; the one with the fewest was taken"
         )
     print(f"calibrate: model file {out}")
+
+
+def adapt(args: argparse.Namespace) -> None:
+    out, cfg, logs = _fault_free_logs(args)
+    from aerofdc.logs.adapt import adapt as fine_tune
+
+    result = fine_tune(
+        args.model,
+        logs,
+        out,
+        cfg=cfg,
+        epochs=args.epochs,
+        copies=args.copies,
+        holdout=args.holdout,
+        max_false_alarms_per_hour=args.max_false_alarms_per_hour,
+        seed=args.seed,
+    )
+    record = result.record
+    acc, windows = record["held_out_accuracy"], record["windows"]
+    print(
+        f"adapt: {len(logs)} fault-free log(s), {record['hours']:.2f} h; trained on "
+        f"{windows['train']} windows (as they are and {args.copies} times with Table 3 faults "
+        f"injected, seed {args.seed}), {windows['held_out']} held out"
+    )
+    print(
+        f"  held-out window accuracy {acc['before']:.1%} -> {acc['after']:.1%} "
+        f"(epoch {record['epoch_kept']} of {args.epochs} kept; 0: the model's own weights)"
+    )
+    _print_rates(record)
+    if not result.within_limit:
+        print(
+            f"adapt: no rule keeps to {args.max_false_alarms_per_hour:g} false alarms per "
+            "hour on the held-out logs; the one with the fewest was taken"
+        )
+    print(f"adapt: model file {out}")
 
 
 def export(args: argparse.Namespace) -> None:
@@ -269,6 +319,28 @@ def _reading_options(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="skip windows containing a longer gap instead of failing",
     )
+
+
+def _fault_free_options(p: argparse.ArgumentParser, written: str, scored_on: str) -> None:
+    """calibrate's and adapt's: the model, the fault-free logs, the output and the rule's
+    limit, the faults' seed and the profile."""
+    p.add_argument("model", help="model file or MLflow model URI")
+    p.add_argument(
+        "--log",
+        action="append",
+        required=True,
+        help="a fault-free flight log of the aircraft (repeat for several)",
+    )
+    p.add_argument("--out", required=True, help=f"the {written} model file to write")
+    _reading_options(p)
+    p.add_argument(
+        "--max-false-alarms-per-hour",
+        type=float,
+        default=1.0,
+        help=f"the most false alarms per fault-free hour the rule may raise on {scored_on}",
+    )
+    p.add_argument("--seed", type=int, default=1, help="seed of the injected faults")
+    p.add_argument("--profile", default="cpu", help="config profile: the faults' block, recipe")
 
 
 def _log_options(p: argparse.ArgumentParser) -> None:
@@ -348,24 +420,25 @@ def parser() -> argparse.ArgumentParser:
         "calibrate",
         help="choose a model's alarm rule again on fault-free logs of your aircraft (no training)",
     )
-    c.add_argument("model", help="model file or MLflow model URI")
-    c.add_argument(
-        "--log",
-        action="append",
-        required=True,
-        help="a fault-free flight log of the aircraft (repeat for several)",
-    )
-    c.add_argument("--out", required=True, help="the calibrated model file to write")
-    _reading_options(c)
-    c.add_argument(
-        "--max-false-alarms-per-hour",
-        type=float,
-        default=1.0,
-        help="the most false alarms per fault-free hour the rule may raise on the logs",
-    )
-    c.add_argument("--seed", type=int, default=1, help="seed of the injected faults")
-    c.add_argument("--profile", default="cpu", help="config profile for the faults' block")
+    _fault_free_options(c, "calibrated", "the logs")
     c.set_defaults(func=calibrate)
+    a = sub.add_parser(
+        "adapt",
+        help="fine-tune a model on fault-free logs of your aircraft (Table 3's faults injected), "
+        "then choose its alarm rule",
+    )
+    _fault_free_options(a, "adapted", "the logs' held-out part")
+    a.add_argument("--epochs", type=int, default=8, help="fine-tuning epochs (the best is kept)")
+    a.add_argument(
+        "--copies", type=int, default=4, help="faulty copies of each log's training share"
+    )
+    a.add_argument(
+        "--holdout",
+        type=float,
+        default=0.25,
+        help="the share of each log's time held out to choose the epoch and the rule",
+    )
+    a.set_defaults(func=adapt)
     x = sub.add_parser("export", help="write a model as an ONNX graph (and an int8 copy)")
     x.add_argument("model", help="model file or MLflow model URI")
     x.add_argument("--out", required=True, help="folder for model.onnx (and model.int8.onnx)")
