@@ -114,7 +114,7 @@ class KeepBest(L.Callback):
     """The weights of the epoch with the best held-out accuracy, from `start` (MODEL's)."""
 
     def __init__(self, net: nn.Module, start: float):
-        self.best, self.epoch = start, 0
+        self.start, self.best, self.epoch = start, start, 0
         self.state = copy.deepcopy(net.state_dict())
 
     def on_train_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
@@ -128,6 +128,60 @@ class KeepBest(L.Callback):
 def accuracy(net: nn.Module, meta: ModelMeta, windows: tuple[np.ndarray, np.ndarray]) -> float:
     sdi, labels = windows
     return float((predict(net, meta, sdi).argmax(axis=1) == labels).mean())
+
+
+def shares(
+    logs: list[LogFile], holdout: float, block_s: float
+) -> tuple[list[FlightLog], list[FlightLog], float]:
+    """Each log read and `split`: (training shares, held-out shares, seconds of flight);
+    InputError for a log whose shares cannot each hold one `block_s` fault block."""
+    train, held, seconds = [], [], 0.0
+    for file in logs:
+        log = file.read()
+        span = float(log.time_s[-1] - log.time_s[0])
+        if min(1 - holdout, holdout) * span < block_s:
+            need = block_s / min(1 - holdout, holdout)
+            raise InputError(
+                f"{file.path}: spans {span:g} s; adapt injects one fault per {block_s:g} s block "
+                f"into its training and its held-out {holdout:g} share, so a log needs at least "
+                f"{need:g} s"
+            )
+        seconds += span
+        a, b = split(log, holdout)
+        train.append(a)
+        held.append(b)
+    return train, held, seconds
+
+
+def fine_tune(
+    net: nn.Module,
+    meta: ModelMeta,
+    train: tuple[np.ndarray, np.ndarray],
+    held: tuple[np.ndarray, np.ndarray],
+    cfg: Config,
+    epochs: int,
+    seed: int,
+) -> KeepBest:
+    """`net` fine-tuned on `train` by the profile's recipe at `prune.lr`, left with the weights
+    of the epoch that answers `held` best (its own when none beats them); what was kept."""
+    recipe = dataclasses.replace(
+        cfg.train, lr=cfg.prune.lr or cfg.train.lr, epochs=epochs, seed=seed, limit_batches=None
+    )
+    keep = KeepBest(net, accuracy(net, meta, held))
+    net.train()  # dropout on for fine-tuning (a loaded net is in eval mode)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*does not have many workers.*")
+        fit(
+            FdcModule(net, recipe),
+            Windows(train, held, meta, recipe.batch_size, seed),
+            cfg.runtime,
+            epochs,
+            callbacks=[keep],
+            progress=False,
+        )
+    net.load_state_dict(keep.state)
+    net.eval()
+    return keep
 
 
 def check_options(epochs: int, copies: int, holdout: float, max_false_alarms: float) -> None:
@@ -157,22 +211,8 @@ def adapt(
     model with both to `out`."""
     check_options(epochs, copies, holdout, max_false_alarms_per_hour)
     net, meta = load_detector(model)
-    block, min_fault_s = cfg.inject.block_s, cfg.sdi.min_fault_s
-    train_logs, held_logs, seconds = [], [], 0.0
-    for file in logs:
-        log = file.read()
-        span = float(log.time_s[-1] - log.time_s[0])
-        seconds += span
-        if min(1 - holdout, holdout) * span < block:
-            need = block / min(1 - holdout, holdout)
-            raise InputError(
-                f"{file.path}: spans {span:g} s; adapt injects one fault per {block:g} s block "
-                f"into its training and its held-out {holdout:g} share, so a log needs at least "
-                f"{need:g} s"
-            )
-        train_part, held_part = split(log, holdout)
-        train_logs.append(train_part)
-        held_logs.append(held_part)
+    min_fault_s = cfg.sdi.min_fault_s
+    train_logs, held_logs, seconds = shares(logs, holdout, cfg.inject.block_s)
     # the training shares once as they are, then `copies` times with faults of seed + k
     train_spans: Spans = [(log, NO_FAULTS) for log in train_logs]
     for k in range(copies):
@@ -180,26 +220,8 @@ def adapt(
     held_spans = calibration_spans(held_logs, cfg.inject, seed + copies)
     train = labelled_windows(train_spans, min_fault_s)
     held = labelled_windows(held_spans, min_fault_s)
-
     original = copy.deepcopy(net).eval()
-    before_acc = accuracy(net, meta, held)
-    recipe = dataclasses.replace(
-        cfg.train, lr=cfg.prune.lr or cfg.train.lr, epochs=epochs, seed=seed, limit_batches=None
-    )
-    keep = KeepBest(net, before_acc)
-    net.train()  # dropout on for fine-tuning (a loaded net is in eval mode)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=r".*does not have many workers.*")
-        fit(
-            FdcModule(net, recipe),
-            Windows(train, held, meta, recipe.batch_size, seed),
-            cfg.runtime,
-            epochs,
-            callbacks=[keep],
-            progress=False,
-        )
-    net.load_state_dict(keep.state)
-    net.eval()
+    keep = fine_tune(net, meta, train, held, cfg, epochs, seed)
 
     scored = scored_spans(net, meta, held_spans, min_fault_s)
     rule, _ = choose(scored, max_false_alarms_per_hour)
@@ -214,7 +236,7 @@ def adapt(
         "epochs": epochs,
         "epoch_kept": keep.epoch,  # 0: no epoch beat MODEL's own weights
         "windows": {"train": len(train[1]), "held_out": len(held[1])},
-        "held_out_accuracy": {"before": round(before_acc, 4), "after": round(keep.best, 4)},
+        "held_out_accuracy": {"before": round(keep.start, 4), "after": round(keep.best, 4)},
         "max_false_alarms_per_hour": max_false_alarms_per_hour,
         "replaced": Rule.of(meta).to_dict(),
         "before": _rates(before),
