@@ -12,13 +12,14 @@ int8 (static QDQ quantisation, aerofdc.deploy.onnxfile.quantise). Two sizes:
   on training windows of the fold, as `aerofdc export --int8` does); skipped where there are
   none.
 
-All paths of one net are timed in alternating rounds in this process (the median of each
-round's median of `--runs` runs after warm-up, then the median over rounds), so their ratios
-hold when the machine's speed drifts. Beside each time: GFLOP/s (2 x Torch-Pruning's MACs per
-pass) as a share of this CPU's peak at that thread count, measured by micro-benchmarks of dense
-kernels (`peak_gflops`: a 4096^2 GEMM and a VGG-sized 3x3 conv, the best of them). `--quick`:
-the cpu size only (untrained nets of its width where `make run` has not run), 1 thread, 5
-runs, one round, to check that it runs.
+All paths of all nets of one size, and the unpruned net, are timed in the same alternating
+rounds in this process (the median of each round's median of `--runs` runs after warm-up, then
+the median over rounds), so their ratios hold when the machine's speed drifts, and every
+criterion's speed-up is over one measurement of the unpruned net. Beside each time: GFLOP/s
+(2 x Torch-Pruning's MACs per pass) as a share of this CPU's peak at that thread count,
+measured by micro-benchmarks of dense kernels (`peak_gflops`: a 4096^2 GEMM and a VGG-sized
+3x3 conv, the best of them). `--quick`: the cpu size only (untrained nets of its width where
+`make run` has not run), 1 thread, 5 runs, one round, to check that it runs.
 `--out FILE.csv` also writes one row per net, thread count and path (what README's results
 quote: `make bench-deploy` writes reports/deploy.csv).
 """
@@ -31,8 +32,10 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pandas as pd
@@ -52,6 +55,7 @@ from aerofdc.pruning.prune import CRITERIA
 
 PATHS = ("eager", "channels_last", "compile", "ort fp32", "ort int8")
 Run = Callable[[], object]
+K = TypeVar("K", bound=Hashable)  # what names a timed path
 ROWS: list[dict[str, object]] = []  # what --out writes
 
 
@@ -102,12 +106,12 @@ def runners(net: nn.Module, size: int, threads: int, int8: Path, fp32: Path) -> 
     }
 
 
-def timed(paths: dict[str, Run], runs: int, warmup: int, rounds: int) -> dict[str, float]:
+def timed(paths: dict[K, Run], runs: int, warmup: int, rounds: int) -> dict[K, float]:
     """Median [ms] per path over `rounds` alternating rounds of median-of-`runs`."""
     for run in paths.values():
         for _ in range(warmup):
             run()
-    per_round: dict[str, list[float]] = {name: [] for name in paths}
+    per_round: dict[K, list[float]] = {name: [] for name in paths}
     for _ in range(rounds):
         for name, run in paths.items():
             times = []
@@ -158,74 +162,98 @@ def line(label: str, ms: float, flops: float, peak: float, extra: str = "") -> s
     return f"    {label:14s} {ms:9.3f} ms  {gflops:8.2f} GFLOP/s  {share:5.1f} % of peak{extra}"
 
 
-def bench_net(
+@dataclass
+class Net:
+    """One net to time: its ONNX graphs (fp32, int8) and, for a trained one, its accuracy."""
+
+    label: str
+    net: nn.Module
+    fp32: Path
+    int8: Path
+    flops: int  # 2 x MACs per batch-1 pass
+    torch_acc: float = float("nan")
+    int8_acc: float = float("nan")
+
+
+def prepared(
     label: str,
     net: nn.Module,
     size: int,
     calibration: np.ndarray,
+    folder: Path,
+    test: tuple[torch.Tensor, np.ndarray] | None = None,
+) -> Net:
+    """`net` exported to ONNX and quantised under `folder`, its accuracy on `test` measured."""
+    flops = 2 * count_macs(net, size)
+    print(f"  {label}: {count_parameters(net):,} parameters, {flops / 2e6:,.1f} M MACs")
+    folder.mkdir(parents=True)
+    fp32 = to_onnx(net, torch.zeros(2, 1, size, size), folder)
+    out = Net(label, net.eval(), fp32, quantise(fp32, folder, calibration), flops)
+    if test is not None:
+        images, labels = test
+        out.torch_acc = accuracy(net.eval(), images, labels)
+        out.int8_acc = accuracy(OnnxNet(out.int8), images, labels)
+        print(
+            f"    accuracy on fold 0's test part ({len(labels):,} windows): torch "
+            f"{100 * out.torch_acc:.2f} %, ort int8 {100 * out.int8_acc:.2f} % "
+            f"({100 * (out.int8_acc - out.torch_acc):+.2f} points)"
+        )
+    return out
+
+
+def bench_size(
+    nets: list[Net],
+    size: int,
     threads: list[int],
     peaks: dict[int, float],
     args: argparse.Namespace,
     unpruned: nn.Module | None = None,
-    test: tuple[torch.Tensor, np.ndarray] | None = None,
 ) -> None:
-    flops = 2 * count_macs(net, size)
-    print(f"  {label}: {count_parameters(net):,} parameters, {flops / 2e6:,.1f} M MACs")
-    with tempfile.TemporaryDirectory() as tmp:
-        fp32 = to_onnx(net, torch.zeros(2, 1, size, size), Path(tmp))
-        int8 = quantise(fp32, Path(tmp), calibration)
-        torch_acc = int8_acc = float("nan")
-        if test is not None:
-            images, labels = test
-            torch_acc = accuracy(net.eval(), images, labels)
-            int8_acc = accuracy(OnnxNet(int8), images, labels)
-            print(
-                f"    accuracy on fold 0's test part ({len(labels):,} windows): torch "
-                f"{100 * torch_acc:.2f} %, ort int8 {100 * int8_acc:.2f} % "
-                f"({100 * (int8_acc - torch_acc):+.2f} points)"
-            )
-        for n in threads:
-            torch.set_num_threads(n)
-            paths = runners(net, size, n, int8, fp32)
-            if unpruned is not None:
-                paths["unpruned eager"] = lambda: unpruned(torch.zeros(1, 1, size, size))
-            with torch.inference_mode():
-                ms = timed(paths, args.runs, args.warmup, args.rounds)
-            print(f"   {n} thread{'s' if n > 1 else ''} (peak {peaks[n]:.1f} GFLOP/s):")
-            fastest = min(PATHS, key=ms.__getitem__)
+    """Every path of every net of one size, and the unpruned net in eager where given, timed
+    in the same alternating rounds: each ratio to the unpruned net is over one measurement of
+    it, taken while the pruned nets were."""
+    x = torch.zeros(1, 1, size, size)
+    for n in threads:
+        torch.set_num_threads(n)
+        paths: dict[tuple[str, str], Run] = {}
+        for net in nets:
+            for name, run in runners(net.net, size, n, net.int8, net.fp32).items():
+                paths[(net.label, name)] = run
+        if unpruned is not None:
+            paths[("unpruned", "eager")] = lambda: unpruned(x)
+        with torch.inference_mode():
+            ms = timed(paths, args.runs, args.warmup, args.rounds)
+        base = ms.get(("unpruned", "eager"), float("nan"))
+        print(f"   {n} thread{'s' if n > 1 else ''} (peak {peaks[n]:.1f} GFLOP/s):")
+        if unpruned is not None:
+            print(line("unpruned eager", base, 2 * count_macs(unpruned, size), peaks[n]))
+        for net in nets:
+            print(f"   {net.label}:")
+            fastest = min(PATHS, key=lambda name: ms[(net.label, name)])
             for name in PATHS:
+                took = ms[(net.label, name)]
                 extra = " (fastest)" if name == fastest else ""
-                speedup = ms["unpruned eager"] / ms[name] if unpruned is not None else float("nan")
                 if unpruned is not None and name == fastest:
-                    extra += f", {speedup:.1f}x the unpruned net in eager"
-                print(line(name, ms[name], flops, peaks[n], extra))
-                gflops = flops / (ms[name] / 1000) / 1e9
+                    extra += f", {base / took:.1f}x the unpruned net in eager"
+                print(line(name, took, net.flops, peaks[n], extra))
+                gflops = net.flops / (took / 1000) / 1e9
                 ROWS.append(
                     {
                         "size": label_size(size),
-                        "criterion": label,
-                        "parameters": count_parameters(net),
-                        "macs": flops // 2,
+                        "criterion": net.label,
+                        "parameters": count_parameters(net.net),
+                        "macs": net.flops // 2,
                         "threads": n,
                         "path": name,
-                        "ms": round(ms[name], 4),
+                        "ms": round(took, 4),
                         "gflops": round(gflops, 3),
                         "peak_gflops": round(peaks[n], 2),
                         "share_of_peak": round(gflops / peaks[n], 4),
-                        "x_unpruned_eager": round(speedup, 2),
-                        "unpruned_eager_ms": round(ms.get("unpruned eager", float("nan")), 3),
-                        "torch_test_acc": round(torch_acc, 4),
-                        "int8_test_acc": round(int8_acc, 4),
+                        "x_unpruned_eager": round(base / took, 2),
+                        "unpruned_eager_ms": round(base, 3),
+                        "torch_test_acc": round(net.torch_acc, 4),
+                        "int8_test_acc": round(net.int8_acc, 4),
                     }
-                )
-            if unpruned is not None:
-                print(
-                    line(
-                        "unpruned eager",
-                        ms["unpruned eager"],
-                        2 * count_macs(unpruned, size),
-                        peaks[n],
-                    )
                 )
 
 
@@ -253,26 +281,36 @@ def main() -> None:
         + ", ".join(f"{n} thread{'s' if n > 1 else ''} {p:.1f} GFLOP/s" for n, p in peaks.items())
     )
     rng = np.random.default_rng(0)
-    if not args.quick:
-        print(f"paper: full width, 224x224, ratio {args.ratio}, random weights (timed only)")
-        unpruned = build_vgg16_fdc(width=1.0).eval()
-        calibration = rng.standard_normal((16, 1, 224, 224)).astype(np.float32)
+    with tempfile.TemporaryDirectory() as tmp:
+        if not args.quick:
+            print(f"paper: full width, 224x224, ratio {args.ratio}, random weights (timed only)")
+            unpruned = build_vgg16_fdc(width=1.0).eval()
+            calibration = rng.standard_normal((16, 1, 224, 224)).astype(np.float32)
+            nets = [
+                prepared(
+                    c,
+                    pruned_copy(unpruned, c, args.ratio, 224),
+                    224,
+                    calibration,
+                    Path(tmp) / f"paper-{c}",
+                )
+                for c in CRITERIA
+            ]
+            bench_size(nets, 224, threads, peaks, args, unpruned=unpruned)
+        trained, art = trained_nets(args.params)
+        print("cpu: width 0.125, 32x32, " + ("the trained pruned nets" if trained else "untrained"))
+        nets = []
         for criterion in CRITERIA:
-            net = pruned_copy(unpruned, criterion, args.ratio, 224)
-            bench_net(criterion, net, 224, calibration, threads, peaks, args, unpruned=unpruned)
-    trained, art = trained_nets(args.params)
-    print("cpu: width 0.125, 32x32, " + ("the trained pruned nets" if trained else "untrained"))
-    for criterion in CRITERIA:
-        if criterion in trained and art is not None:
-            net, meta = trained[criterion]
-            calibration = calibration_images(meta, art)
-            test = test_part(art, meta)
-        elif trained:
-            continue
-        else:
-            net = pruned_copy(build_vgg16_fdc(width=0.125).eval(), criterion, 0.8, 32)
-            calibration, test = rng.standard_normal((16, 1, 32, 32)).astype(np.float32), None
-        bench_net(criterion, net.eval(), 32, calibration, threads, peaks, args, test=test)
+            folder = Path(tmp) / f"cpu-{criterion}"
+            if criterion in trained and art is not None:
+                net, meta = trained[criterion]
+                calibration = calibration_images(meta, art)
+                nets.append(prepared(criterion, net, 32, calibration, folder, test_part(art, meta)))
+            elif not trained:
+                net = pruned_copy(build_vgg16_fdc(width=0.125).eval(), criterion, 0.8, 32)
+                calibration = rng.standard_normal((16, 1, 32, 32)).astype(np.float32)
+                nets.append(prepared(criterion, net, 32, calibration, folder))
+        bench_size(nets, 32, threads, peaks, args)
     if args.out is not None:
         write_text(args.out, pd.DataFrame(ROWS).to_csv(index=False))
         print(f"rows: {args.out}")
